@@ -1,0 +1,193 @@
+"""The agent process: one UAV's brain, wired to Zenoh and nothing else.
+
+It hears only its own sensor key (own GNSS fix, rangefinder, what its radio received),
+transmits its own GNSS state on the radio key, and publishes a position + heading
+reference computed by the pure law in :mod:`zswarm.agent.flocking`. No state is shared
+with any other process.
+
+lockstep: it answers each sensor frame as it arrives. realtime: it runs on its own
+5 Hz timer with the latest frame, as an onboard computer would.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from zswarm.agent.flocking import FlockingParams, init_state, proximal_vector, reference_step
+from zswarm.agent.perception import NeighbourTable, to_body_frame
+from zswarm.wire import keys
+from zswarm.wire.messages import (
+    DecodeError,
+    Phase,
+    RadioPacket,
+    Reference,
+    SensorFrame,
+    decode_delivery,
+    decode_sensors,
+)
+from zswarm.wire.session import open_client
+
+log = logging.getLogger("zswarm.agent")
+
+#: How long an agent waits for a world it has lost before it exits [s].
+WORLD_GRACE_S = 10.0
+#: How long an agent waits for the world to appear at all [s].
+WORLD_STARTUP_S = 180.0
+
+
+class Brain:
+    """The agent's pure core: what it hears in, radio packet and reference out."""
+
+    def __init__(self, agent_id: int, params: FlockingParams, mode: str):
+        self.id = agent_id
+        self.params = params
+        self.mode = mode
+        self.table = NeighbourTable(agent_id)
+        self.state = None  # the law's state, from the first flocking tick on
+
+    def transmit(self, f: SensorFrame) -> RadioPacket:
+        """The packet that broadcasts our own GNSS fix."""
+        return RadioPacket(self.id, f.tick, f.t, f.position, f.velocity, f.heading)
+
+    def hear(self, packets) -> None:
+        self.table.update(packets)
+
+    def decide(self, f: SensorFrame) -> Reference:
+        """The flight-stack reference for the frame's tick."""
+        if f.phase != Phase.FLOCK:
+            # the world flies take-off and hover itself: hold where we are
+            return Reference(self.id, f.tick, f.t, f.position, f.heading)
+        pos = np.asarray(f.position)
+        if self.state is None:
+            self.state = init_state(pos, f.heading)
+        rel = to_body_frame(pos, f.heading, self.table.positions(f.t))
+        p_vec = proximal_vector(rel, self.params, self.mode)
+        target, heading, self.state = reference_step(
+            self.state, pos, f.height_above_ground, p_vec, self.params, self.mode
+        )
+        return Reference(self.id, f.tick, f.t, tuple(float(x) for x in target), heading)
+
+
+class _World:
+    """Tracks the world's liveliness token."""
+
+    def __init__(self):
+        self.seen = threading.Event()
+        self.lost_at: float | None = None
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.seen.set()
+            self.lost_at = None
+        else:
+            self.lost_at = time.monotonic()
+
+
+def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event) -> int:
+    run = keys.check_run_id(scenario["run_id"])
+    params = FlockingParams(**scenario["flocking"])
+    brain = Brain(agent_id, params, scenario["mode"])
+    lockstep = scenario["pace"] == "lockstep"
+    period = 1.0 / float(scenario["control_hz"])
+    need_radio = scenario["sensing"] == "gnss"
+    inbox: queue.Queue = queue.Queue()
+    rejected = 0
+    world = _World()
+
+    def intake(kind: str, decode):
+        def on_sample(sample: zenoh.Sample) -> None:
+            nonlocal rejected
+            try:
+                msg = decode(sample.payload.to_bytes())
+                if msg.sender != agent_id:
+                    raise DecodeError("addressed to another agent")
+                inbox.put((kind, msg))
+            except Exception as e:  # never raise into a zenoh callback
+                rejected += 1
+                if rejected == 1 or rejected % 100 == 0:
+                    log.warning("rejected %s message: %s (%d so far)", kind, e, rejected)
+
+        return on_sample
+
+    with open_client(connect) as session:
+        block = zenoh.CongestionControl.BLOCK
+        ref_pub = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
+        tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
+        subs = [
+            session.declare_subscriber(keys.sensors(run, agent_id), intake("sensors", decode_sensors)),
+            session.declare_subscriber(keys.radio_rx(run, agent_id), intake("radio", decode_delivery)),
+            session.liveliness().declare_subscriber(keys.alive(run, "world", 0), world.on_sample, history=True),
+        ]
+        # the token comes last: once the world sees it, everything above is in place
+        token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
+        log.info("agent %d up (%s, %s)", agent_id, scenario["pace"], scenario["mode"])
+        t_start = time.monotonic()
+        latest: SensorFrame | None = None  # the newest own-sensor frame
+        heard_tick = -1  # the newest tick whose radio delivery arrived
+        answered_tick = -1
+        next_tick = time.monotonic() + period
+        rc = 0
+        try:
+            while not stop.is_set():
+                if not world.seen.is_set() and time.monotonic() - t_start > WORLD_STARTUP_S:
+                    log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
+                    rc = 3
+                    break
+                if world.lost_at is not None and time.monotonic() - world.lost_at > WORLD_GRACE_S:
+                    log.warning("world gone for %.0f s; exiting", WORLD_GRACE_S)
+                    break
+                wait = 0.2 if lockstep else max(0.0, next_tick - time.monotonic())
+                try:
+                    kind, msg = inbox.get(timeout=wait)
+                except queue.Empty:
+                    kind, msg = None, None
+                if kind == "sensors":
+                    if msg.phase == Phase.DONE:
+                        log.info("run complete at t=%.1f s", msg.t)
+                        break
+                    latest = msg
+                    if need_radio:
+                        tx_pub.put(brain.transmit(msg).encode())  # a fresh fix goes on air at once
+                elif kind == "radio":
+                    brain.hear(msg.packets)
+                    heard_tick = max(heard_tick, msg.tick)
+                if latest is None:
+                    continue
+                if lockstep:
+                    # answer a tick once its own frame and (with a radio) its delivery are in
+                    ready = latest.tick > answered_tick and (not need_radio or heard_tick >= latest.tick)
+                else:
+                    ready = time.monotonic() >= next_tick  # our own 5 Hz timer, as onboard
+                    if ready:
+                        next_tick += period
+                if ready:
+                    ref_pub.put(brain.decide(latest).encode())
+                    answered_tick = latest.tick
+        finally:
+            token.undeclare()
+            for s in subs:
+                s.undeclare()
+    log.info("agent %d exits (rejected %d messages)", agent_id, rejected)
+    return rc
+
+
+def main(agent_id: int, scenario_path: Path, connect: str) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
+    scenario = json.loads(Path(scenario_path).read_text())
+    if not 0 <= agent_id < int(scenario["agents"]):
+        log.error("agent id %d out of range for %d agents", agent_id, scenario["agents"])
+        return 2
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return run_agent(agent_id, scenario, connect, stop)

@@ -1,0 +1,47 @@
+"""From what the radio delivered to neighbour positions in the focal body frame.
+
+Pure numpy. The body frame here is the heading-rotated frame of DESIGN §4: x forward
+along the heading η, y to the left, z up; world differences are rotated by −η.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Neighbour data older than this [s] is dropped (DESIGN §4).
+MAX_AGE_S = 2.0
+
+
+def to_body_frame(own_position, own_heading: float, positions) -> np.ndarray:
+    """Rotate world-frame positions (m, 3) [m] into the focal UAV's heading frame [m]."""
+    rel = np.asarray(positions, dtype=float).reshape(-1, 3) - np.asarray(own_position, dtype=float)
+    c, s = np.cos(own_heading), np.sin(own_heading)
+    out = np.empty_like(rel)
+    out[:, 0] = c * rel[:, 0] + s * rel[:, 1]
+    out[:, 1] = -s * rel[:, 0] + c * rel[:, 1]
+    out[:, 2] = rel[:, 2]
+    return out
+
+
+class NeighbourTable:
+    """The latest GNSS state heard from each neighbour, with its fix time [s]."""
+
+    def __init__(self, own_id: int):
+        self.own_id = own_id
+        self._latest: dict[int, tuple[float, np.ndarray]] = {}
+
+    def update(self, rx: np.ndarray) -> None:
+        """Take a structured array of received packets (``zswarm.wire.messages.RX_DTYPE``)."""
+        for rec in rx:
+            sender = int(rec["sender"])
+            if sender == self.own_id:
+                continue  # a packet claiming to be from us is not a neighbour
+            t = float(rec["t"])
+            old = self._latest.get(sender)
+            if old is None or t >= old[0]:
+                self._latest[sender] = (t, np.array(rec["position"], dtype=float))
+
+    def positions(self, now: float, max_age: float = MAX_AGE_S) -> np.ndarray:
+        """World positions (m, 3) [m] of neighbours heard within ``max_age`` of ``now``, by id."""
+        fresh = [p for sid, (t, p) in sorted(self._latest.items()) if now - t <= max_age]
+        return np.array(fresh).reshape(-1, 3)

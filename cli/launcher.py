@@ -1,0 +1,276 @@
+"""``zswarm run``: start a router, the world and N agents as separate OS processes,
+show progress, wait, and print the summary.
+
+Every child gets its own process group and log file, and a parent-death signal, so no
+child outlives the launcher: Ctrl-C, SIGTERM, a crash of the world or of the launcher
+itself all end every child. The launcher opens no Zenoh session of its own (it never
+forks with one open); it follows the run through the world's ``metrics.csv``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import click
+
+PR_SET_PDEATHSIG = 1
+STOP_GRACE_S = 5.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log_path: Path
+    exit_reported: bool = field(default=False)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    # ten numpy processes on two cores: one BLAS thread each
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    return env
+
+
+class Launcher:
+    def __init__(self, scenario: dict, out_dir: Path, quiet: bool = False):
+        self.sc = scenario
+        self.out = out_dir
+        self.quiet = quiet
+        self.children: list[Child] = []
+        self.logs = out_dir / "logs"
+        self.logs.mkdir(parents=True, exist_ok=True)
+        self.scenario_path = out_dir / "scenario.json"
+        self._stopping = False
+
+    # -- processes ------------------------------------------------------------------
+
+    def spawn(self, name: str, *args: str) -> Child:
+        log_path = self.logs / f"{name}.log"
+        fh = open(log_path, "ab", buffering=0)
+        cmd = [sys.executable, "-m", "zswarm.cli.main", *args]
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # own process group: a terminal's Ctrl-C reaches only us
+            preexec_fn=_die_with_parent,
+            env=_child_env(),
+        )
+        fh.close()
+        child = Child(name, proc, log_path)
+        self.children.append(child)
+        return child
+
+    def _wait_port(self, port: int, timeout: float, router: Child) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if router.proc.poll() is not None:
+                return False
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def stop_all(self) -> None:
+        """SIGTERM every live child's process group, then SIGKILL what is left after a grace."""
+        self._stopping = True
+        for c in self.children:
+            if c.proc.poll() is None:
+                _signal_group(c.proc, signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in self.children:
+            try:
+                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for c in self.children:
+            if c.proc.poll() is None:
+                _signal_group(c.proc, signal.SIGKILL)
+                c.proc.wait()
+            else:
+                _signal_group(c.proc, signal.SIGKILL)  # strays left in a dead child's group
+
+    # -- the run --------------------------------------------------------------------
+
+    def run(self) -> int:
+        sc = self.sc
+        port = free_port()
+        endpoint = f"tcp/127.0.0.1:{port}"
+        sc["endpoint"] = endpoint
+        self.scenario_path.write_text(json.dumps(sc, indent=2) + "\n")
+        t0 = time.monotonic()
+        router = self.spawn("router", "router", "--listen", endpoint)
+        if not self._wait_port(port, 15.0, router):
+            click.echo(f"error: the Zenoh router did not start; see {router.log_path}", err=True)
+            return 1
+        world = self.spawn("world", "world", "--scenario", str(self.scenario_path), "--connect", endpoint, "--out", str(self.out))
+        agents = [
+            self.spawn(f"agent-{i}", "agent", "--id", str(i), "--scenario", str(self.scenario_path), "--connect", endpoint)
+            for i in range(int(sc["agents"]))
+        ]
+        self._say(f"run {sc['run_id']}: router + world + {len(agents)} agents started "
+                  f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}")
+        progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
+        try:
+            while world.proc.poll() is None:
+                if router.proc.poll() is not None and not router.exit_reported:
+                    router.exit_reported = True
+                    click.echo(f"\nerror: the router died (exit code {router.proc.returncode}); see {router.log_path}", err=True)
+                    return 1
+                for a in agents:
+                    if a.proc.poll() not in (None, 0) and not a.exit_reported:
+                        a.exit_reported = True
+                        progress.note(f"{a.name} exited with code {a.proc.returncode}; see {a.log_path}")
+                progress.update()
+                time.sleep(0.25)
+            progress.update(final=True)
+        finally:
+            progress.close()
+        rc = world.proc.returncode
+        if rc != 0:
+            what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
+            click.echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
+            return 1
+        # let the agents see the end-of-run frame and leave on their own
+        deadline = time.monotonic() + STOP_GRACE_S
+        for a in agents:
+            try:
+                a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        summary_path = self.out / "summary.json"
+        summary = json.loads(summary_path.read_text())
+        summary["processes"] = {c.name: c.pid for c in self.children}
+        summary["agent_exit_codes"] = {a.name: a.proc.returncode for a in agents}
+        summary["launcher_wall_time_s"] = round(time.monotonic() - t0, 3)
+        summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+        click.echo(format_summary(summary, self.out))
+        return 0 if summary.get("complete") else 1
+
+    def _say(self, msg: str) -> None:
+        if not self.quiet:
+            click.echo(msg)
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+class _Progress:
+    """Progress from the tail of metrics.csv: a bar on a terminal, a line every 10 % otherwise."""
+
+    def __init__(self, metrics: Path, sc: dict, quiet: bool):
+        self.path = metrics
+        self.total = float(sc["takeoff_altitude_m"]) / float(sc["tracker"]["speed_mps"]) + 3.0 + float(sc["hover_s"]) + float(sc["duration_s"])
+        self.quiet = quiet
+        self.tty = sys.stdout.isatty()
+        self.shown = 0.0
+        self.next_line = 0.1
+        self.t_wall = time.monotonic()
+        self._last_line = ""
+
+    def _tail(self) -> dict | None:
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                size = f.tell()
+                f.seek(max(0, size - 4096))
+                lines = f.read().decode(errors="replace").strip().splitlines()
+        except OSError:
+            return None
+        if len(lines) < 2 or lines[-1].startswith("t,"):
+            return None
+        cols = ("t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive", "phase")
+        vals = lines[-1].split(",")
+        return dict(zip(cols, vals)) if len(vals) >= len(cols) else None
+
+    def note(self, msg: str) -> None:
+        click.echo(("\n" if self.tty and not self.quiet else "") + f"warning: {msg}", err=True)
+
+    def update(self, final: bool = False) -> None:
+        if self.quiet:
+            return
+        row = self._tail()
+        if row is None:
+            return
+        t = float(row["t"])
+        wall = time.monotonic() - self.t_wall
+        frac = min(1.0, t / self.total) if not final else 1.0
+        text = (f"sim {t:6.1f} s  {row['phase']:<7} x{t / max(wall, 1e-9):5.1f} real time  "
+                f"order {float(row['order']):.3f}  groups {row['groups']}  alive {row['alive']}")
+        if self.tty:
+            width = 24
+            bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
+            line = f"\r[{bar}] {frac * 100:3.0f}%  {text}"
+            if line != self._last_line:
+                sys.stdout.write(line)
+                sys.stdout.flush()
+                self._last_line = line
+        elif frac >= self.next_line or final:
+            click.echo(f"{frac * 100:3.0f}%  {text}")
+            while self.next_line <= frac:
+                self.next_line += 0.1
+
+    def close(self) -> None:
+        if self.tty and not self.quiet and self._last_line:
+            sys.stdout.write("\n")
+            sys.stdout.flush()
+
+
+def format_summary(s: dict, out: Path) -> str:
+    def f(v, nd=3):
+        return "n/a" if v is None else (f"{v:.{nd}f}" if isinstance(v, float) else str(v))
+
+    lines = [
+        "",
+        f"zswarm run summary  ({out})",
+        "-" * 60,
+        f"agents              {s['agents']}  ({s['sensing']}, {s['mode']}, {s['pace']}), seed {s['seed']}",
+        f"flight              {f(s['duration_s'], 1)} s flocking after take-off and hover; {f(s.get('sim_time_s'), 1)} s simulated",
+        f"order (steady)      {f(s['order_steady_state'], 4)}   mean psi over the last 100 s",
+        f"order (final)       {f(s['order_final'], 4)}",
+        f"subgroups (final)   {s['groups_final']}",
+        f"min pair distance   {f(s['min_pair_distance_m'], 2)} m",
+        f"min clearance       {f(s['min_terrain_clearance_m'], 2)} m above terrain",
+        f"collisions          {s['collisions']}   crashed agents: {s['crashed_agents'] or 'none'}",
+        f"radio               {s.get('radio_delivered', 0)} of {s.get('radio_sent', 0)} receptions delivered",
+        f"rejected messages   {s.get('rejected_messages', 0)}   silent agent-ticks: {s.get('silent_agent_ticks', 0)}",
+        f"wall time           {f(s['wall_time_s'], 1)} s   real-time factor {f(s['real_time_factor'], 2)}",
+        "-" * 60,
+        f"summary.json, metrics.csv, scenario.json and logs/ are in {out}",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,54 @@
+"""Key expressions, all scoped by a run id so that two runs on one machine never mix.
+
+``zswarm/<run>/agent/<i>/sensors``    world -> agent i: its own sensor data
+``zswarm/<run>/agent/<i>/radio/rx``   medium (in the world) -> agent i: what its radio received
+``zswarm/<run>/agent/<i>/reference``  agent i -> world: position + heading reference
+``zswarm/<run>/radio/tx/<i>``         agent i -> medium (in the world): its GNSS state
+``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
+"""
+
+from __future__ import annotations
+
+import re
+
+_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def check_run_id(run: str) -> str:
+    """Return ``run`` if it is a valid run id (1-64 of ``[A-Za-z0-9_-]``), else raise ValueError."""
+    if not _RUN_ID.match(run):
+        raise ValueError(f"run id must be 1-64 characters of [A-Za-z0-9_-], got {run!r}")
+    return run
+
+
+def sensors(run: str, i: int | str) -> str:
+    return f"zswarm/{run}/agent/{i}/sensors"
+
+
+def radio_rx(run: str, i: int | str) -> str:
+    return f"zswarm/{run}/agent/{i}/radio/rx"
+
+
+def reference(run: str, i: int | str) -> str:
+    return f"zswarm/{run}/agent/{i}/reference"
+
+
+def radio_tx(run: str, i: int | str) -> str:
+    return f"zswarm/{run}/radio/tx/{i}"
+
+
+def alive(run: str, role: str, i: int | str) -> str:
+    return f"zswarm/{run}/alive/{role}/{i}"
+
+
+def agent_id_of(key) -> int | None:
+    """The agent id a key is about: ``.../agent/<i>/...``, ``.../tx/<i>``, ``.../alive/<role>/<i>``.
+
+    Returns None when the key carries no such id: the caller counts it as rejected.
+    """
+    parts = str(key).split("/")
+    if "agent" in parts[2:-1] and parts.index("agent", 2) + 1 < len(parts) - 1:
+        chunk = parts[parts.index("agent", 2) + 1]
+    else:
+        chunk = parts[-1]
+    return int(chunk) if chunk.isdigit() and len(chunk) < 7 else None

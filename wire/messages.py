@@ -1,0 +1,258 @@
+"""Message codecs: fixed little-endian layouts with a schema version, validated on decode.
+
+Every message starts with the same header::
+
+    magic "ZS" | schema version u8 | kind u8 | sender i32 | tick u32 | sim time t f64 [s]
+
+A payload that does not decode or fails validation (wrong magic, version or kind, wrong
+length, NaN/inf, values out of range) raises :class:`DecodeError`; the nodes count it and
+drop it, it never reaches the physics or the law.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+MAGIC = b"ZS"
+
+_HEADER = struct.Struct("<2sBBiId")
+
+#: Positions beyond this magnitude [m] are rejected as garbage (the terrain is ~400 m).
+MAX_ABS_POSITION_M = 1.0e5
+#: Velocities beyond this magnitude [m/s] are rejected.
+MAX_ABS_VELOCITY = 1.0e3
+#: At most this many radio packets in one sensor frame.
+MAX_RX = 4096
+
+
+class Kind(enum.IntEnum):
+    SENSORS = 1
+    REFERENCE = 2
+    RADIO = 3
+    RADIO_RX = 4
+
+
+class Phase(enum.IntEnum):
+    """Flight phase the world is in, sent to each agent with its sensor data."""
+
+    TAKEOFF = 0
+    HOVER = 1
+    FLOCK = 2
+    CRASHED = 3  # this agent's UAV has crashed: its references are ignored
+    DONE = 4  # the run is over: the agent may exit
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid message of the expected kind."""
+
+
+def _header(kind: Kind, sender: int, tick: int, t: float) -> bytes:
+    return _HEADER.pack(MAGIC, SCHEMA_VERSION, int(kind), int(sender), int(tick), float(t))
+
+
+def _check_header(buf: bytes, kind: Kind) -> tuple[int, int, float]:
+    if len(buf) < _HEADER.size:
+        raise DecodeError(f"truncated: {len(buf)} bytes")
+    magic, version, k, sender, tick, t = _HEADER.unpack_from(buf)
+    if magic != MAGIC:
+        raise DecodeError("bad magic")
+    if version != SCHEMA_VERSION:
+        raise DecodeError(f"schema version {version}, expected {SCHEMA_VERSION}")
+    if k != kind:
+        raise DecodeError(f"kind {k}, expected {int(kind)}")
+    if not math.isfinite(t) or not (0.0 <= t < 1.0e7):
+        raise DecodeError("sim time out of range")
+    if not (0 <= sender < 1_000_000):
+        raise DecodeError("sender id out of range")
+    return sender, tick, t
+
+
+def _check_vec(name: str, v, limit: float) -> None:
+    a = np.asarray(v, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise DecodeError(f"{name} not finite")
+    if np.any(np.abs(a) > limit):
+        raise DecodeError(f"{name} out of range")
+
+
+# --- radio packet: what an agent transmits about itself -------------------------------
+
+_RADIO_BODY = struct.Struct("<3d3dd")  # position [m], velocity [m/s], heading [rad]
+
+
+@dataclass(frozen=True)
+class RadioPacket:
+    """An agent's broadcast of its own GNSS state.
+
+    sender: agent id; tick: the agent's tick counter; t: sim time of the fix [s];
+    position [m] and velocity [m/s] in the world frame; heading [rad].
+    """
+
+    sender: int
+    tick: int
+    t: float
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    heading: float
+
+    def encode(self) -> bytes:
+        return _header(Kind.RADIO, self.sender, self.tick, self.t) + _RADIO_BODY.pack(
+            *self.position, *self.velocity, self.heading
+        )
+
+
+def decode_radio(buf: bytes) -> RadioPacket:
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, Kind.RADIO)
+    if len(buf) != _HEADER.size + _RADIO_BODY.size:
+        raise DecodeError(f"radio packet of {len(buf)} bytes")
+    v = _RADIO_BODY.unpack_from(buf, _HEADER.size)
+    _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
+    _check_vec("velocity", v[3:6], MAX_ABS_VELOCITY)
+    _check_vec("heading", v[6], 1.0e3)
+    return RadioPacket(sender, tick, t, tuple(v[0:3]), tuple(v[3:6]), v[6])
+
+
+# --- reference: what an agent asks of its flight stack --------------------------------
+
+_REF_BODY = struct.Struct("<3dd")  # target position [m], heading [rad]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A position + heading reference for the flight stack of UAV ``sender``.
+
+    tick: the sensor tick this answers (lockstep); t: sim time [s];
+    position [m] world frame; heading [rad].
+    """
+
+    sender: int
+    tick: int
+    t: float
+    position: tuple[float, float, float]
+    heading: float
+
+    def encode(self) -> bytes:
+        return _header(Kind.REFERENCE, self.sender, self.tick, self.t) + _REF_BODY.pack(
+            *self.position, self.heading
+        )
+
+
+def decode_reference(buf: bytes) -> Reference:
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, Kind.REFERENCE)
+    if len(buf) != _HEADER.size + _REF_BODY.size:
+        raise DecodeError(f"reference of {len(buf)} bytes")
+    v = _REF_BODY.unpack_from(buf, _HEADER.size)
+    _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
+    _check_vec("heading", v[3], 1.0e3)
+    return Reference(sender, tick, t, tuple(v[0:3]), v[3])
+
+
+# --- sensor frame: what the world tells one agent about itself -------------------------
+
+_SENS_BODY = struct.Struct("<B3d3ddd")  # phase, position, velocity, heading, height
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One control tick's own sensor data for agent ``sender`` (the receiving agent's id).
+
+    phase: :class:`Phase`; position [m] and velocity [m/s]: own GNSS fix, world frame;
+    heading [rad]; height_above_ground [m]: downward rangefinder.
+    """
+
+    sender: int
+    tick: int
+    t: float
+    phase: Phase
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    heading: float
+    height_above_ground: float
+
+    def encode(self) -> bytes:
+        return _header(Kind.SENSORS, self.sender, self.tick, self.t) + _SENS_BODY.pack(
+            int(self.phase), *self.position, *self.velocity, self.heading, self.height_above_ground
+        )
+
+
+def decode_sensors(buf: bytes) -> SensorFrame:
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, Kind.SENSORS)
+    if len(buf) != _HEADER.size + _SENS_BODY.size:
+        raise DecodeError(f"sensor frame of {len(buf)} bytes")
+    v = _SENS_BODY.unpack_from(buf, _HEADER.size)
+    if v[0] not in Phase._value2member_map_:
+        raise DecodeError(f"unknown phase {v[0]}")
+    _check_vec("position", v[1:4], MAX_ABS_POSITION_M)
+    _check_vec("velocity", v[4:7], MAX_ABS_VELOCITY)
+    _check_vec("heading", v[7], 1.0e3)
+    if not math.isfinite(v[8]) or v[8] < 0.0:
+        raise DecodeError("height above ground not finite or negative")
+    return SensorFrame(sender, tick, t, Phase(v[0]), tuple(v[1:4]), tuple(v[4:7]), v[7], v[8])
+
+
+# --- radio delivery: what one agent's radio received ------------------------------------
+
+_RX_COUNT = struct.Struct("<H")
+#: One received radio packet.
+RX_DTYPE = np.dtype(
+    [
+        ("sender", "<i4"),
+        ("t", "<f8"),
+        ("position", "<f8", (3,)),
+        ("velocity", "<f8", (3,)),
+        ("heading", "<f8"),
+    ]
+)
+
+
+def empty_rx() -> np.ndarray:
+    return np.zeros(0, dtype=RX_DTYPE)
+
+
+@dataclass(frozen=True)
+class RadioDelivery:
+    """The radio packets the medium delivered to agent ``sender`` at tick ``tick`` (sim time t).
+
+    packets: structured array of :data:`RX_DTYPE`. In lockstep one is sent every tick,
+    possibly empty, so the agent knows the tick's radio is complete.
+    """
+
+    sender: int
+    tick: int
+    t: float
+    packets: np.ndarray
+
+    def encode(self) -> bytes:
+        rx = np.ascontiguousarray(self.packets, dtype=RX_DTYPE)
+        return _header(Kind.RADIO_RX, self.sender, self.tick, self.t) + _RX_COUNT.pack(len(rx)) + rx.tobytes()
+
+
+def decode_delivery(buf: bytes) -> RadioDelivery:
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, Kind.RADIO_RX)
+    off = _HEADER.size
+    if len(buf) < off + _RX_COUNT.size:
+        raise DecodeError(f"radio delivery of {len(buf)} bytes")
+    (n_rx,) = _RX_COUNT.unpack_from(buf, off)
+    if n_rx > MAX_RX:
+        raise DecodeError(f"{n_rx} radio packets")
+    off += _RX_COUNT.size
+    if len(buf) != off + n_rx * RX_DTYPE.itemsize:
+        raise DecodeError(f"radio delivery of {len(buf)} bytes for {n_rx} packets")
+    rx = np.frombuffer(buf, dtype=RX_DTYPE, count=n_rx, offset=off).copy()
+    if n_rx:
+        _check_vec("rx position", rx["position"], MAX_ABS_POSITION_M)
+        _check_vec("rx velocity", rx["velocity"], MAX_ABS_VELOCITY)
+        _check_vec("rx heading", rx["heading"], 1.0e3)
+        if not np.all(np.isfinite(rx["t"])) or np.any(rx["sender"] < 0):
+            raise DecodeError("rx time not finite or sender negative")
+    return RadioDelivery(sender, tick, t, rx)

@@ -1,0 +1,129 @@
+"""The PyBullet scene: the terrain body and one rigid body per quadrotor.
+
+PyBullet runs in DIRECT mode (no GUI). Rotor thrusts are applied per rotor at the rotor's
+world position, the yaw reaction torque and the linear drag at the centre of mass.
+State reads and force writes are one call per body (Bullet has no batch API for them);
+everything between them is numpy over all UAVs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+
+from zswarm.world.airframe import Airframe
+from zswarm.world.flightstack import quat_to_rot
+from zswarm.world.terrain import Terrain
+
+
+class Scene:
+    """Terrain + N quadrotors. ``dt``: physics step [s] (100 Hz by default)."""
+
+    def __init__(self, terrain: Terrain, airframe: Airframe, starts: np.ndarray, headings, dt: float = 0.01):
+        self.af = airframe
+        self.dt = dt
+        self.cid = p.connect(p.DIRECT)
+        p.setGravity(0, 0, -9.81, physicsClientId=self.cid)
+        p.setTimeStep(dt, physicsClientId=self.cid)
+        h = terrain.heights
+        n = terrain.size
+        shape = p.createCollisionShape(
+            p.GEOM_HEIGHTFIELD,
+            meshScale=[terrain.resolution, terrain.resolution, 1.0],
+            heightfieldData=h.ravel().tolist(),
+            numHeightfieldRows=n,
+            numHeightfieldColumns=n,
+            physicsClientId=self.cid,
+        )
+        # Bullet centres a heightfield on its height range: shift it back to true heights.
+        self.terrain_id = p.createMultiBody(
+            0, shape, basePosition=[0, 0, (h.max() + h.min()) / 2], physicsClientId=self.cid
+        )
+        box = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(airframe.half_extents), physicsClientId=self.cid)
+        self.ids: list[int] = []
+        for pos, yaw in zip(np.asarray(starts, dtype=float), np.asarray(headings, dtype=float)):
+            body = p.createMultiBody(
+                airframe.mass,
+                box,
+                basePosition=pos.tolist(),
+                baseOrientation=p.getQuaternionFromEuler([0, 0, float(yaw)]),
+                physicsClientId=self.cid,
+            )
+            p.changeDynamics(
+                body,
+                -1,
+                localInertiaDiagonal=list(airframe.inertia),
+                linearDamping=0.0,
+                angularDamping=0.0,
+                physicsClientId=self.cid,
+            )
+            self.ids.append(body)
+        self._index = {b: i for i, b in enumerate(self.ids)}
+
+    @property
+    def n(self) -> int:
+        return len(self.ids)
+
+    def state(self):
+        """(positions (N,3) [m], quaternions (N,4) xyzw, velocities (N,3) [m/s], world rates (N,3) [rad/s])."""
+        pos = np.empty((self.n, 3))
+        quat = np.empty((self.n, 4))
+        vel = np.empty((self.n, 3))
+        omega = np.empty((self.n, 3))
+        for i, b in enumerate(self.ids):
+            pp, qq = p.getBasePositionAndOrientation(b, physicsClientId=self.cid)
+            vv, ww = p.getBaseVelocity(b, physicsClientId=self.cid)
+            pos[i], quat[i], vel[i], omega[i] = pp, qq, vv, ww
+        return pos, quat, vel, omega
+
+    def apply(self, pos, R, thrusts, air_velocity, powered) -> None:
+        """Apply rotor thrusts (N,4) [N], yaw torque and drag for one step; unpowered UAVs get drag only."""
+        af = self.af
+        rotor_body = np.zeros((4, 3))
+        rotor_body[:, :2] = af.rotor_xy
+        rotor_world = pos[:, None, :] + np.einsum("nij,rj->nri", R, rotor_body)
+        force_world = R[:, :, 2][:, None, :] * thrusts[:, :, None]
+        spin = np.asarray(af.spin, dtype=float)
+        yaw_world = R[:, :, 2] * (-(spin * thrusts).sum(axis=1) * af.torque_ratio)[:, None]
+        drag = -af.drag * air_velocity
+        for i, b in enumerate(self.ids):
+            if powered[i]:
+                for r in range(4):
+                    p.applyExternalForce(
+                        b, -1, force_world[i, r].tolist(), rotor_world[i, r].tolist(), p.WORLD_FRAME, physicsClientId=self.cid
+                    )
+                p.applyExternalTorque(b, -1, yaw_world[i].tolist(), p.WORLD_FRAME, physicsClientId=self.cid)
+            p.applyExternalForce(b, -1, drag[i].tolist(), pos[i].tolist(), p.WORLD_FRAME, physicsClientId=self.cid)
+
+    def step(self) -> None:
+        p.stepSimulation(physicsClientId=self.cid)
+
+    def contacts(self):
+        """Contacts this step: (UAV–UAV pairs as (i, j) with i < j, UAVs touching the terrain)."""
+        pairs, ground = set(), set()
+        for c in p.getContactPoints(physicsClientId=self.cid):
+            a, b = c[1], c[2]
+            ia, ib = self._index.get(a), self._index.get(b)
+            if ia is not None and ib is not None:
+                pairs.add((min(ia, ib), max(ia, ib)))
+            elif ia is not None and b == self.terrain_id:
+                ground.add(ia)
+            elif ib is not None and a == self.terrain_id:
+                ground.add(ib)
+        return sorted(pairs), sorted(ground)
+
+    def rangefinder(self, pos: np.ndarray, max_range: float) -> np.ndarray:
+        """Downward ray cast from just under each body: distance to the first hit [m], or max_range."""
+        below = self.af.half_extents[2] + 0.01
+        start = pos.copy()
+        start[:, 2] -= below
+        end = start.copy()
+        end[:, 2] -= max_range
+        hits = p.rayTestBatch(start.tolist(), end.tolist(), physicsClientId=self.cid)
+        frac = np.array([h[2] if h[0] >= 0 else 1.0 for h in hits])
+        return below + frac * max_range
+
+    def close(self) -> None:
+        if p.isConnected(self.cid):
+            p.disconnect(self.cid)
+

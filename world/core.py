@@ -1,0 +1,278 @@
+"""The world's simulation core, without any networking: phases, physics, the radio
+medium, sensor frames, metrics and the summary. ``world.node`` wires it to Zenoh.
+
+One call to :meth:`WorldCore.advance` is one control tick (0.2 s at 5 Hz): the physics
+runs ``physics_hz / control_hz`` steps of the vectorised flight stack.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from zswarm.sensors.medium import Medium
+from zswarm.wire.messages import RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
+from zswarm.world.airframe import Airframe
+from zswarm.world.flightstack import TrackerLimits
+from zswarm.world.metrics import METRIC_COLUMNS, steady_state_order, tick_metrics
+from zswarm.world.swarm import Swarm
+from zswarm.world.terrain import Terrain, generate_dunes, height_at
+
+
+def start_layout(n: int, spacing: float, jitter: float, heading: float | None, spread_deg: float, seed: int):
+    """Seeded start: a near-square grid of ``spacing`` [m] with ±``jitter`` [m], centred on
+    the origin, and headings within ±``spread_deg`` of a common direction [rad]."""
+    rng = np.random.default_rng([seed, 1])
+    cols = int(math.ceil(math.sqrt(n)))
+    rows = int(math.ceil(n / cols))
+    idx = np.arange(n)
+    xy = np.stack([(idx % cols) - (cols - 1) / 2, (idx // cols) - (rows - 1) / 2], axis=1) * spacing
+    xy = xy + rng.uniform(-jitter, jitter, size=(n, 2))
+    common = rng.uniform(-np.pi, np.pi) if heading is None else heading
+    headings = common + np.radians(rng.uniform(-spread_deg, spread_deg, size=n))
+    return xy, (headings + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass
+class Event:
+    t: float  # sim time [s]
+    kind: str
+    detail: str
+
+    def as_dict(self) -> dict:
+        return {"t": round(self.t, 3), "kind": self.kind, "detail": self.detail}
+
+
+@dataclass
+class _Acc:
+    """Running aggregates for the summary."""
+
+    t: list = field(default_factory=list)
+    order: list = field(default_factory=list)
+    min_pair: float = math.inf
+    min_clearance: float = math.inf
+    last: dict = field(default_factory=dict)
+
+
+class WorldCore:
+    def __init__(self, scenario: dict, out_dir: Path | None = None):
+        self.sc = scenario
+        self.n = int(scenario["agents"])
+        self.seed = int(scenario["seed"])
+        ter = scenario["terrain"]
+        self.terrain: Terrain = generate_dunes(
+            int(ter["seed"]), float(ter["extent_m"]), float(ter["resolution_m"]), float(ter["dune_height_m"])
+        )
+        st = scenario["start"]
+        xy, headings = start_layout(
+            self.n, float(st["spacing_m"]), float(st["jitter_m"]), st.get("heading_rad"), float(st["heading_spread_deg"]), self.seed
+        )
+        self.control_dt = 1.0 / float(scenario["control_hz"])
+        physics_dt = 1.0 / float(scenario["physics_hz"])
+        self.substeps = max(1, int(round(self.control_dt / physics_dt)))
+        af = Airframe()
+        # rest each UAV on the highest terrain under its footprint
+        foot = np.array([[0, 0], [1, 1], [1, -1], [-1, 1], [-1, -1]]) * af.half_extents[0]
+        ground = np.array([height_at(self.terrain, xy[i] + foot).max() for i in range(self.n)])
+        starts = np.column_stack([xy, ground + af.half_extents[2] + 0.005])
+        tr = scenario["tracker"]
+        self.swarm = Swarm(
+            self.terrain,
+            starts,
+            headings,
+            airframe=af,
+            limits=TrackerLimits(float(tr["speed_mps"]), float(tr["accel_mps2"]), float(tr["heading_rate_radps"])),
+            dt=self.control_dt / self.substeps,
+        )
+        self.takeoff_z = float(ground.max() + scenario["takeoff_altitude_m"])
+        self.swarm.set_goals(slice(None), np.column_stack([xy, np.full(self.n, self.takeoff_z)]), headings)
+        self.medium = Medium(self.n, delay=float(scenario["radio"]["delay_ms"]) / 1000.0)
+        self.d_lim = float(scenario["flocking"]["d_lim"])
+        self.rangefinder_max = float(scenario["rangefinder_max_m"])
+        self.mode = scenario["mode"]
+        self.tick = 0
+        self.phase = Phase.TAKEOFF
+        self.t_takeoff_end: float | None = None
+        self.t_flock_start: float | None = None
+        self.events: list[Event] = []
+        self._acc = _Acc()
+        self._silent_ticks = 0
+        self._csv = None
+        if out_dir is not None:
+            self._csv_file = open(Path(out_dir) / "metrics.csv", "w", newline="", buffering=1)
+            self._csv = csv.writer(self._csv_file)
+            self._csv.writerow(METRIC_COLUMNS)
+
+    # -- time and phases ------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current tick [s]."""
+        return self.tick * self.control_dt
+
+    @property
+    def flight_time(self) -> float:
+        """Seconds of flocking so far [s]."""
+        return 0.0 if self.t_flock_start is None else self.t - self.t_flock_start
+
+    @property
+    def done(self) -> bool:
+        return self.phase == Phase.FLOCK and self.flight_time >= float(self.sc["duration_s"]) - 1e-9
+
+    def _update_phase(self) -> None:
+        s = self.swarm
+        live = ~s.crashed
+        if self.phase == Phase.TAKEOFF:
+            pos, vel = s.state.position[live], s.state.velocity[live]
+            settled = np.all(np.abs(pos[:, 2] - self.takeoff_z) < 0.15) and np.all(np.linalg.norm(vel, axis=1) < 0.15)
+            if settled or self.t >= float(self.sc["takeoff_timeout_s"]) or not np.any(live):
+                self.phase = Phase.HOVER
+                self.t_takeoff_end = self.t
+                self.events.append(Event(self.t, "takeoff_complete", f"{int(live.sum())} UAVs at {self.takeoff_z:.2f} m"))
+        if self.phase == Phase.HOVER and self.t - self.t_takeoff_end >= float(self.sc["hover_s"]) - 1e-9:
+            self.phase = Phase.FLOCK
+            self.t_flock_start = self.t
+            self.events.append(Event(self.t, "flocking_started", ""))
+
+    # -- sensors --------------------------------------------------------------------
+
+    def sensor_frames(self) -> list[SensorFrame]:
+        """This tick's own-sensor frame for every agent: GNSS pose, rangefinder height."""
+        self._update_phase()
+        st = self.swarm.state
+        hag = self.swarm.scene.rangefinder(st.position, self.rangefinder_max)
+        return [
+            SensorFrame(
+                i, self.tick, self.t, Phase.CRASHED if self.swarm.crashed[i] else self.phase,
+                tuple(st.position[i]), tuple(st.velocity[i]), float(st.heading[i]), float(hag[i]),
+            )
+            for i in range(self.n)
+        ]
+
+    def deliveries(self, everyone: bool = True) -> list[RadioDelivery]:
+        """What the medium delivers by now, per agent (only non-empty ones unless ``everyone``)."""
+        due = self.medium.deliver(self.swarm.t)
+        return [
+            RadioDelivery(i, self.tick, self.swarm.t, np.array(due.get(i, []), dtype=RX_DTYPE))
+            for i in range(self.n)
+            if everyone or i in due
+        ]
+
+    def final_frames(self) -> list[SensorFrame]:
+        st = self.swarm.state
+        return [
+            SensorFrame(i, self.tick, self.t, Phase.DONE, tuple(st.position[i]), tuple(st.velocity[i]),
+                        float(st.heading[i]), 0.0)
+            for i in range(self.n)
+        ]
+
+    # -- inputs ---------------------------------------------------------------------
+
+    def apply_reference(self, ref: Reference) -> bool:
+        """Take a flight-stack reference; ignored outside flocking or for a crashed UAV."""
+        i = ref.sender
+        if self.phase != Phase.FLOCK or self.swarm.crashed[i]:
+            return False
+        self.swarm.set_goals(i, np.asarray(ref.position), ref.heading)
+        return True
+
+    def transmit(self, pkt: RadioPacket) -> None:
+        """Put an agent's radio packet on the medium at the current sim time."""
+        rec = (pkt.sender, pkt.t, pkt.position, pkt.velocity, pkt.heading)
+        self.medium.transmit(pkt.sender, rec, self.swarm.t, self.swarm.state.position)
+
+    def note_silent(self, agents) -> None:
+        self._silent_ticks += len(agents)
+
+    # -- physics and metrics ----------------------------------------------------------
+
+    def advance(self, between_steps=None) -> dict:
+        """Run one control tick of physics, then record and return this tick's metrics.
+
+        ``between_steps()``, if given, runs after every physics step (realtime pacing and
+        radio delivery hook in there)."""
+        s = self.swarm
+        for _ in range(self.substeps):
+            ground = height_at(self.terrain, s.state.position[:, :2])
+            for crash in s.step(ground):
+                who = " and ".join(f"agent {a}" for a in crash.agents)
+                self.events.append(Event(crash.t, "crash", f"{who} hit {'each other' if crash.kind == 'uav' else 'the terrain'}"))
+            if between_steps is not None:
+                between_steps()
+        self.tick += 1
+        return self._record()
+
+    def _record(self) -> dict:
+        s = self.swarm
+        live = ~s.crashed
+        st = s.state
+        clearance = st.position[live, 2] - height_at(self.terrain, st.position[live, :2])
+        m = tick_metrics(st.position[live], st.velocity[live], st.heading[live], clearance, self.d_lim)
+        m = {"t": round(self.t, 6), **m, "phase": self.phase.name.lower()}
+        acc = self._acc
+        if self.phase in (Phase.HOVER, Phase.FLOCK):
+            if m["alive"] > 1:
+                acc.min_pair = min(acc.min_pair, m["min_pair_distance"])
+            if m["alive"] > 0:
+                acc.min_clearance = min(acc.min_clearance, m["min_clearance"])
+        if self.phase == Phase.FLOCK:
+            acc.t.append(self.t)
+            acc.order.append(m["order"])
+        acc.last = m
+        if self._csv is not None:
+            self._csv.writerow(_fmt(m[c]) for c in METRIC_COLUMNS)
+        return m
+
+    def summary(self, wall_time_s: float) -> dict:
+        acc = self._acc
+        sc = self.sc
+        crashed = [int(i) for i in np.nonzero(self.swarm.crashed)[0]]
+        last = acc.last or {}
+        sim_time = self.t
+        return {
+            "agents": self.n,
+            "sensing": sc["sensing"],
+            "mode": sc["mode"],
+            "pace": sc["pace"],
+            "duration_s": float(sc["duration_s"]),
+            "seed": self.seed,
+            "order_steady_state": _round(steady_state_order(acc.t, acc.order, self.t, 100.0)),
+            "order_final": _round(last.get("order", float("nan"))),
+            "groups_final": int(last.get("groups", 0)),
+            "min_pair_distance_m": _round(acc.min_pair),
+            "collisions": len(self.swarm.crashes),
+            "crashed_agents": crashed,
+            "min_terrain_clearance_m": _round(acc.min_clearance),
+            "wall_time_s": round(wall_time_s, 3),
+            "real_time_factor": round(sim_time / wall_time_s, 3) if wall_time_s > 0 else None,
+            "sim_time_s": round(sim_time, 3),
+            "flight_time_s": round(self.flight_time, 3),
+            "takeoff_time_s": None if self.t_takeoff_end is None else round(self.t_takeoff_end, 3),
+            "ticks": self.tick,
+            "silent_agent_ticks": self._silent_ticks,
+            "radio_sent": self.medium.sent,
+            "radio_delivered": self.medium.delivered,
+            "events": [e.as_dict() for e in self.events],
+        }
+
+    def close(self) -> None:
+        if self._csv is not None:
+            self._csv_file.close()
+            self._csv = None
+        self.swarm.close()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return v
+
+
+def _round(v: float, nd: int = 6):
+    if v is None or not math.isfinite(v):
+        return None
+    return round(float(v), nd)

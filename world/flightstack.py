@@ -1,0 +1,171 @@
+"""The emulated onboard flight stack, vectorised over all UAVs.
+
+reference (position [m], heading [rad], 5 Hz) → constrained tracker (MRS-like limits on
+speed and acceleration, 100 Hz) → SE(3) geometric controller (Lee, Leok, McClamroch 2010)
+→ rotor thrusts. Every array has the UAVs on its first axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from zswarm.world.airframe import GRAVITY, Airframe
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class TrackerLimits:
+    """MRS "slow" constraints by default: 1 m/s and 1 m/s² horizontally, the same
+    vertically (MRS limits the two separately), 1 rad/s heading rate."""
+
+    speed: float = 1.0  # horizontal [m/s]
+    accel: float = 1.0  # horizontal [m/s²]
+    heading_rate: float = 1.0  # [rad/s]
+    vertical_speed: float | None = None  # [m/s], default: as horizontal
+    vertical_accel: float | None = None  # [m/s²], default: as horizontal
+
+
+def _limited_motion(e, v, speed, accel, dt):
+    """Velocity step toward error vectors ``e`` (N, k) within a speed and acceleration norm."""
+    dist = np.linalg.norm(e, axis=1, keepdims=True)
+    direction = np.divide(e, dist, out=np.zeros_like(e), where=dist > 1e-9)
+    target_speed = np.minimum(speed, np.sqrt(2.0 * accel * dist))
+    target_speed = np.minimum(target_speed, dist / dt)  # land exactly on the goal, no chatter
+    dv = direction * target_speed - v
+    n = np.linalg.norm(dv, axis=1, keepdims=True)
+    cap = accel * dt
+    return np.where(n > cap, dv * (cap / np.maximum(n, 1e-12)), dv)
+
+
+class ConstrainedTracker:
+    """Turns a goal position + heading into a smooth, limited reference trajectory.
+
+    Each step it picks the velocity that reaches the goal as fast as the limits allow
+    (v = min(v_max, √(2·a_max·dist)) toward the goal, so it can still stop there) and
+    moves its reference velocity toward it by at most a_max·dt; horizontal and vertical
+    motion have their own limits, as in the MRS constraint sets.
+    """
+
+    def __init__(self, positions: np.ndarray, headings: np.ndarray, limits: TrackerLimits):
+        self.limits = limits
+        self.p = np.array(positions, dtype=float)
+        self.v = np.zeros_like(self.p)
+        self.a = np.zeros_like(self.p)
+        self.heading = np.array(headings, dtype=float)
+        self.goal = self.p.copy()
+        self.goal_heading = self.heading.copy()
+
+    def set_goal(self, index, positions, headings) -> None:
+        self.goal[index] = positions
+        self.goal_heading[index] = headings
+
+    def reset(self, index, positions, headings) -> None:
+        """Put UAVs ``index`` at rest at their current pose (take-over, crash)."""
+        self.p[index] = positions
+        self.v[index] = 0.0
+        self.a[index] = 0.0
+        self.heading[index] = headings
+        self.goal[index] = positions
+        self.goal_heading[index] = headings
+
+    def step(self, dt: float) -> None:
+        lim = self.limits
+        e = self.goal - self.p
+        dv = np.empty_like(e)
+        dv[:, :2] = _limited_motion(e[:, :2], self.v[:, :2], lim.speed, lim.accel, dt)
+        vs = lim.speed if lim.vertical_speed is None else lim.vertical_speed
+        va = lim.accel if lim.vertical_accel is None else lim.vertical_accel
+        dv[:, 2:] = _limited_motion(e[:, 2:], self.v[:, 2:], vs, va, dt)
+        self.a = dv / dt
+        self.v = self.v + dv
+        self.p = self.p + self.v * dt
+        dh = _wrap(self.goal_heading - self.heading)
+        self.heading = _wrap(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
+
+
+@dataclass(frozen=True)
+class SE3Gains:
+    """Gains of the geometric controller, scaled by mass and inertia in :func:`se3_control`.
+
+    kp, kv: position [1/s²] and velocity [1/s] gains per unit mass;
+    kr, kw: attitude [1/s²] and rate [1/s] gains per unit inertia.
+    """
+
+    kp: float = 4.0
+    kv: float = 3.6
+    kr: float = 150.0
+    kw: float = 22.0
+
+
+def quat_to_rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) from quaternions (N, 4) in PyBullet's (x, y, z, w) order."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - z * w)
+    R[:, 0, 2] = 2 * (x * z + y * w)
+    R[:, 1, 0] = 2 * (x * y + z * w)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - x * w)
+    R[:, 2, 0] = 2 * (x * z - y * w)
+    R[:, 2, 1] = 2 * (y * z + x * w)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def heading_of(R: np.ndarray) -> np.ndarray:
+    """Heading (yaw) [rad] of the body x axis projected on the horizontal plane."""
+    return np.arctan2(R[:, 1, 0], R[:, 0, 0])
+
+
+def se3_control(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    R: np.ndarray,
+    omega_body: np.ndarray,
+    ref_p: np.ndarray,
+    ref_v: np.ndarray,
+    ref_a: np.ndarray,
+    ref_heading: np.ndarray,
+    af: Airframe,
+    gains: SE3Gains,
+) -> np.ndarray:
+    """Lee's SE(3) controller for all UAVs: returns wrenches (N, 4) = (T [N], M [N·m]).
+
+    pos [m], vel [m/s] world frame; R (N, 3, 3) body→world; omega_body [rad/s].
+    The drag the airframe feels at ``vel`` is fed forward.
+    """
+    m = af.mass
+    J = np.asarray(af.inertia)
+    e3 = np.array([0.0, 0.0, 1.0])
+    f_des = (
+        -gains.kp * m * (pos - ref_p)
+        - gains.kv * m * (vel - ref_v)
+        + m * ref_a
+        + m * GRAVITY * e3
+        + af.drag * vel
+    )
+    # never ask for thrust pointing down, and keep the tilt under ~35°
+    f_des[:, 2] = np.maximum(f_des[:, 2], 0.2 * m * GRAVITY)
+    horiz = np.linalg.norm(f_des[:, :2], axis=1)
+    max_h = np.tan(np.radians(35.0)) * f_des[:, 2]
+    scale = np.where(horiz > max_h, max_h / np.maximum(horiz, 1e-12), 1.0)
+    f_des[:, :2] *= scale[:, None]
+    b3 = R[:, :, 2]
+    thrust = np.einsum("ij,ij->i", f_des, b3)
+    b3_d = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
+    b1_c = np.stack([np.cos(ref_heading), np.sin(ref_heading), np.zeros_like(ref_heading)], axis=1)
+    b2_d = np.cross(b3_d, b1_c)
+    b2_d /= np.linalg.norm(b2_d, axis=1, keepdims=True)
+    b1_d = np.cross(b2_d, b3_d)
+    R_d = np.stack([b1_d, b2_d, b3_d], axis=2)
+    E = np.einsum("nji,njk->nik", R_d, R) - np.einsum("nji,njk->nik", R, R_d)
+    e_r = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
+    e_w = omega_body  # the reference carries no angular rate
+    moment = -gains.kr * J * e_r - gains.kw * J * e_w + np.cross(omega_body, omega_body * J)
+    return np.column_stack([thrust, moment])

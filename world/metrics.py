@@ -1,0 +1,91 @@
+"""Swarm metrics (DESIGN §6), pure numpy over ground truth.
+
+order ψ = |Σ e^{jη_i}| / N over headings; subgroups = connected components of the
+graph linking UAVs closer than d_lim; distances in metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Columns of metrics.csv, in order (the first eight are the documented contract).
+METRIC_COLUMNS = (
+    "t",
+    "order",
+    "groups",
+    "min_pair_distance",
+    "mean_nn_distance",
+    "speed",
+    "min_clearance",
+    "alive",
+    "phase",
+)
+
+
+def order(headings) -> float:
+    """Order parameter ψ ∈ [0, 1] of headings [rad]; 0 for no UAVs."""
+    h = np.asarray(headings, dtype=float)
+    if h.size == 0:
+        return 0.0
+    return float(np.abs(np.exp(1j * h).mean()))
+
+
+def pair_distances(positions) -> np.ndarray:
+    """(N, N) Euclidean distances [m], +inf on the diagonal."""
+    x = np.asarray(positions, dtype=float).reshape(-1, 3)
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+    np.fill_diagonal(d, np.inf)
+    return d
+
+
+def subgroups(positions, d_lim: float) -> int:
+    """Number of connected components when UAVs closer than ``d_lim`` [m] are linked."""
+    x = np.asarray(positions, dtype=float).reshape(-1, 3)
+    n = x.shape[0]
+    if n == 0:
+        return 0
+    adj = pair_distances(x) <= d_lim
+    seen = np.zeros(n, dtype=bool)
+    groups = 0
+    for start in range(n):
+        if seen[start]:
+            continue
+        groups += 1
+        frontier = [start]
+        seen[start] = True
+        while frontier:
+            i = frontier.pop()
+            for j in np.nonzero(adj[i] & ~seen)[0]:
+                seen[j] = True
+                frontier.append(int(j))
+    return groups
+
+
+def tick_metrics(positions, velocities, headings, clearance, d_lim: float) -> dict:
+    """Per-tick metrics of the live UAVs: positions (N,3) [m], velocities (N,3) [m/s],
+    headings (N,) [rad], clearance (N,) height above terrain [m]."""
+    n = len(headings)
+    if n == 0:
+        nan = float("nan")
+        return dict(order=0.0, groups=0, min_pair_distance=nan, mean_nn_distance=nan, speed=nan, min_clearance=nan, alive=0)
+    d = pair_distances(positions)
+    nn = d.min(axis=1)
+    return dict(
+        order=order(headings),
+        groups=subgroups(positions, d_lim),
+        min_pair_distance=float(nn.min()) if n > 1 else float("nan"),
+        mean_nn_distance=float(nn.mean()) if n > 1 else float("nan"),
+        speed=float(np.linalg.norm(np.asarray(velocities)[:, :2], axis=1).mean()),
+        min_clearance=float(np.min(clearance)),
+        alive=n,
+    )
+
+
+def steady_state_order(t, psi, t_end: float, window: float = 100.0) -> float:
+    """μ̄: mean of ψ over the last ``window`` seconds before ``t_end`` (all of it if shorter)."""
+    t = np.asarray(t, dtype=float)
+    psi = np.asarray(psi, dtype=float)
+    sel = t >= t_end - window - 1e-9
+    if not np.any(sel):
+        return float("nan")
+    return float(psi[sel].mean())

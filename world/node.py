@@ -1,0 +1,235 @@
+"""The world process: wires :class:`zswarm.world.core.WorldCore` to Zenoh and paces it.
+
+lockstep: each tick, publish every agent's sensor frame, wait until every live agent
+has answered with its reference (and, with GNSS sensing, its radio packet) for that
+tick or the tick timeout passes, then run the physics. realtime: publish, take whatever
+arrived, run the physics, sleep until the wall clock catches up.
+
+Subscriptions: one wildcard subscriber per kind of input (references, radio), whose
+callbacks only decode and enqueue; the main loop does everything else.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import zenoh
+
+from zswarm.wire import keys
+from zswarm.wire.messages import DecodeError, decode_radio, decode_reference
+from zswarm.wire.session import open_client
+from zswarm.world.core import WorldCore
+
+log = logging.getLogger("zswarm.world")
+
+EXIT_OK, EXIT_ERROR, EXIT_AGENTS_MISSING = 0, 1, 3
+
+
+class _Inbox:
+    """Thread-safe intake for the callbacks: decoded messages in a queue, rejects counted."""
+
+    def __init__(self):
+        self.q: queue.Queue = queue.Queue()
+        self.rejected: Counter = Counter()
+        self._lock = threading.Lock()
+        self._last_log: dict[str, float] = {}
+
+    def reject(self, kind: str, why: str) -> None:
+        with self._lock:
+            self.rejected[kind] += 1
+            now = time.monotonic()
+            if now - self._last_log.get(kind, -1e9) > 5.0:  # one line per kind every 5 s
+                self._last_log[kind] = now
+                log.warning("rejected %s message: %s (%d so far)", kind, why, self.rejected[kind])
+
+    def on_reference(self, sample: zenoh.Sample) -> None:
+        try:
+            ref = decode_reference(sample.payload.to_bytes())
+            if keys.agent_id_of(sample.key_expr) != ref.sender:
+                raise DecodeError("sender does not match key")
+            self.q.put(("ref", ref))
+        except DecodeError as e:
+            self.reject("reference", str(e))
+        except Exception as e:  # never raise into a zenoh callback
+            self.reject("reference", repr(e))
+
+    def on_radio(self, sample: zenoh.Sample) -> None:
+        try:
+            pkt = decode_radio(sample.payload.to_bytes())
+            if keys.agent_id_of(sample.key_expr) != pkt.sender:
+                raise DecodeError("sender does not match key")
+            self.q.put(("tx", pkt))
+        except DecodeError as e:
+            self.reject("radio", str(e))
+        except Exception as e:
+            self.reject("radio", repr(e))
+
+
+class _Liveliness:
+    def __init__(self, n: int):
+        self.n = n
+        self.alive: set[int] = set()
+        self._lock = threading.Lock()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        i = keys.agent_id_of(sample.key_expr)
+        if i is None or not 0 <= i < self.n:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(i)
+            else:
+                self.alive.discard(i)
+
+    def snapshot(self) -> set[int]:
+        with self._lock:
+            return set(self.alive)
+
+
+def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event) -> int:
+    run = keys.check_run_id(scenario["run_id"])
+    n = int(scenario["agents"])
+    lockstep = scenario["pace"] == "lockstep"
+    tick_timeout = float(scenario["lockstep"]["tick_timeout_s"])
+    need_radio = scenario["sensing"] == "gnss"
+    sys.setswitchinterval(0.0005)  # let the zenoh callback threads in quickly (DESIGN §7)
+    t_build = time.monotonic()
+    core = WorldCore(scenario, out_dir)
+    log.info("world built in %.2f s: %d UAVs, terrain %d² at %.2f m", time.monotonic() - t_build, n,
+             core.terrain.size, core.terrain.resolution)
+    inbox = _Inbox()
+    live = _Liveliness(n)
+    rc = EXIT_OK
+    wall = 0.0
+    with open_client(connect) as session:
+        token = session.liveliness().declare_token(keys.alive(run, "world", 0))
+        block = zenoh.CongestionControl.BLOCK
+        sensor_pubs = [session.declare_publisher(keys.sensors(run, i), congestion_control=block) for i in range(n)]
+        rx_pubs = [session.declare_publisher(keys.radio_rx(run, i), congestion_control=block) for i in range(n)]
+        subs = [
+            session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
+            session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
+            session.liveliness().declare_subscriber(keys.alive(run, "agent", "*"), live.on_sample, history=True),
+        ]
+        try:
+            deadline = time.monotonic() + float(scenario["lockstep"]["startup_timeout_s"])
+            while len(live.snapshot()) < n and not stop.is_set():
+                if time.monotonic() > deadline:
+                    missing = sorted(set(range(n)) - live.snapshot())
+                    log.error("agents %s did not come up within the start-up timeout", missing)
+                    return EXIT_AGENTS_MISSING
+                time.sleep(0.02)
+            log.info("all %d agents alive; starting (%s)", n, scenario["pace"])
+            t0 = time.monotonic()
+            while not core.done and not stop.is_set():
+                for pub, frame in zip(sensor_pubs, core.sensor_frames()):
+                    pub.put(frame.encode())
+                if lockstep:
+                    m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop)
+                else:
+                    m = _realtime_tick(core, inbox, rx_pubs, t0)
+                if core.tick % 25 == 0:
+                    log.info("t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"])
+            wall = time.monotonic() - t0
+            for pub, frame in zip(sensor_pubs, core.final_frames()):
+                pub.put(frame.encode())
+            if stop.is_set():
+                log.warning("stopped at t=%.1f s", core.t)
+                rc = EXIT_ERROR
+        finally:
+            summary = core.summary(wall)
+            summary["rejected_messages"] = sum(inbox.rejected.values())
+            summary["complete"] = core.done
+            (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            core.close()
+            for s in subs:
+                s.undeclare()
+            token.undeclare()
+    log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
+    return rc
+
+
+def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, timeout: float, need_radio: bool, stop) -> dict:
+    """One deterministic tick. Stage 1: every live agent transmits its fix; the medium
+    delivers what is due by now. Stage 2: every live agent answers with its reference."""
+    tick = core.tick
+    if need_radio:
+        txs, silent = _collect(inbox, live, "tx", tick, timeout, stop)
+        for pkt in sorted(txs, key=lambda p: (p.sender, p.tick)):
+            core.transmit(pkt)
+        for pub, rx in zip(rx_pubs, core.deliveries(everyone=True)):
+            pub.put(rx.encode())
+        if silent:
+            log.warning("tick %d: no radio packet from agents %s", tick, sorted(silent))
+    refs, silent = _collect(inbox, live, "ref", tick, timeout, stop)
+    if silent:
+        core.note_silent(silent)
+        log.warning("tick %d: no reference from agents %s", tick, sorted(silent))
+    for ref in sorted(refs, key=lambda r: r.sender):
+        core.apply_reference(ref)
+    return core.advance()
+
+
+def _collect(inbox: _Inbox, live: _Liveliness, want: str, tick: int, timeout: float, stop):
+    """Wait until every live agent sent a ``want`` message ("tx" or "ref") for ``tick``.
+
+    Returns (the messages of that tick, one per agent; the ids still silent at the timeout).
+    Stale messages of other ticks are dropped: in lockstep they carry nothing usable.
+    """
+    got: dict[int, object] = {}
+    deadline = time.monotonic() + timeout
+    while not stop.is_set():
+        waiting = live.snapshot() - set(got)
+        if not waiting:
+            break
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return list(got.values()), waiting
+        try:
+            kind, msg = inbox.q.get(timeout=min(remaining, 0.1))
+        except queue.Empty:
+            continue
+        if kind == want and msg.tick == tick:
+            got[msg.sender] = msg
+    return list(got.values()), set()
+
+
+def _realtime_tick(core: WorldCore, inbox: _Inbox, rx_pubs, t0: float) -> dict:
+    """One tick on the wall clock: after each physics step, take what arrived, deliver
+    what is due, and sleep until the wall clock catches up with sim time."""
+
+    def between_steps():
+        while True:
+            try:
+                kind, msg = inbox.q.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "ref":
+                core.apply_reference(msg)
+            else:
+                core.transmit(msg)
+        for rx in core.deliveries(everyone=False):
+            rx_pubs[rx.sender].put(rx.encode())
+        lag = (t0 + core.swarm.t) - time.monotonic()
+        if lag > 0:
+            time.sleep(lag)
+
+    return core.advance(between_steps)
+
+
+def main(scenario_path: Path, connect: str, out_dir: Path) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
+    scenario = json.loads(Path(scenario_path).read_text())
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return run_world(scenario, connect, out_dir, stop)

@@ -1,0 +1,123 @@
+"""All UAVs as arrays: PyBullet bodies + motors + flight stack, stepped together.
+
+``Swarm.step()`` advances one physics step (default 10 ms): read every body's state,
+run the tracker and the SE(3) controller for all UAVs at once, mix to rotor thrusts,
+apply motor lag, apply forces, step Bullet, and record collisions. A crashed UAV's
+motors stop and it is out of the flight for good.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
+from zswarm.world.bullet import Scene
+from zswarm.world.flightstack import (
+    ConstrainedTracker,
+    SE3Gains,
+    TrackerLimits,
+    heading_of,
+    quat_to_rot,
+    se3_control,
+)
+from zswarm.world.terrain import Terrain
+
+
+@dataclass
+class Crash:
+    t: float  # sim time [s]
+    agents: tuple[int, ...]
+    kind: str  # "uav" (UAV–UAV) or "terrain"
+
+
+@dataclass
+class SwarmState:
+    """Ground truth after the last step, all world frame."""
+
+    position: np.ndarray  # (N, 3) [m]
+    velocity: np.ndarray  # (N, 3) [m/s]
+    heading: np.ndarray  # (N,) [rad]
+    R: np.ndarray = field(repr=False)  # (N, 3, 3) body → world
+
+
+class Swarm:
+    def __init__(
+        self,
+        terrain: Terrain,
+        starts: np.ndarray,
+        headings: np.ndarray,
+        airframe: Airframe | None = None,
+        limits: TrackerLimits | None = None,
+        gains: SE3Gains | None = None,
+        dt: float = 0.01,
+    ):
+        self.af = airframe or Airframe()
+        self.gains = gains or SE3Gains()
+        self.dt = dt
+        self.steps = 0
+        starts = np.asarray(starts, dtype=float)
+        self.scene = Scene(terrain, self.af, starts, headings, dt)
+        self.n = starts.shape[0]
+        self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerLimits())
+        self.rpm = np.full((self.n, 4), self.af.rpm_min)
+        self.crashed = np.zeros(self.n, dtype=bool)
+        #: airborne: the UAV has left the ground once; terrain contact after that is a crash
+        self.airborne = np.zeros(self.n, dtype=bool)
+        self.crashes: list[Crash] = []
+        self.wind = np.zeros(3)  # mean wind [m/s], world frame
+        self.state = self._read()
+
+    @property
+    def t(self) -> float:
+        """Sim time [s], counted in whole steps so tick boundaries are exact."""
+        return self.steps * self.dt
+
+    def _read(self) -> SwarmState:
+        pos, quat, vel, _omega = self.scene.state()
+        R = quat_to_rot(quat)
+        self._omega_world = _omega
+        return SwarmState(pos, vel, heading_of(R), R)
+
+    def set_goals(self, index, positions, headings) -> None:
+        """New flight-stack references for UAVs ``index``: positions [m], headings [rad]."""
+        self.tracker.set_goal(index, positions, headings)
+
+    def step(self, ground_height: np.ndarray | None = None) -> list[Crash]:
+        """One physics step. ``ground_height`` (N,) [m] marks UAVs > 0.5 m above it airborne."""
+        s = self.state
+        omega_body = np.einsum("nji,nj->ni", s.R, self._omega_world)
+        self.tracker.step(self.dt)
+        tr = self.tracker
+        wrench = se3_control(
+            s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading, self.af, self.gains
+        )
+        f_cmd = self.af.mix(wrench)
+        self.rpm = motor_step(self.rpm, thrust_to_rpm(f_cmd, self.af), self.dt, self.af)
+        thrust = rotor_thrust(self.rpm, self.af)
+        powered = ~self.crashed
+        self.scene.apply(s.position, s.R, thrust, s.velocity - self.wind, powered)
+        self.scene.step()
+        self.steps += 1
+        self.state = self._read()
+        if ground_height is not None:
+            self.airborne |= (self.state.position[:, 2] - ground_height) > 0.5
+        return self._check_contacts()
+
+    def _check_contacts(self) -> list[Crash]:
+        pairs, ground = self.scene.contacts()
+        new = []
+        for i, j in pairs:
+            if not (self.crashed[i] and self.crashed[j]):
+                new.append(Crash(self.t, (i, j), "uav"))
+                self.crashed[[i, j]] = True
+        for i in ground:
+            if self.airborne[i] and not self.crashed[i]:
+                new.append(Crash(self.t, (i,), "terrain"))
+                self.crashed[i] = True
+        self.crashes.extend(new)
+        return new
+
+    def close(self) -> None:
+        self.scene.close()

@@ -1,0 +1,96 @@
+"""Procedural desert terrain: a seeded heightfield of dunes, and exact height look-ups.
+
+The heightfield is a square grid of ``n × n`` samples ``heights[row, col]`` [m] at
+``resolution`` [m], centred on the world origin: sample (row, col) sits at
+x = (col − (n−1)/2)·resolution, y = (row − (n−1)/2)·resolution. :func:`height_at`
+interpolates on the same two triangles per cell that Bullet's heightfield collides with,
+so it matches a downward ray cast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """heights: (n, n) [m], >= 0; resolution: sample spacing [m]."""
+
+    heights: np.ndarray
+    resolution: float
+
+    @property
+    def size(self) -> int:
+        return self.heights.shape[0]
+
+    @property
+    def extent_m(self) -> float:
+        """Side length of the terrain [m]."""
+        return (self.size - 1) * self.resolution
+
+    @property
+    def max_height(self) -> float:
+        return float(self.heights.max())
+
+
+def generate_dunes(
+    seed: int, extent_m: float = 400.0, resolution: float = 1.0, max_height: float = 2.5
+) -> Terrain:
+    """A seeded field of dunes: ridges of a few wavelengths (15–80 m) with random
+    orientations and phases, shaped asymmetrically like wind-blown dunes, plus small
+    ripples; rescaled to [0, max_height] [m]. ``max_height`` 0 gives flat ground."""
+    if extent_m <= 0 or resolution <= 0 or resolution > extent_m:
+        raise ValueError("terrain extent and resolution must be > 0")
+    if max_height < 0:
+        raise ValueError("dune height must be >= 0")
+    n = int(round(extent_m / resolution)) + 1
+    rng = np.random.default_rng(seed)
+    coords = (np.arange(n) - (n - 1) / 2) * resolution
+    x, y = np.meshgrid(coords, coords)  # x varies along columns, y along rows
+    z = np.zeros((n, n))
+    wind = rng.uniform(0, 2 * np.pi)  # dunes line up across a prevailing wind
+    for wavelength in (80.0, 45.0, 28.0, 15.0):
+        for _ in range(2):
+            ang = wind + rng.normal(0, 0.35)
+            phase = rng.uniform(0, 2 * np.pi)
+            s = (x * np.cos(ang) + y * np.sin(ang)) * (2 * np.pi / wavelength) + phase
+            # crest line meanders; a skewed profile gives a gentle windward and a steep lee side
+            s += 0.6 * np.sin((-x * np.sin(ang) + y * np.cos(ang)) * 2 * np.pi / (3.1 * wavelength) + phase)
+            ridge = np.sin(s) + 0.35 * np.sin(2 * s + 0.7)
+            z += (wavelength / 80.0) ** 0.7 * rng.uniform(0.6, 1.0) * ridge
+    z += 0.04 * rng.standard_normal((n, n))  # ripples
+    z -= z.min()
+    top = z.max()
+    z = z * (max_height / top) if top > 0 and max_height > 0 else np.zeros_like(z)
+    return Terrain(heights=z, resolution=float(resolution))
+
+
+def height_at(terrain: Terrain, xy) -> np.ndarray:
+    """Terrain height [m] under world points ``xy`` (m, 2) [m]; 0 outside the field.
+
+    Bullet splits each cell (r, c)-(r+1, c+1) along the anti-diagonal from (r, c+1) to
+    (r+1, c); this interpolates on those two triangles (checked against ray casts).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    h = terrain.heights
+    n = terrain.size
+    half = (n - 1) / 2
+    fc = xy[:, 0] / terrain.resolution + half
+    fr = xy[:, 1] / terrain.resolution + half
+    inside = (fc >= 0) & (fc <= n - 1) & (fr >= 0) & (fr <= n - 1)
+    c0 = np.clip(np.floor(fc).astype(int), 0, n - 2)
+    r0 = np.clip(np.floor(fr).astype(int), 0, n - 2)
+    u = np.clip(fc - c0, 0, 1)  # along columns
+    v = np.clip(fr - r0, 0, 1)  # along rows
+    h00 = h[r0, c0]
+    h01 = h[r0, c0 + 1]
+    h10 = h[r0 + 1, c0]
+    h11 = h[r0 + 1, c0 + 1]
+    z = np.where(
+        u + v <= 1.0,
+        h00 + u * (h01 - h00) + v * (h10 - h00),
+        h11 + (1.0 - u) * (h10 - h11) + (1.0 - v) * (h01 - h11),
+    )
+    return np.where(inside, z, 0.0)
