@@ -96,10 +96,10 @@ class SE3Gains:
     kr, kw: attitude [1/s²] and rate [1/s] gains per unit inertia.
     """
 
-    kp: float = 4.0
-    kv: float = 3.6
-    kr: float = 150.0
-    kw: float = 22.0
+    kp: float = 4.0  # ω_n = 2 rad/s
+    kv: float = 5.0  # ζ ≈ 1.25: no position overshoot on a tracker step
+    kr: float = 300.0  # ω_n ≈ 17 rad/s, well inside the 33 rad/s motor bandwidth
+    kw: float = 30.0  # ζ ≈ 0.87
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -134,11 +134,14 @@ def se3_control(
     ref_heading: np.ndarray,
     af: Airframe,
     gains: SE3Gains,
-) -> np.ndarray:
-    """Lee's SE(3) controller for all UAVs: returns wrenches (N, 4) = (T [N], M [N·m]).
+    omega_d: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lee's SE(3) controller for all UAVs.
 
-    pos [m], vel [m/s] world frame; R (N, 3, 3) body→world; omega_body [rad/s].
+    pos [m], vel [m/s] world frame; R (N, 3, 3) body→world; omega_body [rad/s];
+    omega_d: desired body rates [rad/s] (e.g. from :class:`SE3Controller`), default 0.
     The drag the airframe feels at ``vel`` is fed forward.
+    Returns (wrenches (N, 4) = (T [N], M [N·m]), desired attitudes R_d (N, 3, 3)).
     """
     m = af.mass
     J = np.asarray(af.inertia)
@@ -166,6 +169,36 @@ def se3_control(
     R_d = np.stack([b1_d, b2_d, b3_d], axis=2)
     E = np.einsum("nji,njk->nik", R_d, R) - np.einsum("nji,njk->nik", R, R_d)
     e_r = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
-    e_w = omega_body  # the reference carries no angular rate
+    if omega_d is None:
+        e_w = omega_body
+    else:
+        e_w = omega_body - np.einsum("nji,njk,nk->ni", R, R_d, omega_d)
     moment = -gains.kr * J * e_r - gains.kw * J * e_w + np.cross(omega_body, omega_body * J)
-    return np.column_stack([thrust, moment])
+    return np.column_stack([thrust, moment]), R_d
+
+
+class SE3Controller:
+    """:func:`se3_control` with the desired body rate fed forward.
+
+    The rate is the finite difference of successive desired attitudes,
+    Ω_d = vee(R_dᵀ·(R_d − R_d,prev)/dt): without it the attitude lags each change of the
+    reference acceleration and the UAV overshoots the tracker's speed.
+    """
+
+    def __init__(self, n: int, af: Airframe, gains: SE3Gains, dt: float):
+        self.af = af
+        self.gains = gains
+        self.dt = dt
+        self._R_d_prev: np.ndarray | None = None
+        self.omega_d = np.zeros((n, 3))
+
+    def __call__(self, pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading) -> np.ndarray:
+        wrench, R_d = se3_control(
+            pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d
+        )
+        if self._R_d_prev is not None:
+            dR = np.einsum("nji,njk->nik", R_d, R_d - self._R_d_prev) / self.dt
+            w = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
+            self.omega_d = np.clip(w, -3.0, 3.0)  # a step in the reference is not a rate
+        self._R_d_prev = R_d
+        return wrench

@@ -16,11 +16,11 @@ from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_
 from zswarm.world.bullet import Scene
 from zswarm.world.flightstack import (
     ConstrainedTracker,
+    SE3Controller,
     SE3Gains,
     TrackerLimits,
     heading_of,
     quat_to_rot,
-    se3_control,
 )
 from zswarm.world.terrain import Terrain
 
@@ -62,6 +62,7 @@ class Swarm:
         self.n = starts.shape[0]
         self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerLimits())
         self.rpm = np.full((self.n, 4), self.af.rpm_min)
+        self.controller = SE3Controller(self.n, self.af, self.gains, dt)
         self.crashed = np.zeros(self.n, dtype=bool)
         #: airborne: the UAV has left the ground once; terrain contact after that is a crash
         self.airborne = np.zeros(self.n, dtype=bool)
@@ -90,9 +91,7 @@ class Swarm:
         omega_body = np.einsum("nji,nj->ni", s.R, self._omega_world)
         self.tracker.step(self.dt)
         tr = self.tracker
-        wrench = se3_control(
-            s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading, self.af, self.gains
-        )
+        wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)
         f_cmd = self.af.mix(wrench)
         self.rpm = motor_step(self.rpm, thrust_to_rpm(f_cmd, self.af), self.dt, self.af)
         thrust = rotor_thrust(self.rpm, self.af)

@@ -1,0 +1,100 @@
+"""The emulated flight stack on real PyBullet bodies: hover, steps, limits, collisions."""
+
+import numpy as np
+import pytest
+
+from zswarm.world.airframe import Airframe
+from zswarm.world.flightstack import ConstrainedTracker, TrackerLimits
+from zswarm.world.swarm import Swarm
+from zswarm.world.terrain import generate_dunes
+
+FLAT = generate_dunes(1, extent_m=60, resolution=1.0, max_height=0.0)
+
+
+def _fly(swarm, seconds, record=True):
+    out = []
+    for _ in range(int(round(seconds / swarm.dt))):
+        swarm.step(np.zeros(swarm.n))
+        if record:
+            out.append((swarm.state.position.copy(), swarm.state.velocity.copy(), swarm.state.heading.copy()))
+    return out
+
+
+@pytest.fixture
+def hovering():
+    starts = np.array([[0.0, 0.0, 5.0], [10.0, 0.0, 5.0]])
+    sw = Swarm(FLAT, starts, np.array([0.0, 1.0]))
+    sw.rpm[:] = np.sqrt(Airframe().mass * 9.81 / 4 / Airframe().kf)  # spun up, as in flight
+    yield sw
+    sw.close()
+
+
+def test_hover_holds_altitude_within_10_cm(hovering):
+    trace = _fly(hovering, 20.0)
+    z = np.array([pos[:, 2] for pos, _, _ in trace])
+    assert np.abs(z - 5.0).max() < 0.1
+    xy = np.array([pos[:, :2] for pos, _, _ in trace])
+    assert np.abs(xy[-1] - [[0, 0], [10, 0]]).max() < 0.05
+    assert hovering.crashes == []
+
+
+def test_5_m_step_settles_without_overshoot_and_respects_the_speed_limit(hovering):
+    lim = hovering.tracker.limits
+    hovering.set_goals(slice(None), np.array([[0.0, 0.0, 10.0], [15.0, 0.0, 5.0]]), np.array([0.0, 1.0]))
+    trace = _fly(hovering, 15.0)
+    z = np.array([pos[0, 2] for pos, _, _ in trace])
+    x = np.array([pos[1, 0] for pos, _, _ in trace])
+    t = np.arange(1, len(trace) + 1) * hovering.dt
+    for series, start, goal in ((z, 5.0, 10.0), (x, 10.0, 15.0)):
+        step = goal - start
+        overshoot = (series.max() - goal) / step
+        assert overshoot <= 0.20
+        outside = np.nonzero(np.abs(series - goal) > 0.05 * step)[0]  # settled: within 5 %
+        assert t[outside[-1]] <= 10.0
+    vz = np.array([vel[0, 2] for _, vel, _ in trace])
+    vx = np.array([np.linalg.norm(vel[1, :2]) for _, vel, _ in trace])
+    assert vz.max() <= 1.1 * lim.speed and vx.max() <= 1.1 * lim.speed
+    assert vz.max() > 0.8 * lim.speed  # it did use the speed it was allowed
+
+
+def test_heading_reference_is_tracked(hovering):
+    hovering.set_goals(slice(None), hovering.state.position.copy(), np.array([2.0, -2.5]))
+    trace = _fly(hovering, 8.0)
+    heading = trace[-1][2]
+    assert heading == pytest.approx([2.0, -2.5], abs=0.02)
+    assert np.abs(np.array([pos[:, 2] for pos, _, _ in trace]) - 5.0).max() < 0.1
+
+
+def test_take_off_from_the_ground_and_uav_collision_is_recorded():
+    af = Airframe()
+    starts = np.array([[0.0, 0.0, af.half_extents[2] + 0.005], [3.0, 0.0, af.half_extents[2] + 0.005]])
+    sw = Swarm(FLAT, starts, np.zeros(2), airframe=af)
+    try:
+        sw.set_goals(slice(None), np.array([[0.0, 0.0, 5.0], [3.0, 0.0, 5.0]]), np.zeros(2))
+        _fly(sw, 8.0, record=False)
+        assert np.all(np.abs(sw.state.position[:, 2] - 5.0) < 0.1) and sw.crashes == []
+        assert sw.airborne.all()
+        # fly them into each other
+        sw.set_goals(slice(None), np.array([[1.5, 0.0, 5.0], [1.5, 0.0, 5.0]]), np.zeros(2))
+        _fly(sw, 6.0, record=False)
+        assert sw.crashed.all()
+        assert sw.crashes[0].kind == "uav" and sw.crashes[0].agents == (0, 1)
+        # a crashed UAV's motors are off: it falls to the ground
+        _fly(sw, 4.0, record=False)
+        assert np.all(sw.state.position[:, 2] < 1.0)
+    finally:
+        sw.close()
+
+
+def test_tracker_limits_horizontal_and_vertical_separately():
+    tr = ConstrainedTracker(np.zeros((1, 3)), np.zeros(1), TrackerLimits(speed=1.0, accel=1.0))
+    tr.set_goal(0, np.array([20.0, 0.0, 20.0]), 0.0)
+    vmax_h = vmax_v = amax = 0.0
+    for _ in range(3000):
+        tr.step(0.01)
+        vmax_h = max(vmax_h, np.linalg.norm(tr.v[0, :2]))
+        vmax_v = max(vmax_v, abs(tr.v[0, 2]))
+        amax = max(amax, np.linalg.norm(tr.a[0, :2]))
+    assert vmax_h == pytest.approx(1.0, abs=1e-6) and vmax_v == pytest.approx(1.0, abs=1e-6)
+    assert amax <= 1.0 + 1e-9
+    assert tr.p[0] == pytest.approx([20.0, 0.0, 20.0], abs=1e-6)

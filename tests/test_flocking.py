@@ -1,0 +1,149 @@
+"""The flocking law (DESIGN §4): pure functions, hand-computed values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from zswarm.agent.flocking import (
+    FlockingParams,
+    init_state,
+    lj_magnitude,
+    proximal_vector,
+    reference_step,
+    smooth_heading,
+    wrap_angle,
+)
+from zswarm.agent.perception import NeighbourTable, to_body_frame
+from zswarm.wire.messages import RX_DTYPE
+
+P = FlockingParams()
+
+
+def test_defaults_are_table_2_and_d_lim_is_derived():
+    assert (P.b_s, P.kappa1, P.kappa2, P.kappa3) == (0.3, 0.5, 0.2, 0.1)
+    assert (P.alpha, P.epsilon, P.d_des, P.lam, P.gamma, P.h_limit) == (2.0, 6.0, 6.0, 1.8, 0.95, 2.0)
+    assert P.d_lim == pytest.approx(10.8)
+    assert FlockingParams(d_des=4.0).d_lim == pytest.approx(7.2)
+    assert FlockingParams(d_lim=9.0).d_lim == 9.0
+
+
+@pytest.mark.parametrize("bad", [dict(alpha=0), dict(d_des=-1), dict(gamma=1.0), dict(epsilon=float("nan")), dict(d_lim=0)])
+def test_bad_params_are_rejected(bad):
+    with pytest.raises(ValueError):
+        FlockingParams(**bad)
+
+
+def test_lj_sign_and_zero_at_d_des():
+    assert lj_magnitude(6.0, 6.0, 2.0, 6.0) == pytest.approx(0.0, abs=1e-12)
+    assert lj_magnitude(4.0, 6.0, 2.0, 6.0) < 0  # repulsion
+    assert lj_magnitude(8.0, 6.0, 2.0, 6.0) > 0  # attraction
+    d = np.array([3.0, 6.0, 9.0])
+    p = lj_magnitude(d, 6.0, 2.0, 6.0)
+    assert p.shape == (3,) and p[0] < 0 < p[2]
+
+
+def test_lj_hand_computed_values():
+    # α = 2, ε = 6, d_des = 6: σ² = 18. At d = 3: s = σ²/d² = 2 → p = −(48/3)(2·4 − 2) = −96.
+    assert lj_magnitude(3.0, 6.0, 2.0, 6.0) == pytest.approx(-96.0)
+    # At d = 9: s = 18/81 = 2/9 → p = −(48/9)(2·4/81 − 2/9) = 0.658436...
+    assert lj_magnitude(9.0, 6.0, 2.0, 6.0) == pytest.approx(-(48 / 9) * (8 / 81 - 2 / 9))
+    # α = 1: σ = d_des/2, p(d) = −(4ε/d)(2σ²/d² − σ/d)
+    assert lj_magnitude(2.0, 1.0, 1.0, 2.0) == pytest.approx(0.0)
+    assert lj_magnitude(1.0, 1.0, 1.0, 2.0) == pytest.approx(-4.0 * (2.0 - 1.0))
+
+
+def test_proximal_vector_directions():
+    # a neighbour straight ahead beyond d_des attracts forward; one too close ahead repels
+    far_ahead = proximal_vector(np.array([[8.0, 0.0, 0.0]]), P)
+    assert far_ahead[0] > 0 and abs(far_ahead[1]) < 1e-12 and abs(far_ahead[2]) < 1e-12
+    close_left = proximal_vector(np.array([[0.0, 3.0, 0.0]]), P)
+    assert close_left[1] == pytest.approx(-96.0) and abs(close_left[0]) < 1e-9
+    above_far = proximal_vector(np.array([[0.0, 0.0, 8.0]]), P)
+    assert above_far[2] == pytest.approx(lj_magnitude(8.0, 6.0, 2.0, 6.0))
+
+
+def test_proximal_vector_d_lim_cutoff_and_empty():
+    assert np.all(proximal_vector(np.zeros((0, 3)), P) == 0)
+    beyond = proximal_vector(np.array([[10.9, 0.0, 0.0]]), P)
+    assert np.all(beyond == 0)
+    inside = proximal_vector(np.array([[10.7, 0.0, 0.0]]), P)
+    assert inside[0] > 0
+    # a custom d_lim cuts where it says
+    assert np.all(proximal_vector(np.array([[8.0, 0, 0]]), FlockingParams(d_lim=7.5)) == 0)
+
+
+def test_2d_vs_3d():
+    rel = np.array([[3.0, 4.0, 3.0]])  # 5 m horizontal, 5.83 m in 3D
+    p3 = proximal_vector(rel, P, "3d")
+    p2 = proximal_vector(rel, P, "2d")
+    assert p2[2] == 0.0 and p3[2] != 0.0
+    # 2D uses θ = π/2 and the horizontal distance: exactly the planar law at 5 m
+    pn = lj_magnitude(5.0, 6.0, 2.0, 6.0)
+    assert p2[:2] == pytest.approx([pn * 0.6, pn * 0.8])
+    d3 = math.sqrt(34.0)
+    pn3 = lj_magnitude(d3, 6.0, 2.0, 6.0)
+    assert p3 == pytest.approx([pn3 * 3 / d3, pn3 * 4 / d3, pn3 * 3 / d3])
+    with pytest.raises(ValueError):
+        proximal_vector(rel, P, "4d")
+
+
+def test_symmetric_neighbours_cancel():
+    rel = np.array([[0, 5.0, 0], [0, -5.0, 0]])
+    assert proximal_vector(rel, P) == pytest.approx([0, 0, 0], abs=1e-12)
+
+
+def test_heading_smoothing_across_pi():
+    assert float(wrap_angle(math.pi + 0.1)) == pytest.approx(-math.pi + 0.1)
+    # η_d just below π, turning left by v: the result wraps to just above −π
+    h = smooth_heading(math.pi - 0.01, 1.0, 0.95)
+    assert h == pytest.approx(-math.pi + 0.04, abs=1e-9)
+    # the smoothing takes the short way: v = 2π − 0.2 is a right turn of 0.2 rad
+    assert smooth_heading(0.0, 2 * math.pi - 0.2, 0.95) == pytest.approx(-0.01)
+    assert smooth_heading(1.0, 0.0, 0.5) == pytest.approx(1.0)
+
+
+def test_reference_step_forward_bias_and_altitude():
+    st = init_state([0, 0, 5.0], 0.5)
+    target, heading, st2 = reference_step(st, np.array([0, 0, 5.0]), 5.0, np.zeros(3), P, "3d")
+    # no neighbours: B_s metres ahead along the heading, same altitude
+    assert target == pytest.approx([0.3 * math.cos(0.5), 0.3 * math.sin(0.5), 5.0])
+    assert heading == pytest.approx(0.5)
+    # below h_limit: the altitude reference is lifted to ground + h_limit
+    target, _, st3 = reference_step(st, np.array([0, 0, 5.0]), 1.2, np.zeros(3), P, "3d")
+    assert target[2] == pytest.approx(5.0 + 0.8)
+    # 3D: ω = κ3·p_z accumulates into z_d
+    target, _, st4 = reference_step(st, np.array([0, 0, 5.0]), 5.0, np.array([0, 0, 2.0]), P, "3d")
+    assert target[2] == pytest.approx(5.2) and st4.z_d == pytest.approx(5.2)
+    # 2D: p_z is ignored and the common altitude is held, h_push lifts without ratcheting
+    target, _, st5 = reference_step(st, np.array([0, 0, 5.0]), 1.5, np.array([0, 0, 2.0]), P, "2d")
+    assert target[2] == pytest.approx(5.5) and st5.z_d == pytest.approx(5.0)
+
+
+def test_reference_step_turns_toward_attraction():
+    st = init_state([0, 0, 5], 0.0)
+    p_vec = proximal_vector(np.array([[0.0, 9.0, 0.0]]), P)  # attraction to the left
+    _, heading, _ = reference_step(st, np.array([0, 0, 5.0]), 5.0, p_vec, P)
+    assert heading == pytest.approx((1 - 0.95) * 0.2 * p_vec[1]) and heading > 0
+
+
+def test_body_frame_rotation():
+    rel = to_body_frame([1, 1, 5], math.pi / 2, np.array([[1, 4, 6]]))
+    # 3 m north of a UAV heading north is 3 m ahead
+    assert rel[0] == pytest.approx([3.0, 0.0, 1.0])
+    rel = to_body_frame([0, 0, 0], 0.0, np.array([[0, 2, 0]]))
+    assert rel[0] == pytest.approx([0, 2, 0])
+
+
+def test_neighbour_table_keeps_latest_and_drops_stale_and_self():
+    tab = NeighbourTable(own_id=0)
+    rx = np.zeros(3, dtype=RX_DTYPE)
+    rx["sender"] = [1, 1, 0]
+    rx["t"] = [1.0, 2.0, 2.0]
+    rx["position"] = [[1, 0, 0], [2, 0, 0], [9, 9, 9]]
+    tab.update(rx)
+    assert tab.positions(2.5) == pytest.approx(np.array([[2, 0, 0]]))
+    old = rx[:1].copy()
+    tab.update(old)  # an older packet does not overwrite a newer one
+    assert tab.positions(2.5)[0, 0] == 2
+    assert tab.positions(4.1).shape == (0, 3)  # older than 2 s: dropped

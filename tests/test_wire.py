@@ -1,0 +1,113 @@
+"""Codecs round-trip and reject garbage; key expressions are scoped by run id."""
+
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from zswarm.wire import keys
+from zswarm.wire.messages import (
+    RX_DTYPE,
+    SCHEMA_VERSION,
+    DecodeError,
+    Phase,
+    RadioDelivery,
+    RadioPacket,
+    Reference,
+    SensorFrame,
+    decode_delivery,
+    decode_radio,
+    decode_reference,
+    decode_sensors,
+)
+
+
+def _frame(**kw):
+    base = dict(sender=3, tick=7, t=1.4, phase=Phase.FLOCK, position=(1.0, 2.0, 5.0),
+                velocity=(0.5, 0.0, 0.1), heading=0.3, height_above_ground=4.2)
+    base.update(kw)
+    return SensorFrame(**base)
+
+
+def test_round_trips():
+    f = _frame()
+    assert decode_sensors(f.encode()) == f
+    r = Reference(2, 9, 1.8, (1.0, -2.0, 5.5), -3.0)
+    assert decode_reference(r.encode()) == r
+    p = RadioPacket(4, 1, 0.2, (1.0, 2.0, 3.0), (0.1, 0.2, 0.3), 1.0)
+    assert decode_radio(p.encode()) == p
+    rx = np.zeros(2, dtype=RX_DTYPE)
+    rx["sender"] = [1, 5]
+    rx["position"] = [[1, 2, 3], [4, 5, 6]]
+    d = decode_delivery(RadioDelivery(0, 3, 0.6, rx).encode())
+    assert d.sender == 0 and d.tick == 3 and np.array_equal(d.packets, rx)
+    assert decode_delivery(RadioDelivery(0, 3, 0.6, np.zeros(0, RX_DTYPE)).encode()).packets.size == 0
+
+
+@pytest.mark.parametrize(
+    "buf",
+    [
+        b"",
+        b"garbage",
+        _frame().encode()[:-1],  # truncated
+        _frame().encode() + b"\0",  # oversized
+        Reference(1, 1, 0.0, (0, 0, 0), 0).encode(),  # wrong kind
+    ],
+)
+def test_sensors_reject_malformed(buf):
+    with pytest.raises(DecodeError):
+        decode_sensors(buf)
+
+
+def test_reject_wrong_version_nan_and_huge():
+    good = bytearray(_frame().encode())
+    good[2] = SCHEMA_VERSION + 1
+    with pytest.raises(DecodeError, match="version"):
+        decode_sensors(bytes(good))
+    with pytest.raises(DecodeError):
+        decode_sensors(_frame(position=(math.nan, 0.0, 0.0)).encode())
+    with pytest.raises(DecodeError):
+        decode_sensors(_frame(height_above_ground=math.inf).encode())
+    with pytest.raises(DecodeError):
+        decode_reference(Reference(1, 1, 0.0, (1e9, 0, 0), 0).encode())
+    with pytest.raises(DecodeError):
+        decode_radio(RadioPacket(1, 1, 0.0, (0, 0, 0), (0, 0, math.inf), 0).encode())
+    rx = np.zeros(1, dtype=RX_DTYPE)
+    rx["position"] = [[math.nan, 0, 0]]
+    with pytest.raises(DecodeError):
+        decode_delivery(RadioDelivery(0, 0, 0.0, rx).encode())
+    # a delivery whose count claims more packets than the payload holds
+    buf = bytearray(RadioDelivery(0, 0, 0.0, np.zeros(1, RX_DTYPE)).encode())
+    struct.pack_into("<H", buf, 20, 5)
+    with pytest.raises(DecodeError):
+        decode_delivery(bytes(buf))
+
+
+def test_random_bytes_never_raise_anything_but_decode_error():
+    rng = np.random.default_rng(0)
+    good = _frame().encode()
+    for _ in range(2000):
+        n = int(rng.integers(0, 120))
+        buf = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        if rng.random() < 0.5:  # keep a valid header, scramble the rest
+            buf = good[:20] + buf
+        for decode in (decode_sensors, decode_reference, decode_radio, decode_delivery):
+            try:
+                decode(buf)
+            except DecodeError:
+                pass
+
+
+def test_keys_are_scoped_and_ids_parse():
+    assert keys.sensors("r1", 3) == "zswarm/r1/agent/3/sensors"
+    assert keys.radio_rx("r1", 3) == "zswarm/r1/agent/3/radio/rx"
+    assert keys.reference("r1", 3) == "zswarm/r1/agent/3/reference"
+    assert keys.radio_tx("r1", 3) == "zswarm/r1/radio/tx/3"
+    assert keys.alive("r1", "agent", 3) == "zswarm/r1/alive/agent/3"
+    for k in (keys.sensors("r", 12), keys.radio_rx("r", 12), keys.reference("r", 12), keys.radio_tx("r", 12), keys.alive("r", "agent", 12)):
+        assert keys.agent_id_of(k) == 12
+    assert keys.agent_id_of("zswarm/r/agent/x/reference") is None
+    with pytest.raises(ValueError):
+        keys.check_run_id("a/b")
+    assert keys.check_run_id("r0123abc") == "r0123abc"
