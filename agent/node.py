@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import queue
+import resource
 import signal
 import sys
 import threading
@@ -177,7 +178,8 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
             token.undeclare()
             for s in subs:
                 s.undeclare()
-    log.info("agent %d exits (rejected %d messages)", agent_id, rejected)
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejected, rss_mb)
     return rc
 
 

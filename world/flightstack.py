@@ -18,6 +18,15 @@ def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross costs ~15 µs of overhead a call)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 @dataclass(frozen=True)
 class TrackerLimits:
     """MRS "slow" constraints by default: 1 m/s and 1 m/s² horizontally, the same
@@ -163,9 +172,9 @@ def se3_control(
     thrust = np.einsum("ij,ij->i", f_des, b3)
     b3_d = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
     b1_c = np.stack([np.cos(ref_heading), np.sin(ref_heading), np.zeros_like(ref_heading)], axis=1)
-    b2_d = np.cross(b3_d, b1_c)
+    b2_d = _cross(b3_d, b1_c)
     b2_d /= np.linalg.norm(b2_d, axis=1, keepdims=True)
-    b1_d = np.cross(b2_d, b3_d)
+    b1_d = _cross(b2_d, b3_d)
     R_d = np.stack([b1_d, b2_d, b3_d], axis=2)
     E = np.einsum("nji,njk->nik", R_d, R) - np.einsum("nji,njk->nik", R, R_d)
     e_r = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
@@ -173,7 +182,7 @@ def se3_control(
         e_w = omega_body
     else:
         e_w = omega_body - np.einsum("nji,njk,nk->ni", R, R_d, omega_d)
-    moment = -gains.kr * J * e_r - gains.kw * J * e_w + np.cross(omega_body, omega_body * J)
+    moment = -gains.kr * J * e_r - gains.kw * J * e_w + _cross(omega_body, omega_body * J)
     return np.column_stack([thrust, moment]), R_d
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import queue
+import resource
 import signal
 import sys
 import threading
@@ -109,6 +110,7 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
     live = _Liveliness(n)
     rc = EXIT_OK
     wall = 0.0
+    breakdown: Counter = Counter()  # lockstep wall time [s]: waiting for agents, physics
     with open_client(connect) as session:
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         block = zenoh.CongestionControl.BLOCK
@@ -133,7 +135,7 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
                 for pub, frame in zip(sensor_pubs, core.sensor_frames()):
                     pub.put(frame.encode())
                 if lockstep:
-                    m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop)
+                    m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop, breakdown)
                 else:
                     m = _realtime_tick(core, inbox, rx_pubs, t0)
                 if core.tick % 25 == 0:
@@ -147,6 +149,8 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
         finally:
             summary = core.summary(wall)
             summary["rejected_messages"] = sum(inbox.rejected.values())
+            summary["wall_breakdown_s"] = {k: round(v, 3) for k, v in breakdown.items()}
+            summary["world_max_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
             summary["complete"] = core.done
             (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             core.close()
@@ -157,10 +161,11 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
     return rc
 
 
-def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, timeout: float, need_radio: bool, stop) -> dict:
+def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, timeout: float, need_radio: bool, stop, wall: Counter) -> dict:
     """One deterministic tick. Stage 1: every live agent transmits its fix; the medium
     delivers what is due by now. Stage 2: every live agent answers with its reference."""
     tick = core.tick
+    t0 = time.perf_counter()
     if need_radio:
         txs, silent = _collect(inbox, live, "tx", tick, timeout, stop)
         for pkt in sorted(txs, key=lambda p: (p.sender, p.tick)):
@@ -175,7 +180,11 @@ def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, t
         log.warning("tick %d: no reference from agents %s", tick, sorted(silent))
     for ref in sorted(refs, key=lambda r: r.sender):
         core.apply_reference(ref)
-    return core.advance()
+    t1 = time.perf_counter()
+    m = core.advance()
+    wall["waiting_for_agents_s"] += t1 - t0
+    wall["physics_s"] += time.perf_counter() - t1
+    return m
 
 
 def _collect(inbox: _Inbox, live: _Liveliness, want: str, tick: int, timeout: float, stop):

@@ -1,0 +1,74 @@
+"""Benchmarks: physics cost per UAV (in-process) and end-to-end runs (real processes).
+
+    python bench/bench_swarm.py physics        # µs per physics step vs N, no networking
+    python bench/bench_swarm.py run [N ...]    # zswarm run -n N --seed 1 (lockstep, 160 s)
+
+Prints a markdown table; copy it into bench/RESULTS.md with the machine it ran on.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
+    from zswarm.world.swarm import Swarm
+    from zswarm.world.terrain import generate_dunes, height_at
+
+    ter = generate_dunes(1)
+    print("| UAVs | µs per physics step | µs per UAV-step | × real time at 100 Hz |")
+    print("|---:|---:|---:|---:|")
+    for n in ns:
+        side = int(np.ceil(np.sqrt(n)))
+        xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 6.0
+        starts = np.column_stack([xy, height_at(ter, xy) + 5.0])
+        sw = Swarm(ter, starts, np.zeros(n))
+        sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
+        sw.set_goals(slice(None), starts + [5.0, 0.0, 0.0], np.zeros(n))
+        steps = int(seconds / sw.dt)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            sw.step(height_at(ter, sw.state.position[:, :2]))
+        dt = (time.perf_counter() - t0) / steps
+        sw.close()
+        print(f"| {n} | {dt * 1e6:.0f} | {dt * 1e6 / n:.1f} | {0.01 / dt:.1f} |")
+
+
+def runs(ns=(9,)) -> None:
+    print("| UAVs | sim s | wall s (world loop) | launcher wall s | real-time factor | order μ̄ | world max RSS MB | agent max RSS MB |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n in ns:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "run"
+            t0 = time.monotonic()
+            res = subprocess.run([sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", "1", "--out", str(out), "-q"],
+                                 capture_output=True, text=True)
+            wall = time.monotonic() - t0
+            if res.returncode != 0:
+                print(f"| {n} | run failed: {res.stderr.strip()[-200:]} |")
+                continue
+            s = json.loads((out / "summary.json").read_text())
+            rss = []
+            for log in (out / "logs").glob("agent-*.log"):
+                for line in log.read_text().splitlines():
+                    if "max RSS" in line:
+                        rss.append(float(line.rsplit("max RSS", 1)[1].split()[0]))
+            print(f"| {n} | {s['sim_time_s']:.0f} | {s['wall_time_s']:.1f} | {wall:.1f} | {s['real_time_factor']:.1f} | "
+                  f"{s['order_steady_state']:.4f} | {s['world_max_rss_mb']:.0f} | {max(rss) if rss else float('nan'):.0f} |")
+
+
+if __name__ == "__main__":
+    print(f"<!-- {platform.node()} {platform.processor() or platform.machine()}, python {platform.python_version()} -->")
+    what = sys.argv[1] if len(sys.argv) > 1 else "physics"
+    if what == "physics":
+        physics()
+    else:
+        runs(tuple(int(a) for a in sys.argv[2:]) or (9,))

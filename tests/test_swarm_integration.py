@@ -1,0 +1,141 @@
+"""The whole process graph: a real router, world and agents over real Zenoh sessions."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import processes_mentioning, read_summary, wait_for, zswarm
+
+REQUIRED_KEYS = {
+    "agents", "sensing", "mode", "pace", "duration_s", "seed", "order_steady_state", "order_final",
+    "groups_final", "min_pair_distance_m", "collisions", "crashed_agents", "min_terrain_clearance_m",
+    "wall_time_s", "real_time_factor",
+}
+# measurements of the machine, not of the flight
+WALL_CLOCK_KEYS = {"wall_time_s", "real_time_factor", "launcher_wall_time_s", "processes", "wall_breakdown_s", "world_max_rss_mb"}
+METRIC_COLUMNS = ["t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive"]
+
+
+def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
+    res = zswarm("run", "-n", 4, "--seed", 3, "--duration", 30, "--out", run_dir, "-q")
+    assert res.returncode == 0, res.stderr + res.stdout
+    s = read_summary(run_dir)
+    assert REQUIRED_KEYS <= set(s)
+    assert s["agents"] == 4 and s["mode"] == "3d" and s["pace"] == "lockstep" and s["sensing"] == "gnss"
+    assert s["duration_s"] == 30 and s["flight_time_s"] == pytest.approx(30, abs=0.21)
+    assert s["complete"] is True
+    assert s["collisions"] == 0 and s["crashed_agents"] == []
+    assert s["order_steady_state"] > 0.9 and s["groups_final"] == 1
+    assert 2.0 < s["min_pair_distance_m"] < 10.8
+    assert s["min_terrain_clearance_m"] > 1.5
+    assert s["silent_agent_ticks"] == 0 and s["rejected_messages"] == 0
+    # every neighbour heard every tick over the ideal radio
+    assert s["radio_delivered"] == s["radio_sent"] > 0
+    # each UAV was its own OS process, and each left a log
+    pids = s["processes"]
+    assert set(pids) == {"router", "world", "agent-0", "agent-1", "agent-2", "agent-3"}
+    assert len(set(pids.values())) == 6
+    assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(4)}
+    for name in pids:
+        assert (run_dir / "logs" / f"{name}.log").stat().st_size > 0
+    # metrics.csv: one row per control tick, the documented columns first
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:8] == METRIC_COLUMNS
+    assert len(rows) - 1 == s["ticks"]
+    assert float(rows[-1][0]) == pytest.approx(s["sim_time_s"])
+    flock = [r for r in rows[1:] if r[-1] == "flock"]
+    assert len(flock) == 150  # 30 s at 5 Hz
+    sc = (run_dir / "scenario.json").read_text()
+    assert '"d_lim": 10.8' in sc and '"run_id"' in sc
+
+
+def test_same_seed_twice_gives_the_same_summary(tmp_path):
+    summaries = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        res = zswarm("run", "-n", 3, "--seed", 5, "--duration", 8, "--hover", 2, "--out", out, "-q")
+        assert res.returncode == 0, res.stderr
+        summaries.append({k: v for k, v in read_summary(out).items() if k not in WALL_CLOCK_KEYS})
+    assert summaries[0] == summaries[1]
+    # and the seed matters
+    out = tmp_path / "other"
+    assert zswarm("run", "-n", 3, "--seed", 6, "--duration", 8, "--hover", 2, "--out", out, "-q").returncode == 0
+    other = read_summary(out)
+    assert other["min_pair_distance_m"] != summaries[0]["min_pair_distance_m"]
+
+
+def test_2d_mode_holds_a_common_altitude(run_dir):
+    res = zswarm("run", "-n", 3, "--mode", "2d", "--duration", 10, "--hover", 2, "--d-des", 4, "--out", run_dir, "-q")
+    assert res.returncode == 0, res.stderr
+    s = read_summary(run_dir)
+    assert s["mode"] == "2d" and s["complete"]
+    assert "min pair distance" in res.stdout
+
+
+def test_realtime_pace_reports_its_real_time_factor(run_dir):
+    res = zswarm("run", "-n", 2, "--pace", "realtime", "--duration", 3, "--hover", 1, "--out", run_dir, "-q")
+    assert res.returncode == 0, res.stderr
+    s = read_summary(run_dir)
+    assert s["pace"] == "realtime" and s["complete"]
+    # paced by the wall clock: never faster than real time (the machine may be slower)
+    assert 0.3 < s["real_time_factor"] <= 1.05
+    assert s["wall_time_s"] >= s["sim_time_s"] * 0.95
+
+
+def _survivors(run_dir) -> list[int]:
+    """Processes of this run still alive: those naming its folder or its router endpoint."""
+    endpoint = json.loads((run_dir / "scenario.json").read_text())["endpoint"]
+    return sorted(set(processes_mentioning(str(run_dir)) + processes_mentioning(endpoint)))
+
+
+def _start_run(run_dir, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), *map(str, extra)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+
+
+def _wait_for_flight(run_dir, proc):
+    assert wait_for(lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 20, 90), proc.stderr.read() if proc.poll() is not None else "no metrics"
+
+
+def test_world_death_is_reported_and_leaves_no_orphans(run_dir):
+    proc = _start_run(run_dir, "-q")
+    try:
+        _wait_for_flight(run_dir, proc)
+        world = [p for p in processes_mentioning(str(run_dir)) if "world" in open(f"/proc/{p}/cmdline").read().split("\0")]
+        assert len(world) == 1
+        os.kill(world[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert "world process died" in err and "signal 9" in err
+    assert wait_for(lambda: _survivors(run_dir) == [], 15)
+    # the metrics written before the crash are readable
+    rows = list(csv.reader(open(run_dir / "metrics.csv")))
+    assert rows[0][0] == "t" and len(rows) > 20
+
+
+def test_sigterm_to_the_launcher_stops_every_child(run_dir):
+    proc = _start_run(run_dir, "-q")
+    try:
+        _wait_for_flight(run_dir, proc)
+        # the launcher, the world and 3 agents name the run folder (the router does not)
+        assert len(processes_mentioning(str(run_dir))) == 1 + 1 + 3
+        assert len(_survivors(run_dir)) == 1 + 1 + 3 + 1
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    assert wait_for(lambda: _survivors(run_dir) == [], 15)
