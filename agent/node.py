@@ -25,7 +25,7 @@ import numpy as np
 import zenoh
 
 from zswarm.agent.flocking import FlockingParams, init_state, proximal_vector, reference_step
-from zswarm.agent.perception import NeighbourTable, to_body_frame
+from zswarm.agent.perception import MAX_AGE_S, NeighbourTable, to_body_frame
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,
@@ -34,6 +34,7 @@ from zswarm.wire.messages import (
     Reference,
     SensorFrame,
     decode_delivery,
+    decode_detections,
     decode_sensors,
 )
 from zswarm.wire.session import open_client
@@ -55,6 +56,7 @@ class Brain:
         self.mode = mode
         self.table = NeighbourTable(agent_id)
         self.state = None  # the law's state, from the first flocking tick on
+        self.tracks = None  # UVDAR sensing: the latest detections; None with GNSS + radio
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
         """The packet that broadcasts our own GNSS fix."""
@@ -62,6 +64,10 @@ class Brain:
 
     def hear(self, packets) -> None:
         self.table.update(packets)
+
+    def see(self, tracks) -> None:
+        """UVDAR tracks (``DET_DTYPE``): relative positions already in our heading frame."""
+        self.tracks = tracks
 
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""
@@ -71,7 +77,10 @@ class Brain:
         pos = np.asarray(f.position)
         if self.state is None:
             self.state = init_state(pos, f.heading)
-        rel = to_body_frame(pos, f.heading, self.table.positions(f.t))
+        if self.tracks is not None:
+            rel = self.tracks["position"][f.t - self.tracks["t"] <= MAX_AGE_S]
+        else:
+            rel = to_body_frame(pos, f.heading, self.table.positions(f.t))
         p_vec = proximal_vector(rel, self.params, self.mode)
         target, heading, self.state = reference_step(
             self.state, pos, f.height_above_ground, p_vec, self.params, self.mode
@@ -127,6 +136,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
         subs = [
             session.declare_subscriber(keys.sensors(run, agent_id), intake("sensors", decode_sensors)),
             session.declare_subscriber(keys.radio_rx(run, agent_id), intake("radio", decode_delivery)),
+            session.declare_subscriber(keys.uvdar(run, agent_id), intake("uvdar", decode_detections)),
             session.liveliness().declare_subscriber(keys.alive(run, "world", 0), world.on_sample, history=True),
         ]
         # the token comes last: once the world sees it, everything above is in place
@@ -159,14 +169,17 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                     latest = msg
                     if need_radio:
                         tx_pub.put(brain.transmit(msg).encode())  # a fresh fix goes on air at once
-                elif kind == "radio":
+                elif kind == "radio" and need_radio:
                     brain.hear(msg.packets)
+                    heard_tick = max(heard_tick, msg.tick)
+                elif kind == "uvdar" and not need_radio:
+                    brain.see(msg.tracks)
                     heard_tick = max(heard_tick, msg.tick)
                 if latest is None:
                     continue
                 if lockstep:
-                    # answer a tick once its own frame and (with a radio) its delivery are in
-                    ready = latest.tick > answered_tick and (not need_radio or heard_tick >= latest.tick)
+                    # answer a tick once its own frame and its radio delivery (or UVDAR) are in
+                    ready = latest.tick > answered_tick and heard_tick >= latest.tick
                 else:
                     ready = time.monotonic() >= next_tick  # our own 5 Hz timer, as onboard
                     if ready:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 import secrets
 import signal
 import sys
@@ -14,7 +12,7 @@ from pathlib import Path
 import click
 
 from zswarm.agent.flocking import MODES, FlockingParams
-from zswarm.cli.scenario import PACES, ScenarioError, resolve
+from zswarm.cli.scenario import PACES, SENSING, ScenarioError, resolve
 
 #: CLI spelling of each FlockingParams field (λ is ``lam`` in Python, ``--lambda`` here).
 FLOCKING_OPTIONS = {
@@ -54,62 +52,142 @@ def cli():
     """
 
 
+def _csv_floats(text: str, name: str, count: tuple[int, int]) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated numbers, got {text!r}", param_hint=name) from None
+    if not count[0] <= len(vals) <= count[1]:
+        raise click.BadParameter(f"expected {count[0]} to {count[1]} numbers, got {len(vals)}", param_hint=name)
+    return vals
+
+
+def _partition(text: str) -> list[list[int]]:
+    try:
+        return [[int(i) for i in g.split(",") if i.strip()] for g in text.split("|")]
+    except ValueError:
+        raise click.BadParameter(f"expected groups like 0,1,2|3,4, got {text!r}", param_hint="--wifi-partition") from None
+
+
 @cli.command()
-@click.option("-n", "--agents", type=click.IntRange(1, 1000), default=9, show_default=True, help="number of UAVs (one agent process each)")
-@click.option("--duration", type=click.FloatRange(0, min_open=True), default=160.0, show_default=True, help="flocking time after the hover [s]")
-@click.option("--seed", type=click.IntRange(0), default=1, show_default=True, help="seed for terrain and start layout")
-@click.option("--mode", type=click.Choice(MODES), default="3d", show_default=True, help="3d flocking, or 2d (θ = π/2, hold altitude)")
-@click.option("--pace", type=click.Choice(PACES), default="lockstep", show_default=True, help="lockstep: deterministic, as fast as possible; realtime: wall-clock physics")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="run folder (default: a new folder under runs/)")
-@click.option("--hover", type=click.FloatRange(0), default=10.0, show_default=True, help="hover after take-off, before flocking [s]")
-@click.option("--dune-height", type=click.FloatRange(0, 50), default=2.5, show_default=True, help="highest dune [m]")
-@click.option("--tick-timeout", type=click.FloatRange(0.05), default=2.0, show_default=True, help="lockstep: how long the world waits for an agent each tick [s]")
+@click.argument("scenario_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-n", "--agents", type=click.IntRange(1, 1000), default=None, help="number of UAVs, one agent process each  [default: 9]")
+@click.option("--duration", type=click.FloatRange(0, min_open=True), default=None, help="flocking time after the hover [s]  [default: 160]")
+@click.option("--seed", type=click.IntRange(0), default=None, help="seed of every random source  [default: 1]")
+@click.option("--seeds", type=click.IntRange(1, 1000), default=None, help="run K seeds (--seed, --seed+1, ...) and tabulate them")
+@click.option("--mode", type=click.Choice(MODES), default=None, help="3d, or 2d (θ = π/2, hold altitude)  [default: 3d; 2d with uvdar]")
+@click.option("--pace", type=click.Choice(PACES), default=None, help="lockstep: deterministic, as fast as possible; realtime: wall-clock  [default: lockstep]")
+@click.option("--sensing", type=click.Choice(SENSING), default=None, help="gnss: GNSS + Wi-Fi; uvdar: UVDAR only, no radio  [default: gnss]")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="run folder  [default: a new folder under runs/]")
+@click.option("--hover", type=click.FloatRange(0), default=None, help="hover after take-off, before flocking [s]  [default: 10]")
+@click.option("--dune-height", type=click.FloatRange(0, 50), default=None, help="highest dune [m]  [default: 2.5]")
+@click.option("--gnss-sigma", type=click.FloatRange(0), default=None, help="independent per-receiver GNSS error σ per axis [m]; 0: relative positions exact  [default: 0.3]")
+@click.option("--gnss-common-sigma", type=click.FloatRange(0), default=None, help="common-mode GNSS error σ per axis [m]  [default: 1.5]")
+@click.option("--wind", type=click.FloatRange(0, 30), default=None, help="mean wind [m/s], gusts scale with it; 0: no wind  [default: 2.5]")
+@click.option("--wifi-delay", type=click.FloatRange(0), default=None, metavar="MS", help="fixed radio delay [ms]  [default: 0]")
+@click.option("--wifi-jitter", type=click.FloatRange(0), default=None, metavar="MS", help="σ of the normal delay jitter [ms]  [default: 0]")
+@click.option("--wifi-loss", type=click.FloatRange(0, 1), default=None, metavar="P", help="Bernoulli loss probability  [default: 0]")
+@click.option("--wifi-range", type=click.FloatRange(0, min_open=True), default=None, metavar="M", help="hard range cut-off [m]  [default: 100]")
+@click.option("--wifi-distance-loss", type=click.FloatRange(0), default=None, metavar="M", help="loss (d / M)²; 0: off  [default: 80]")
+@click.option("--wifi-burst", default=None, metavar="PE,PX[,LB[,LG]]", help="Gilbert–Elliott: P(good→bad), P(bad→good), loss when bad (1), when good (0)")
+@click.option("--wifi-partition", default=None, metavar="0,1|2,3", help="radio groups that cannot hear each other")
+@click.option("--uvdar-range", type=click.FloatRange(0, min_open=True), default=None, metavar="M", help="UVDAR maximum range [m]  [default: 15]")
+@click.option("--uvdar-range-noise", type=click.FloatRange(0), default=None, metavar="X", help="scale on UVDAR's geometric range noise  [default: 1]")
+@click.option("--uvdar-cameras", type=click.IntRange(1, 6), default=None, help="cameras evenly spaced in yaw  [default: 2]")
+@click.option("--tick-timeout", type=click.FloatRange(0.05), default=None, help="lockstep: how long the world waits for an agent each tick [s]  [default: 2]")
 @click.option("-q", "--quiet", is_flag=True, help="no progress output")
 @_flocking_options
-def run(agents, duration, seed, mode, pace, out, hover, dune_height, tick_timeout, quiet, **flocking):
+def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, hover, dune_height, gnss_sigma,
+        gnss_common_sigma, wind, wifi_delay, wifi_jitter, wifi_loss, wifi_range, wifi_distance_loss, wifi_burst,
+        wifi_partition, uvdar_range, uvdar_range_noise, uvdar_cameras, tick_timeout, quiet, **flocking):
     """Fly a swarm: router + world + N agent processes, then print the summary.
 
-    Writes scenario.json, metrics.csv (as it goes), summary.json and logs/ (one file per
-    process) in the run folder. Exit code 0 when the run completed, 1 when a process
+    SCENARIO_FILE (optional, TOML, see scenarios/) sets everything a run takes; flags
+    override it. Writes scenario.json, metrics.csv (as it goes), summary.json and logs/
+    (one file per process) in the run folder; with --seeds K, one folder per seed and a
+    table (seeds.md, seeds.csv). Exit code 0 when every run completed, 1 when a process
     failed, 2 for bad input, 130 when interrupted.
     """
-    overrides = {
-        "agents": agents, "seed": seed, "mode": mode, "pace": pace, "duration_s": duration,
+    from zswarm.cli.scenario import deep_update, load_file
+
+    flags = {
+        "agents": agents, "seed": seed, "mode": mode, "pace": pace, "sensing": sensing, "duration_s": duration,
         "hover_s": hover, "terrain": {"dune_height_m": dune_height},
+        "gnss": {"sigma": gnss_sigma, "common_sigma": gnss_common_sigma},
+        "wind": {"speed": wind},
+        "wifi": {"delay_ms": wifi_delay, "jitter_ms": wifi_jitter, "loss": wifi_loss, "range_m": wifi_range,
+                 "distance_loss_ref_m": wifi_distance_loss},
+        "uvdar": {"max_range": uvdar_range, "range_noise_scale": uvdar_range_noise},
         "lockstep": {"tick_timeout_s": tick_timeout},
-        "flocking": {k: v for k, v in flocking.items() if v is not None},
+        "flocking": dict(flocking),
     }
+    if wifi_burst is not None:
+        b = _csv_floats(wifi_burst, "--wifi-burst", (2, 4))
+        flags["wifi"]["burst"] = dict(zip(("p_enter", "p_exit", "loss_bad", "loss_good"), b))
+    if wifi_partition is not None:
+        flags["wifi"]["partitions"] = _partition(wifi_partition)
+    if uvdar_cameras is not None:
+        flags["uvdar"]["cameras_deg"] = [90.0 + 360.0 * k / uvdar_cameras for k in range(uvdar_cameras)]
+    flags = _drop_none(flags)
     try:
-        sc = resolve(overrides)
+        base = load_file(scenario_file) if scenario_file is not None else {}
+        sc = resolve(deep_update(base, flags))
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
-    sc["run_id"] = f"r{secrets.token_hex(4)}"
-    out_dir = out or _new_run_dir(agents, seed)
+    out_dir = out or _new_run_dir(sc["agents"], sc["seed"], sc.get("name") or None)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise click.UsageError(f"run folder {out_dir} exists and is not empty")
     out_dir.mkdir(parents=True, exist_ok=True)
 
     from zswarm.cli.launcher import Launcher  # import late: --help stays fast
+    from zswarm.cli.seeds import write_table
 
-    launcher = Launcher(sc, out_dir, quiet=quiet)
+    runs = [sc] if seeds is None else [resolve(deep_update(deep_update(base, flags), {"seed": sc["seed"] + k})) for k in range(seeds)]
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    rc, done = 0, []
     try:
-        rc = launcher.run()
+        for k, one in enumerate(runs):
+            one["run_id"] = f"r{secrets.token_hex(4)}"
+            folder = out_dir if seeds is None else out_dir / f"seed-{one['seed']}"
+            if seeds is not None:
+                click.echo(f"== seed {one['seed']} ({k + 1} of {seeds}) -> {folder}")
+            launcher = Launcher(one, folder, quiet=quiet)
+            try:
+                rc_one = launcher.run()
+            finally:
+                launcher.stop_all()
+            rc = rc or rc_one
+            if (folder / "summary.json").exists():
+                done.append(folder)
     except KeyboardInterrupt:
         click.echo("\ninterrupted: stopping every process", err=True)
         rc = 130
     finally:
-        launcher.stop_all()
         signal.signal(signal.SIGTERM, previous)
+    if seeds is not None and done:
+        click.echo(write_table(done, out_dir))
     sys.exit(rc)
+
+
+def _drop_none(d: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            v = _drop_none(v)
+            if v:
+                out[k] = v
+        elif v is not None:
+            out[k] = v
+    return out
 
 
 def _raise_interrupt(*_):
     raise KeyboardInterrupt
 
 
-def _new_run_dir(agents: int, seed: int) -> Path:
-    base = Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-n{agents}-s{seed}"
+def _new_run_dir(agents: int, seed: int, name: str | None = None) -> Path:
+    tag = f"{name}-" if name else ""
+    base = Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}n{agents}-s{seed}"
     path, k = base, 1
     while path.exists():
         k += 1

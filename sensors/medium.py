@@ -1,12 +1,21 @@
-"""The radio medium, stepped inside the world's tick loop (as an ns-3 co-simulation would).
+"""The Wi-Fi medium, stepped inside the world's tick loop (as an ns-3 co-simulation would).
 
 Agents transmit; the world hands each transmission to :meth:`Medium.transmit` with the
-true positions, and at each tick :meth:`Medium.deliver` returns, per receiver, what
+true positions, and at each tick :meth:`Medium.deliver` returns, per receiver, what has
 arrived by then. Payloads are opaque to the medium. Working in sim time keeps lockstep
-runs deterministic whatever the delay.
+runs deterministic whatever the delay and loss.
 
-This is the ideal link (no loss; a fixed delay, 0 by default): the impaired Wi-Fi model
-extends it.
+Per sender–receiver pair and message (robotsim's link model, DESIGN §5):
+
+* delay = fixed + jitter, jitter ~ N(0, σ) clipped so the delay is never negative;
+* loss: independent Bernoulli(p), plus distance-based loss (d / d_ref)² when d_ref > 0
+  (robotsim: 80 m), plus a hard range cut-off (robotsim: 100 m); all combine as
+  independent causes;
+* optional bursty loss: a Gilbert–Elliott chain per link (good ↔ bad), stepped once per
+  message, with its own loss probability in each state (as netem's ``gemodel``);
+* optional partitions: groups of agents; nothing crosses between groups.
+
+Every random draw comes from one seeded generator, in a fixed order.
 """
 
 from __future__ import annotations
@@ -14,37 +23,128 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections import defaultdict
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 
-class Medium:
-    """Broadcast medium for ``n`` radios. delay: fixed latency [s] >= 0."""
+@dataclass(frozen=True)
+class Burst:
+    """Gilbert–Elliott: P(good→bad), P(bad→good) per message; loss in each state."""
 
-    def __init__(self, n: int, delay: float = 0.0):
-        if delay < 0:
-            raise ValueError("delay must be >= 0")
+    p_enter: float = 0.0  # P(good → bad)
+    p_exit: float = 1.0  # P(bad → good)
+    loss_bad: float = 1.0
+    loss_good: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.p_enter > 0
+
+
+@dataclass(frozen=True)
+class WifiParams:
+    delay_ms: float = 0.0  # fixed delay [ms]
+    jitter_ms: float = 0.0  # σ of the normal jitter [ms]
+    loss: float = 0.0  # Bernoulli loss probability
+    range_m: float = 100.0  # hard cut-off [m] (robotsim); inf for none
+    distance_loss_ref_m: float = 0.0  # loss (d / ref)² when > 0 (robotsim: 80 m)
+    burst: Burst = field(default_factory=Burst)
+    partitions: tuple[tuple[int, ...], ...] = ()  # groups that cannot hear each other
+
+    def __post_init__(self):
+        if self.delay_ms < 0 or self.jitter_ms < 0:
+            raise ValueError("wifi delay and jitter must be >= 0")
+        if not 0 <= self.loss <= 1:
+            raise ValueError("wifi loss must be in [0, 1]")
+        if not self.range_m > 0:
+            raise ValueError("wifi range must be > 0")
+        if self.distance_loss_ref_m < 0:
+            raise ValueError("wifi distance-loss reference must be >= 0")
+        b = self.burst
+        for name in ("p_enter", "p_exit", "loss_bad", "loss_good"):
+            if not 0 <= getattr(b, name) <= 1:
+                raise ValueError(f"wifi burst {name} must be in [0, 1]")
+
+
+def wifi_params(section: dict) -> WifiParams:
+    """WifiParams from a scenario's ``wifi`` table (``burst`` a sub-table, ``partitions`` lists)."""
+    d = dict(section)
+    d["burst"] = Burst(**d.get("burst", {}))
+    d["partitions"] = tuple(tuple(int(i) for i in g) for g in d.get("partitions", ()))
+    return WifiParams(**d)
+
+
+class Medium:
+    """Broadcast medium for ``n`` radios."""
+
+    def __init__(self, n: int, params: WifiParams | None = None, seed: int = 0):
         self.n = n
-        self.delay = float(delay)
+        self.p = params or WifiParams()
+        self.rng = np.random.default_rng([seed, 0x3ED1])
         self._queue: list[tuple[float, int, int, Any]] = []
         self._seq = itertools.count()  # keeps delivery order stable for equal times
-        self.sent = 0  # receptions attempted (one per sender-receiver pair)
+        self._bad = np.zeros((n, n), dtype=bool)  # Gilbert–Elliott state per link
+        self.set_partitions(self.p.partitions)
+        self.sent = 0  # receptions attempted (one per sender–receiver pair)
         self.delivered = 0
+        self.delays: list[float] = []  # [s], of delivered messages
+
+    def set_partitions(self, groups) -> None:
+        """Split the radios into groups that cannot hear each other; () heals."""
+        g = np.zeros(self.n, dtype=int)
+        for k, members in enumerate(groups, start=1):
+            for i in members:
+                if 0 <= i < self.n:
+                    g[i] = k
+        self._group = g
 
     def transmit(self, sender: int, payload: Any, t: float, positions: np.ndarray) -> None:
-        """Broadcast ``payload`` from ``sender`` at sim time ``t`` [s]; positions (n, 3) [m]."""
-        for receiver in range(self.n):
-            if receiver == sender:
-                continue
-            self.sent += 1
-            heapq.heappush(self._queue, (t + self.delay, next(self._seq), receiver, payload))
+        """Broadcast ``payload`` from ``sender`` at sim time ``t`` [s]; positions (n, 3) [m] true."""
+        p = self.p
+        receivers = np.array([r for r in range(self.n) if r != sender], dtype=int)
+        if receivers.size == 0:
+            return
+        self.sent += receivers.size
+        m = receivers.size
+        d = np.linalg.norm(positions[receivers] - positions[sender], axis=1)
+        u = self.rng.random((m, 3))  # fixed draw order: Bernoulli, distance, burst
+        lost = u[:, 0] < p.loss
+        if p.distance_loss_ref_m > 0:
+            lost |= u[:, 1] < np.minimum(1.0, (d / p.distance_loss_ref_m) ** 2)
+        lost |= d > p.range_m
+        lost |= self._group[receivers] != self._group[sender]
+        if p.burst.enabled:
+            bad = self._bad[sender, receivers]
+            flip = self.rng.random(m)
+            bad = np.where(bad, flip >= p.burst.p_exit, flip < p.burst.p_enter)
+            self._bad[sender, receivers] = bad
+            lost |= u[:, 2] < np.where(bad, p.burst.loss_bad, p.burst.loss_good)
+        delay = np.full(m, p.delay_ms / 1000.0)
+        if p.jitter_ms > 0:
+            delay = np.maximum(0.0, delay + self.rng.normal(0.0, p.jitter_ms / 1000.0, m))
+        for r, dl in zip(receivers[~lost], delay[~lost]):
+            heapq.heappush(self._queue, (t + float(dl), next(self._seq), int(r), (payload, float(dl))))
 
     def deliver(self, t: float) -> dict[int, list]:
         """Everything due by sim time ``t`` [s], per receiver, in arrival order."""
         out: dict[int, list] = defaultdict(list)
         while self._queue and self._queue[0][0] <= t + 1e-9:
-            _, _, receiver, payload = heapq.heappop(self._queue)
+            _, _, receiver, (payload, dl) = heapq.heappop(self._queue)
             out[receiver].append(payload)
             self.delivered += 1
+            self.delays.append(dl)
         return out
+
+    def stats(self) -> dict:
+        """radio_sent, radio_delivered, radio_loss_measured, radio_delay_p50_ms, radio_delay_p99_ms."""
+        lost = self.sent - self.delivered - len(self._queue)
+        d = np.array(self.delays) * 1000.0
+        return {
+            "radio_sent": self.sent,
+            "radio_delivered": self.delivered,
+            "radio_loss_measured": round(lost / self.sent, 6) if self.sent else None,
+            "radio_delay_p50_ms": round(float(np.percentile(d, 50)), 3) if d.size else None,
+            "radio_delay_p99_ms": round(float(np.percentile(d, 99)), 3) if d.size else None,
+        }

@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from zswarm.sensors.medium import Medium
+from zswarm.sensors.medium import Medium, WifiParams
 from zswarm.world.metrics import order, pair_distances, steady_state_order, subgroups, tick_metrics
 from zswarm.world.terrain import generate_dunes, height_at
 
@@ -77,7 +77,7 @@ def test_ideal_medium_broadcasts_to_all_but_the_sender():
 
 
 def test_medium_delay_is_in_sim_time():
-    m = Medium(2, delay=0.3)
+    m = Medium(2, WifiParams(delay_ms=300.0))
     m.transmit(0, "a", 1.0, np.zeros((2, 3)))
     assert m.deliver(1.2) == {}
     assert m.deliver(1.3) == {1: ["a"]}

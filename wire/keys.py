@@ -2,6 +2,7 @@
 
 ``zswarm/<run>/agent/<i>/sensors``    world -> agent i: its own sensor data
 ``zswarm/<run>/agent/<i>/radio/rx``   medium (in the world) -> agent i: what its radio received
+``zswarm/<run>/agent/<i>/uvdar``      world -> agent i: UVDAR detections (uvdar sensing)
 ``zswarm/<run>/agent/<i>/reference``  agent i -> world: position + heading reference
 ``zswarm/<run>/radio/tx/<i>``         agent i -> medium (in the world): its GNSS state
 ``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
@@ -27,6 +28,10 @@ def sensors(run: str, i: int | str) -> str:
 
 def radio_rx(run: str, i: int | str) -> str:
     return f"zswarm/{run}/agent/{i}/radio/rx"
+
+
+def uvdar(run: str, i: int | str) -> str:
+    return f"zswarm/{run}/agent/{i}/uvdar"
 
 
 def reference(run: str, i: int | str) -> str:

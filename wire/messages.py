@@ -36,6 +36,7 @@ class Kind(enum.IntEnum):
     REFERENCE = 2
     RADIO = 3
     RADIO_RX = 4
+    DETECTIONS = 5
 
 
 class Phase(enum.IntEnum):
@@ -256,3 +257,53 @@ def decode_delivery(buf: bytes) -> RadioDelivery:
         if not np.all(np.isfinite(rx["t"])) or np.any(rx["sender"] < 0):
             raise DecodeError("rx time not finite or sender negative")
     return RadioDelivery(sender, tick, t, rx)
+
+
+# --- UVDAR detections: the neighbours one agent's cameras see -------------------------
+
+#: One UVDAR track: neighbour id, time of its last measurement [s], position in the
+#: observer's heading frame [m], covariance [m²], bearing-only flag.
+DET_DTYPE = np.dtype(
+    [
+        ("id", "<i4"),
+        ("t", "<f8"),
+        ("position", "<f8", (3,)),
+        ("cov", "<f8", (3, 3)),
+        ("bearing_only", "u1"),
+    ]
+)
+
+
+@dataclass(frozen=True)
+class Detections:
+    """UVDAR output for agent ``sender`` at tick ``tick``: structured array of :data:`DET_DTYPE`."""
+
+    sender: int
+    tick: int
+    t: float
+    tracks: np.ndarray
+
+    def encode(self) -> bytes:
+        d = np.ascontiguousarray(self.tracks, dtype=DET_DTYPE)
+        return _header(Kind.DETECTIONS, self.sender, self.tick, self.t) + _RX_COUNT.pack(len(d)) + d.tobytes()
+
+
+def decode_detections(buf: bytes) -> Detections:
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, Kind.DETECTIONS)
+    off = _HEADER.size
+    if len(buf) < off + _RX_COUNT.size:
+        raise DecodeError(f"detections of {len(buf)} bytes")
+    (n,) = _RX_COUNT.unpack_from(buf, off)
+    if n > MAX_RX:
+        raise DecodeError(f"{n} detections")
+    off += _RX_COUNT.size
+    if len(buf) != off + n * DET_DTYPE.itemsize:
+        raise DecodeError(f"detections of {len(buf)} bytes for {n} tracks")
+    d = np.frombuffer(buf, dtype=DET_DTYPE, count=n, offset=off).copy()
+    if n:
+        _check_vec("detection position", d["position"], MAX_ABS_POSITION_M)
+        _check_vec("detection covariance", d["cov"], 1.0e6)
+        if not np.all(np.isfinite(d["t"])) or np.any(d["id"] < 0):
+            raise DecodeError("detection time not finite or id negative")
+    return Detections(sender, tick, t, d)

@@ -123,6 +123,18 @@ class Scene:
         frac = np.array([h[2] if h[0] >= 0 else 1.0 for h in hits])
         return below + frac * max_range
 
+    def line_of_sight(self, pos: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """For (m, 2) index pairs (i, j): True where the ray from UAV i's centre to UAV j's
+        centre first hits UAV j (terrain and other UAVs occlude). Batches of 16,384 rays."""
+        out = np.zeros(len(pairs), dtype=bool)
+        for start in range(0, len(pairs), 16384):
+            chunk = pairs[start:start + 16384]
+            hits = p.rayTestBatch(pos[chunk[:, 0]].tolist(), pos[chunk[:, 1]].tolist(), physicsClientId=self.cid)
+            target = np.array([self.ids[j] for j in chunk[:, 1]])
+            first = np.array([h[0] for h in hits])
+            out[start:start + len(chunk)] = (first == target) | (first < 0)
+        return out
+
     def close(self) -> None:
         if p.isConnected(self.cid):
             p.disconnect(self.cid)

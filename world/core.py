@@ -14,13 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from zswarm.sensors.medium import Medium
-from zswarm.wire.messages import RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
+from zswarm.sensors import rangefinder, uvdar
+from zswarm.sensors.gnss import Gnss, GnssParams
+from zswarm.sensors.medium import Medium, wifi_params
+from zswarm.wire.messages import DET_DTYPE, RX_DTYPE, Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.airframe import Airframe
 from zswarm.world.flightstack import TrackerLimits
 from zswarm.world.metrics import METRIC_COLUMNS, steady_state_order, tick_metrics
 from zswarm.world.swarm import Swarm
 from zswarm.world.terrain import Terrain, generate_dunes, height_at
+from zswarm.world.wind import Wind, WindParams
 
 
 def start_layout(n: int, spacing: float, jitter: float, heading: float | None, spread_deg: float, seed: int):
@@ -90,9 +93,20 @@ class WorldCore:
         )
         self.takeoff_z = float(ground.max() + scenario["takeoff_altitude_m"])
         self.swarm.set_goals(slice(None), np.column_stack([xy, np.full(self.n, self.takeoff_z)]), headings)
-        self.medium = Medium(self.n, delay=float(scenario["radio"]["delay_ms"]) / 1000.0)
+        # every model draws from its own seeded stream, so switching one off leaves the others
+        self.sensing = scenario["sensing"]
+        self.medium = Medium(self.n, wifi_params(scenario["wifi"]), self.seed)
+        self.gnss = Gnss(self.n, GnssParams(**scenario["gnss"]), self.seed)
+        self.gnss_error = self.gnss.error  # the error of the fix the agents hold now [m]
+        self.rangefinder = rangefinder.RangefinderParams(**scenario["rangefinder"])
+        self._rf_rng = np.random.default_rng([self.seed, 0x4A6E])
+        self.wind = Wind(WindParams(**scenario["wind"]), self.seed)
+        self.uvdar_params = uvdar.UvdarParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in scenario["uvdar"].items()})
+        self.uvdar = uvdar.UvdarTracker(self.n, self.uvdar_params)
+        self._uv_rng = np.random.default_rng([self.seed, 0x0FDA])
+        self._uv_period = max(1, int(round(self.substeps / (self.uvdar_params.rate_hz * self.control_dt))))
+        self.uvdar_seen = 0  # detections made (observer–neighbour pairs), for the summary
         self.d_lim = float(scenario["flocking"]["d_lim"])
-        self.rangefinder_max = float(scenario["rangefinder_max_m"])
         self.mode = scenario["mode"]
         self.tick = 0
         self.phase = Phase.TAKEOFF
@@ -141,17 +155,67 @@ class WorldCore:
     # -- sensors --------------------------------------------------------------------
 
     def sensor_frames(self) -> list[SensorFrame]:
-        """This tick's own-sensor frame for every agent: GNSS pose, rangefinder height."""
+        """This tick's own-sensor frame for every agent: GNSS fix (5 Hz), rangefinder height."""
         self._update_phase()
         st = self.swarm.state
-        hag = self.swarm.scene.rangefinder(st.position, self.rangefinder_max)
+        if self.tick > 0:
+            self.gnss_error = self.gnss.step(self.control_dt)
+        pos = st.position + self.gnss_error
+        heading = (st.heading + self.gnss.heading_noise() + np.pi) % (2 * np.pi) - np.pi
+        true_range = self.swarm.scene.rangefinder(st.position, self.rangefinder.max_range)
+        hag = rangefinder.measure(true_range, self.rangefinder, self._rf_rng)
         return [
             SensorFrame(
                 i, self.tick, self.t, Phase.CRASHED if self.swarm.crashed[i] else self.phase,
-                tuple(st.position[i]), tuple(st.velocity[i]), float(st.heading[i]), float(hag[i]),
+                tuple(pos[i]), tuple(st.velocity[i]), float(heading[i]), float(hag[i]),
             )
             for i in range(self.n)
         ]
+
+    def _uvdar_update(self) -> None:
+        """One UVDAR frame (10 Hz): who sees whom, measured in each observer's heading frame."""
+        st = self.swarm.state
+        live = ~self.swarm.crashed
+        pos, hdg = st.position, st.heading
+        d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+        cand = np.argwhere((d <= self.uvdar_params.max_range) & ~np.eye(self.n, dtype=bool) & live[:, None] & live[None, :])
+        los = np.zeros((self.n, self.n), dtype=bool)
+        if len(cand):
+            los[cand[:, 0], cand[:, 1]] = self.swarm.scene.line_of_sight(pos, cand)
+        vis = uvdar.visible(pos, hdg, los, self.uvdar_params)
+        offsets = np.zeros((self.n, self.n, 3))
+        covs = np.zeros((self.n, self.n, 3, 3))
+        obs, nb = np.nonzero(vis)
+        if obs.size:
+            rel_world = pos[nb] - pos[obs]
+            c, s_ = np.cos(hdg[obs]), np.sin(hdg[obs])
+            rel_body = np.stack([c * rel_world[:, 0] + s_ * rel_world[:, 1], -s_ * rel_world[:, 0] + c * rel_world[:, 1], rel_world[:, 2]], axis=1)
+            meas, cov, _ = uvdar.measure(rel_body, self.uvdar_params, self._uv_rng)
+            # store in world axes: a track held while unseen then moves with its observer
+            R = np.zeros((obs.size, 3, 3))
+            R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s_, s_, c, 1.0
+            offsets[obs, nb] = np.einsum("mij,mj->mi", R, meas)
+            covs[obs, nb] = np.einsum("mij,mjk,mlk->mil", R, cov, R)
+            self.uvdar_seen += obs.size
+        self.uvdar.update(self.swarm.t, vis, offsets, covs)
+
+    def detections(self) -> list[Detections]:
+        """Each agent's UVDAR tracks now, in its heading frame (uvdar sensing)."""
+        self._uvdar_update()
+        st = self.swarm.state
+        out = []
+        for i in range(self.n):
+            ids, off, cov, age = self.uvdar.tracks(i, self.swarm.t)
+            rec = np.zeros(len(ids), dtype=DET_DTYPE)
+            if len(ids):
+                c, s_ = np.cos(st.heading[i]), np.sin(st.heading[i])
+                Rt = np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]])  # world -> heading frame
+                rec["id"] = ids
+                rec["t"] = self.swarm.t - age
+                rec["position"] = off @ Rt.T
+                rec["cov"] = np.einsum("ij,mjk,lk->mil", Rt, cov, Rt)
+            out.append(Detections(i, self.tick, self.t, rec))
+        return out
 
     def deliveries(self, everyone: bool = True) -> list[RadioDelivery]:
         """What the medium delivers by now, per agent (only non-empty ones unless ``everyone``)."""
@@ -177,7 +241,8 @@ class WorldCore:
         i = ref.sender
         if self.phase != Phase.FLOCK or self.swarm.crashed[i]:
             return False
-        self.swarm.set_goals(i, np.asarray(ref.position), ref.heading)
+        # the flight stack flies in the GNSS frame: a fix that is off by e puts the UAV off by −e
+        self.swarm.set_goals(i, np.asarray(ref.position) - self.gnss_error[i], ref.heading)
         return True
 
     def transmit(self, pkt: RadioPacket) -> None:
@@ -196,11 +261,14 @@ class WorldCore:
         ``between_steps()``, if given, runs after every physics step (realtime pacing and
         radio delivery hook in there)."""
         s = self.swarm
-        for _ in range(self.substeps):
+        for k in range(self.substeps):
+            s.wind = self.wind.step(s.dt)
             ground = height_at(self.terrain, s.state.position[:, :2])
             for crash in s.step(ground):
                 who = " and ".join(f"agent {a}" for a in crash.agents)
                 self.events.append(Event(crash.t, "crash", f"{who} hit {'each other' if crash.kind == 'uav' else 'the terrain'}"))
+            if self.sensing == "uvdar" and (k + 1) % self._uv_period == 0 and k + 1 < self.substeps:
+                self._uvdar_update()  # the 10 Hz frames between ticks; the tick's own is in detections()
             if between_steps is not None:
                 between_steps()
         self.tick += 1
@@ -254,8 +322,8 @@ class WorldCore:
             "takeoff_time_s": None if self.t_takeoff_end is None else round(self.t_takeoff_end, 3),
             "ticks": self.tick,
             "silent_agent_ticks": self._silent_ticks,
-            "radio_sent": self.medium.sent,
-            "radio_delivered": self.medium.delivered,
+            **self.medium.stats(),
+            "uvdar_detections": self.uvdar_seen,
             "events": [e.as_dict() for e in self.events],
         }
 

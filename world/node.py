@@ -116,6 +116,7 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
         block = zenoh.CongestionControl.BLOCK
         sensor_pubs = [session.declare_publisher(keys.sensors(run, i), congestion_control=block) for i in range(n)]
         rx_pubs = [session.declare_publisher(keys.radio_rx(run, i), congestion_control=block) for i in range(n)]
+        uv_pubs = [session.declare_publisher(keys.uvdar(run, i), congestion_control=block) for i in range(n)]
         subs = [
             session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
             session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
@@ -134,6 +135,9 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
             while not core.done and not stop.is_set():
                 for pub, frame in zip(sensor_pubs, core.sensor_frames()):
                     pub.put(frame.encode())
+                if not need_radio:
+                    for pub, det in zip(uv_pubs, core.detections()):
+                        pub.put(det.encode())
                 if lockstep:
                     m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop, breakdown)
                 else:

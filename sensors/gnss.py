@@ -1,0 +1,75 @@
+"""GNSS position and heading error: a random walk pulled back to the truth.
+
+As robotsim does, each error component is an Ornstein–Uhlenbeck process: stationary
+standard deviation σ, correlation time τ. It is split (DESIGN §5) into
+
+* a common-mode part shared by every receiver in the area (atmosphere, ephemeris,
+  satellite clocks): σ ≈ 1.5 m (the paper's figure), slow (τ = 300 s, the order of the
+  correlation times GNSS/INS filters assume for pseudorange errors);
+* an independent per-receiver part (multipath, receiver noise): tens of centimetres for
+  standalone receivers, centimetres with RTK. Only this part reaches the relative
+  positions the law uses. τ = 10 s (assumed: multipath decorrelates in seconds on a moving
+  platform).
+
+Vertical errors are ``vertical_ratio`` times the horizontal ones (VDOP > HDOP). The
+heading gets white noise of ``heading_sigma_deg``. Units: m, s, degrees as named.
+Everything is seeded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GnssParams:
+    sigma: float = 0.3  # independent per-receiver σ, per axis [m]
+    common_sigma: float = 1.5  # common-mode σ, per axis [m]
+    tau: float = 10.0  # per-receiver correlation time [s]
+    common_tau: float = 300.0  # common-mode correlation time [s]
+    vertical_ratio: float = 0.0  # vertical σ / horizontal σ (0: height from rangefinder/baro, as MRS)
+    heading_sigma_deg: float = 1.0  # heading noise σ [deg]
+
+    def __post_init__(self):
+        for name in ("sigma", "common_sigma", "vertical_ratio", "heading_sigma_deg"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"gnss.{name} must be >= 0")
+        for name in ("tau", "common_tau"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"gnss.{name} must be > 0")
+
+
+def ou_step(x: np.ndarray, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
+    """Exact OU update over ``dt``: keeps a stationary x ~ N(0, σ²) stationary."""
+    a = np.exp(-dt / tau)
+    return a * x + sigma * np.sqrt(1.0 - a * a) * rng.standard_normal(x.shape)
+
+
+class Gnss:
+    """Errors of ``n`` receivers; :meth:`step` advances them by ``dt`` and returns them."""
+
+    def __init__(self, n: int, params: GnssParams, seed: int):
+        self.p = params
+        self.rng = np.random.default_rng([seed, 0x6E55])
+        scale = np.array([1.0, 1.0, params.vertical_ratio])
+        self._scale = scale
+        # start from the stationary distribution, as a receiver that has been on a while
+        self.common = self.rng.standard_normal(3) * params.common_sigma
+        self.independent = self.rng.standard_normal((n, 3)) * params.sigma
+
+    @property
+    def error(self) -> np.ndarray:
+        """Current position errors (n, 3) [m]: measured = true + error."""
+        return (self.common[None, :] + self.independent) * self._scale
+
+    def step(self, dt: float) -> np.ndarray:
+        p = self.p
+        self.common = ou_step(self.common, dt, p.common_sigma, p.common_tau, self.rng)
+        self.independent = ou_step(self.independent, dt, p.sigma, p.tau, self.rng)
+        return self.error
+
+    def heading_noise(self) -> np.ndarray:
+        """Heading errors (n,) [rad] for one fix."""
+        return np.radians(self.p.heading_sigma_deg) * self.rng.standard_normal(self.independent.shape[0])
