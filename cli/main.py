@@ -133,7 +133,8 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
         base = load_file(scenario_file) if scenario_file is not None else {}
         sc = resolve(deep_update(base, flags))
     except ScenarioError as e:
-        raise click.UsageError(str(e)) from None
+        where = f"{scenario_file}: " if scenario_file is not None and not str(e).startswith(str(scenario_file)) else ""
+        raise click.UsageError(f"{where}{e}") from None
     out_dir = out or _new_run_dir(sc["agents"], sc["seed"], sc.get("name") or None)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise click.UsageError(f"run folder {out_dir} exists and is not empty")

@@ -16,6 +16,8 @@ import tomllib
 from pathlib import Path
 
 from zswarm.agent.flocking import MODES, FlockingParams
+from zswarm.world.faults import FaultError
+from zswarm.world.faults import check as check_fault
 from zswarm.sensors.gnss import GnssParams
 from zswarm.sensors.medium import wifi_params
 from zswarm.sensors.rangefinder import RangefinderParams
@@ -65,6 +67,9 @@ DEFAULTS: dict = {
     },
     "uvdar": _fields(UvdarParams),
     "lockstep": {"tick_timeout_s": 2.0, "startup_timeout_s": 90.0},
+    # a UAV whose agent is silent this long hovers, and lands after land_after_s more
+    "failsafe": {"reference_timeout_s": 1.0, "land_after_s": 5.0},
+    "faults": [],
     "flocking": {},
 }
 
@@ -184,6 +189,14 @@ def resolve(overrides: dict) -> dict:
         wifi_params(w)
     except (TypeError, ValueError) as e:
         raise ScenarioError(f"wifi: {e}") from None
+    _number("failsafe.reference_timeout_s", sc["failsafe"]["reference_timeout_s"], minimum=0.2)
+    _number("failsafe.land_after_s", sc["failsafe"]["land_after_s"], minimum=0)
+    if not isinstance(sc["faults"], list):
+        raise ScenarioError("faults: expected a list of [[faults]] tables")
+    try:
+        sc["faults"] = sorted((check_fault(f, n, f"faults[{k}]") for k, f in enumerate(sc["faults"])), key=lambda f: f["t"])
+    except FaultError as e:
+        raise ScenarioError(str(e)) from None
     _number("lockstep.tick_timeout_s", sc["lockstep"]["tick_timeout_s"], minimum=0.05)
     _number("lockstep.startup_timeout_s", sc["lockstep"]["startup_timeout_s"], minimum=1)
     return sc

@@ -58,19 +58,24 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert '"d_lim": 10.8' in sc and '"run_id"' in sc
 
 
+#: every random model on: GNSS (default), wind (default), a lossy, jittery, bursty link
+ALL_MODELS = ("--wifi-loss", 0.2, "--wifi-delay", 100, "--wifi-jitter", 30, "--wifi-burst", "0.05,0.3", "--wind", 3)
+
+
 def test_same_seed_twice_gives_the_same_summary(tmp_path):
     summaries = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        res = zswarm("run", "-n", 3, "--seed", 5, "--duration", 8, "--hover", 2, "--out", out, "-q")
+        res = zswarm("run", "-n", 3, "--seed", 5, "--duration", 8, "--hover", 2, *ALL_MODELS, "--out", out, "-q")
         assert res.returncode == 0, res.stderr
         summaries.append({k: v for k, v in read_summary(out).items() if k not in WALL_CLOCK_KEYS})
     assert summaries[0] == summaries[1]
     # and the seed matters
     out = tmp_path / "other"
-    assert zswarm("run", "-n", 3, "--seed", 6, "--duration", 8, "--hover", 2, "--out", out, "-q").returncode == 0
+    assert zswarm("run", "-n", 3, "--seed", 6, "--duration", 8, "--hover", 2, *ALL_MODELS, "--out", out, "-q").returncode == 0
     other = read_summary(out)
     assert other["min_pair_distance_m"] != summaries[0]["min_pair_distance_m"]
+    assert other["radio_delivered"] != summaries[0]["radio_delivered"]
 
 
 def test_2d_mode_holds_a_common_altitude(run_dir):

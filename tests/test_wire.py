@@ -8,7 +8,10 @@ import pytest
 
 from zswarm.wire import keys
 from zswarm.wire.messages import (
+    DET_DTYPE,
     RX_DTYPE,
+    Detections,
+    decode_detections,
     SCHEMA_VERSION,
     DecodeError,
     Phase,
@@ -111,3 +114,20 @@ def test_keys_are_scoped_and_ids_parse():
     with pytest.raises(ValueError):
         keys.check_run_id("a/b")
     assert keys.check_run_id("r0123abc") == "r0123abc"
+
+
+def test_detections_round_trip_and_reject_garbage():
+    d = np.zeros(2, dtype=DET_DTYPE)
+    d["id"] = [2, 5]
+    d["position"] = [[3, 1, 0], [-4, 2, 0.5]]
+    d["cov"] = np.eye(3) * 0.01
+    out = decode_detections(Detections(1, 4, 0.8, d).encode())
+    assert out.sender == 1 and np.array_equal(out.tracks, d)
+    bad = d.copy()
+    bad["cov"][0, 0, 0] = np.nan
+    with pytest.raises(DecodeError):
+        decode_detections(Detections(1, 4, 0.8, bad).encode())
+    with pytest.raises(DecodeError):
+        decode_detections(Detections(1, 4, 0.8, d).encode()[:-3])
+    with pytest.raises(DecodeError):  # a sensor frame is not a detection list
+        decode_detections(_frame().encode())

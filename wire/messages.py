@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 MAGIC = b"ZS"
 
 _HEADER = struct.Struct("<2sBBiId")
@@ -158,7 +158,10 @@ def decode_reference(buf: bytes) -> Reference:
 
 # --- sensor frame: what the world tells one agent about itself -------------------------
 
-_SENS_BODY = struct.Struct("<B3d3ddd")  # phase, position, velocity, heading, height
+_SENS_BODY = struct.Struct("<BB3d3ddd")  # phase, flags, position, velocity, heading, height
+
+#: SensorFrame.flags bit: the GNSS fix is valid (clear during a GNSS outage)
+FIX_VALID = 1
 
 
 @dataclass(frozen=True)
@@ -166,7 +169,8 @@ class SensorFrame:
     """One control tick's own sensor data for agent ``sender`` (the receiving agent's id).
 
     phase: :class:`Phase`; position [m] and velocity [m/s]: own GNSS fix, world frame;
-    heading [rad]; height_above_ground [m]: downward rangefinder.
+    heading [rad]; height_above_ground [m]: downward rangefinder; flags: :data:`FIX_VALID`
+    (without it, position and velocity carry no information).
     """
 
     sender: int
@@ -177,10 +181,15 @@ class SensorFrame:
     velocity: tuple[float, float, float]
     heading: float
     height_above_ground: float
+    flags: int = FIX_VALID
+
+    @property
+    def fix_valid(self) -> bool:
+        return bool(self.flags & FIX_VALID)
 
     def encode(self) -> bytes:
         return _header(Kind.SENSORS, self.sender, self.tick, self.t) + _SENS_BODY.pack(
-            int(self.phase), *self.position, *self.velocity, self.heading, self.height_above_ground
+            int(self.phase), int(self.flags), *self.position, *self.velocity, self.heading, self.height_above_ground
         )
 
 
@@ -190,14 +199,17 @@ def decode_sensors(buf: bytes) -> SensorFrame:
     if len(buf) != _HEADER.size + _SENS_BODY.size:
         raise DecodeError(f"sensor frame of {len(buf)} bytes")
     v = _SENS_BODY.unpack_from(buf, _HEADER.size)
-    if v[0] not in Phase._value2member_map_:
-        raise DecodeError(f"unknown phase {v[0]}")
-    _check_vec("position", v[1:4], MAX_ABS_POSITION_M)
-    _check_vec("velocity", v[4:7], MAX_ABS_VELOCITY)
-    _check_vec("heading", v[7], 1.0e3)
-    if not math.isfinite(v[8]) or v[8] < 0.0:
+    phase, flags, v = v[0], v[1], v[2:]
+    if phase not in Phase._value2member_map_:
+        raise DecodeError(f"unknown phase {phase}")
+    if flags & ~FIX_VALID:
+        raise DecodeError(f"unknown flags {flags:#x}")
+    _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
+    _check_vec("velocity", v[3:6], MAX_ABS_VELOCITY)
+    _check_vec("heading", v[6], 1.0e3)
+    if not math.isfinite(v[7]) or v[7] < 0.0:
         raise DecodeError("height above ground not finite or negative")
-    return SensorFrame(sender, tick, t, Phase(v[0]), tuple(v[1:4]), tuple(v[4:7]), v[7], v[8])
+    return SensorFrame(sender, tick, t, Phase(phase), tuple(v[0:3]), tuple(v[3:6]), v[6], v[7], flags)
 
 
 # --- radio delivery: what one agent's radio received ------------------------------------

@@ -113,15 +113,15 @@ class Scene:
         return sorted(pairs), sorted(ground)
 
     def rangefinder(self, pos: np.ndarray, max_range: float) -> np.ndarray:
-        """Downward ray cast from just under each body: distance to the first hit [m], or max_range."""
+        """Downward ray cast from just under each body: distance [m] from the body's centre
+        to the first hit, or ``max_range`` when nothing is within it."""
         below = self.af.half_extents[2] + 0.01
         start = pos.copy()
         start[:, 2] -= below
         end = start.copy()
-        end[:, 2] -= max_range
+        end[:, 2] -= max(max_range - below, 0.0)
         hits = p.rayTestBatch(start.tolist(), end.tolist(), physicsClientId=self.cid)
-        frac = np.array([h[2] if h[0] >= 0 else 1.0 for h in hits])
-        return below + frac * max_range
+        return np.array([below + h[2] * (max_range - below) if h[0] >= 0 else max_range for h in hits])
 
     def line_of_sight(self, pos: np.ndarray, pairs: np.ndarray) -> np.ndarray:
         """For (m, 2) index pairs (i, j): True where the ray from UAV i's centre to UAV j's

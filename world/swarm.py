@@ -64,6 +64,9 @@ class Swarm:
         self.rpm = np.full((self.n, 4), self.af.rpm_min)
         self.controller = SE3Controller(self.n, self.af, self.gains, dt)
         self.crashed = np.zeros(self.n, dtype=bool)
+        #: landing: terrain contact ends the landing (motors off), it is not a crash
+        self.landing = np.zeros(self.n, dtype=bool)
+        self.landed = np.zeros(self.n, dtype=bool)
         #: airborne: the UAV has left the ground once; terrain contact after that is a crash
         self.airborne = np.zeros(self.n, dtype=bool)
         self.crashes: list[Crash] = []
@@ -95,7 +98,7 @@ class Swarm:
         f_cmd = self.af.mix(wrench)
         self.rpm = motor_step(self.rpm, thrust_to_rpm(f_cmd, self.af), self.dt, self.af)
         thrust = rotor_thrust(self.rpm, self.af)
-        powered = ~self.crashed
+        powered = ~self.crashed & ~self.landed
         self.scene.apply(s.position, s.R, thrust, s.velocity - self.wind, powered)
         self.scene.step()
         self.steps += 1
@@ -112,11 +115,22 @@ class Swarm:
                 new.append(Crash(self.t, (i, j), "uav"))
                 self.crashed[[i, j]] = True
         for i in ground:
-            if self.airborne[i] and not self.crashed[i]:
+            if self.landing[i]:
+                self.landed[i] = True
+                self.landing[i] = False
+                self.airborne[i] = False
+            elif self.airborne[i] and not self.crashed[i] and not self.landed[i]:
                 new.append(Crash(self.t, (i,), "terrain"))
                 self.crashed[i] = True
         self.crashes.extend(new)
         return new
+
+    def rearm(self, i: int) -> None:
+        """Motors back on for a landed UAV: it takes off from where it is."""
+        self.landed[i] = False
+        self.landing[i] = False
+        self.airborne[i] = False
+        self.tracker.reset(i, self.state.position[i], self.state.heading[i])
 
     def close(self) -> None:
         self.scene.close()
