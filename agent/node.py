@@ -57,6 +57,7 @@ class Brain:
         self.table = NeighbourTable(agent_id)
         self.state = None  # the law's state, from the first flocking tick on
         self.tracks = None  # UVDAR sensing: the latest detections; None with GNSS + radio
+        self.last_target = None  # (position, heading) of the last reference
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
         """The packet that broadcasts our own GNSS fix."""
@@ -71,8 +72,15 @@ class Brain:
 
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""
+        if not f.fix_valid:
+            # no GNSS fix: keep asking for the last reference (the world ignores it anyway)
+            pos, heading = self.last_target or ((0.0, 0.0, 0.0), f.heading)
+            return Reference(self.id, f.tick, f.t, pos, heading)
         if f.phase != Phase.FLOCK:
-            # the world flies take-off and hover itself: hold where we are
+            # the world (take-off, hover, a failsafe) flies the UAV: hold where we are, and
+            # start the law afresh from wherever the UAV is when flocking resumes
+            self.state = None
+            self.last_target = (f.position, f.heading)
             return Reference(self.id, f.tick, f.t, f.position, f.heading)
         pos = np.asarray(f.position)
         if self.state is None:
@@ -85,7 +93,8 @@ class Brain:
         target, heading, self.state = reference_step(
             self.state, pos, f.height_above_ground, p_vec, self.params, self.mode
         )
-        return Reference(self.id, f.tick, f.t, tuple(float(x) for x in target), heading)
+        self.last_target = (tuple(float(x) for x in target), heading)
+        return Reference(self.id, f.tick, f.t, self.last_target[0], heading)
 
 
 class _World:
@@ -167,7 +176,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                         log.info("run complete at t=%.1f s", msg.t)
                         break
                     latest = msg
-                    if need_radio:
+                    if need_radio and msg.fix_valid:
                         tx_pub.put(brain.transmit(msg).encode())  # a fresh fix goes on air at once
                 elif kind == "radio" and need_radio:
                     brain.hear(msg.packets)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import click
 
+from zswarm.world.faults import LAUNCHER_ACTIONS
+
 PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = 5.0
 
@@ -130,33 +132,36 @@ class Launcher:
         sc["endpoint"] = endpoint
         self.scenario_path.write_text(json.dumps(sc, indent=2) + "\n")
         t0 = time.monotonic()
-        router = self.spawn("router", "router", "--listen", endpoint)
-        if not self._wait_port(port, 15.0, router):
-            click.echo(f"error: the Zenoh router did not start; see {router.log_path}", err=True)
+        self.router = self.spawn("router", "router", "--listen", endpoint)
+        if not self._wait_port(port, 15.0, self.router):
+            click.echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1
         world = self.spawn("world", "world", "--scenario", str(self.scenario_path), "--connect", endpoint, "--out", str(self.out))
-        agents = [
-            self.spawn(f"agent-{i}", "agent", "--id", str(i), "--scenario", str(self.scenario_path), "--connect", endpoint)
-            for i in range(int(sc["agents"]))
-        ]
+        self.agents = {i: self._spawn_agent(i) for i in range(int(sc["agents"]))}
+        agents = list(self.agents.values())
         self._say(f"run {sc['run_id']}: router + world + {len(agents)} agents started "
                   f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}")
         progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
+        self.faults = _LauncherFaults(self, [f for f in sc.get("faults", []) if f["action"] in LAUNCHER_ACTIONS], endpoint, port)
         try:
             while world.proc.poll() is None:
-                if router.proc.poll() is not None and not router.exit_reported:
-                    router.exit_reported = True
-                    click.echo(f"\nerror: the router died (exit code {router.proc.returncode}); see {router.log_path}", err=True)
+                if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
+                    self.router.exit_reported = True
+                    click.echo(f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}", err=True)
                     return 1
-                for a in agents:
+                for a in self.agents.values():
                     if a.proc.poll() not in (None, 0) and not a.exit_reported:
                         a.exit_reported = True
-                        progress.note(f"{a.name} exited with code {a.proc.returncode}; see {a.log_path}")
-                progress.update()
-                time.sleep(0.25)
+                        if a.pid not in self.faults.killed:
+                            progress.note(f"{a.name} exited with code {a.proc.returncode}; see {a.log_path}")
+                t_sim = progress.update()
+                if t_sim is not None:
+                    self.faults.step(t_sim)
+                time.sleep(0.05 if self.faults.pending else 0.25)
             progress.update(final=True)
         finally:
             progress.close()
+            self.faults.release()
         rc = world.proc.returncode
         if rc != 0:
             what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
@@ -164,23 +169,115 @@ class Launcher:
             return 1
         # let the agents see the end-of-run frame and leave on their own
         deadline = time.monotonic() + STOP_GRACE_S
-        for a in agents:
+        for a in self.agents.values():
             try:
                 a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
         summary_path = self.out / "summary.json"
         summary = json.loads(summary_path.read_text())
-        summary["processes"] = {c.name: c.pid for c in self.children}
-        summary["agent_exit_codes"] = {a.name: a.proc.returncode for a in agents}
+        pids: dict[str, list[int]] = {}
+        for c in self.children:
+            pids.setdefault(c.name, []).append(c.pid)
+        summary["processes"] = {k: v[0] if len(v) == 1 else v for k, v in pids.items()}
+        summary["agent_exit_codes"] = {a.name: a.proc.returncode for a in self.agents.values()}
+        agent_rejects = {a.name: _rejected_in_log(a.log_path) for a in self.agents.values()}
+        summary["rejected_by_process"] = {"world": summary.get("rejected_messages", 0), **agent_rejects}
+        summary["rejected_messages"] = sum(summary["rejected_by_process"].values())
+        summary["events"] = sorted(summary.get("events", []) + self.faults.events, key=lambda e: e["t"])
         summary["launcher_wall_time_s"] = round(time.monotonic() - t0, 3)
         summary_path.write_text(json.dumps(summary, indent=2) + "\n")
         click.echo(format_summary(summary, self.out))
         return 0 if summary.get("complete") else 1
 
+    def _spawn_agent(self, i: int) -> Child:
+        return self.spawn(f"agent-{i}", "agent", "--id", str(i), "--scenario", str(self.scenario_path), "--connect", self.sc["endpoint"])
+
     def _say(self, msg: str) -> None:
         if not self.quiet:
             click.echo(msg)
+
+
+def _rejected_in_log(path: Path) -> int:
+    """The agent's own count of rejected messages, from its exit line (0 if it never got there)."""
+    try:
+        for line in reversed(path.read_text(errors="replace").splitlines()):
+            if "exits (rejected " in line:
+                return int(line.split("exits (rejected ", 1)[1].split()[0])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+class _LauncherFaults:
+    """The faults only the launcher can do, because it owns the processes: kill, freeze,
+    respawn an agent; kill or restart the router. Timed by the sim time in metrics.csv."""
+
+    def __init__(self, launcher: "Launcher", faults: list[dict], endpoint: str, port: int):
+        self.l = launcher
+        self.pending = list(faults)
+        self.endpoint = endpoint
+        self.port = port
+        self.events: list[dict] = []
+        self.killed: set[int] = set()
+        self.frozen: list[tuple[float, Child]] = []  # (thaw at sim time, child)
+        self.router_down = False
+        self._router_back_at: float | None = None  # sim time [s]
+
+    def _event(self, t: float, text: str) -> None:
+        self.events.append({"t": round(t, 3), "kind": "fault", "detail": text})
+        if not self.l.quiet:
+            click.echo(f"\nfault at t={t:.1f} s: {text}", err=True)
+
+    def step(self, t: float) -> None:
+        for thaw_t, child in list(self.frozen):
+            if t >= thaw_t:
+                _signal_group(child.proc, signal.SIGCONT)
+                self.frozen.remove((thaw_t, child))
+                self._event(t, f"thaw {child.name} (pid {child.pid})")
+        if self._router_back_at is not None and t >= self._router_back_at:
+            self._router_back_at = None
+            self.l.router = self.l.spawn("router", "router", "--listen", self.endpoint)
+            self.router_down = False
+            self._event(t, f"router restarted (pid {self.l.router.pid})")
+        while self.pending and self.pending[0]["t"] <= t:
+            f = self.pending.pop(0)
+            a = f["action"]
+            if a in ("kill", "freeze", "respawn"):
+                i = int(f["agent"])
+                child = self.l.agents[i]
+                if a == "kill":
+                    self.killed.add(child.pid)
+                    _signal_group(child.proc, signal.SIGKILL)
+                    self._event(t, f"kill agent={i} (pid {child.pid}, SIGKILL)")
+                elif a == "freeze":
+                    _signal_group(child.proc, signal.SIGSTOP)
+                    self.frozen.append((t + float(f["duration"]), child))
+                    self._event(t, f"freeze agent={i} (pid {child.pid}, SIGSTOP for {f['duration']} s)")
+                else:
+                    if child.proc.poll() is None:
+                        self.killed.add(child.pid)
+                        _signal_group(child.proc, signal.SIGKILL)
+                        child.proc.wait()
+                    new = self.l._spawn_agent(i)
+                    self.l.agents[i] = new
+                    self._event(t, f"respawn agent={i} (pid {new.pid})")
+            elif a in ("router-kill", "router-restart"):
+                self.router_down = True
+                _signal_group(self.l.router.proc, signal.SIGKILL)
+                self.l.router.proc.wait()
+                self.l.router.exit_reported = True
+                if a == "router-restart":
+                    self._router_back_at = t + float(f["down"])
+                    self._event(t, f"kill router (SIGKILL), back in {f['down']} s")
+                else:
+                    self._event(t, "kill router for good (SIGKILL)")
+
+    def release(self) -> None:
+        """Never leave a child stopped: stop_all's SIGTERM must reach it."""
+        for _, child in self.frozen:
+            _signal_group(child.proc, signal.SIGCONT)
+        self.frozen.clear()
 
 
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:
@@ -221,13 +318,16 @@ class _Progress:
     def note(self, msg: str) -> None:
         click.echo(("\n" if self.tty and not self.quiet else "") + f"warning: {msg}", err=True)
 
-    def update(self, final: bool = False) -> None:
-        if self.quiet:
-            return
+    def update(self, final: bool = False) -> float | None:
+        """Show progress; return the sim time of the last metrics row (None before the first)."""
         row = self._tail()
-        if row is None:
-            return
-        t = float(row["t"])
+        try:
+            t = float(row["t"])
+            float(row["order"])
+        except (TypeError, ValueError):  # no row yet, or caught mid-write
+            return None
+        if self.quiet:
+            return t
         wall = time.monotonic() - self.t_wall
         frac = min(1.0, t / self.total) if not final else 1.0
         text = (f"sim {t:6.1f} s  {row['phase']:<7} x{t / max(wall, 1e-9):5.1f} real time  "
@@ -244,6 +344,7 @@ class _Progress:
             click.echo(f"{frac * 100:3.0f}%  {text}")
             while self.next_line <= frac:
                 self.next_line += 0.1
+        return t
 
     def close(self) -> None:
         if self.tty and not self.quiet and self._last_line:

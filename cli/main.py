@@ -95,11 +95,12 @@ def _partition(text: str) -> list[list[int]]:
 @click.option("--uvdar-range-noise", type=click.FloatRange(0), default=None, metavar="X", help="scale on UVDAR's geometric range noise  [default: 1]")
 @click.option("--uvdar-cameras", type=click.IntRange(1, 6), default=None, help="cameras evenly spaced in yaw  [default: 2]")
 @click.option("--tick-timeout", type=click.FloatRange(0.05), default=None, help="lockstep: how long the world waits for an agent each tick [s]  [default: 2]")
+@click.option("--fault", "faults", multiple=True, metavar='"t=30 kill agent=3"', help="a scripted fault (repeatable; added to the file's [[faults]]); see the README")
 @click.option("-q", "--quiet", is_flag=True, help="no progress output")
 @_flocking_options
 def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, hover, dune_height, gnss_sigma,
         gnss_common_sigma, wind, wifi_delay, wifi_jitter, wifi_loss, wifi_range, wifi_distance_loss, wifi_burst,
-        wifi_partition, uvdar_range, uvdar_range_noise, uvdar_cameras, tick_timeout, quiet, **flocking):
+        wifi_partition, uvdar_range, uvdar_range_noise, uvdar_cameras, tick_timeout, faults, quiet, **flocking):
     """Fly a swarm: router + world + N agent processes, then print the summary.
 
     SCENARIO_FILE (optional, TOML, see scenarios/) sets everything a run takes; flags
@@ -131,6 +132,13 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
     flags = _drop_none(flags)
     try:
         base = load_file(scenario_file) if scenario_file is not None else {}
+        if faults:
+            from zswarm.world.faults import FaultError, parse
+
+            try:
+                base = {**base, "faults": list(base.get("faults", [])) + [parse(f) for f in faults]}
+            except FaultError as e:
+                raise ScenarioError(f"--fault: {e}") from None
         sc = resolve(deep_update(base, flags))
     except ScenarioError as e:
         where = f"{scenario_file}: " if scenario_file is not None and not str(e).startswith(str(scenario_file)) else ""

@@ -98,3 +98,19 @@ def test_tracker_limits_horizontal_and_vertical_separately():
     assert vmax_h == pytest.approx(1.0, abs=1e-6) and vmax_v == pytest.approx(1.0, abs=1e-6)
     assert amax <= 1.0 + 1e-9
     assert tr.p[0] == pytest.approx([20.0, 0.0, 20.0], abs=1e-6)
+
+
+def test_mixer_gives_up_yaw_before_thrust_and_roll():
+    af = Airframe()
+    hover = af.mass * 9.81
+    # a roll demand plus an impossible yaw demand: thrust and roll survive, yaw is cut
+    wrench = np.array([[hover, 0.3, 0.0, 5.0]])
+    f = af.mix(wrench)
+    out = f @ af.allocation().T
+    assert out[0, 0] == pytest.approx(hover, rel=1e-6)
+    assert out[0, 1] == pytest.approx(0.3, rel=1e-6)
+    assert 0 < out[0, 3] < 5.0
+    assert np.all(f >= af.thrust_min - 1e-9) and np.all(f <= af.thrust_max + 1e-9)
+    # a feasible wrench is reproduced exactly
+    ok = np.array([[hover, 0.1, -0.1, 0.05]])
+    assert af.mix(ok) @ af.allocation().T == pytest.approx(ok)

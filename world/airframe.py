@@ -65,9 +65,21 @@ class Airframe:
         return np.vstack([np.ones(4), y, -x, -spin * self.torque_ratio])
 
     def mix(self, wrench: np.ndarray) -> np.ndarray:
-        """Rotor thrusts (N, 4) [N], clipped to what the motors give, for wrenches (N, 4)."""
-        f = wrench @ np.linalg.inv(self.allocation()).T
-        return np.clip(f, self.thrust_min, self.thrust_max)
+        """Rotor thrusts (N, 4) [N] for wrenches (N, 4), within what the motors give.
+
+        Yaw has the least authority (the reaction torque is ~1.6 % of the thrust), so, as
+        PX4's mixer does, it yields first: thrust and roll/pitch are mixed, then as much of
+        the yaw moment is added as fits between the rotor limits. Without this a large yaw
+        demand saturates the motors and takes roll/pitch authority away.
+        """
+        inv = np.linalg.inv(self.allocation())
+        base = wrench[:, :3] @ inv[:, :3].T
+        yaw = wrench[:, 3:4] * inv[:, 3][None, :]
+        lo, hi = self.thrust_min, self.thrust_max
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(yaw > 0, (hi - base) / yaw, np.where(yaw < 0, (lo - base) / yaw, np.inf))
+        k = np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0)
+        return np.clip(base + k * yaw, lo, hi)
 
 
 def motor_step(rpm: np.ndarray, rpm_cmd: np.ndarray, dt: float, af: Airframe) -> np.ndarray:

@@ -17,8 +17,19 @@ import numpy as np
 from zswarm.sensors import rangefinder, uvdar
 from zswarm.sensors.gnss import Gnss, GnssParams
 from zswarm.sensors.medium import Medium, wifi_params
-from zswarm.wire.messages import DET_DTYPE, RX_DTYPE, Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
+from zswarm.wire.messages import (
+    DET_DTYPE,
+    FIX_VALID,
+    RX_DTYPE,
+    Detections,
+    Phase,
+    RadioDelivery,
+    RadioPacket,
+    Reference,
+    SensorFrame,
+)
 from zswarm.world.airframe import Airframe
+from zswarm.world.faults import WORLD_ACTIONS, describe
 from zswarm.world.flightstack import TrackerLimits
 from zswarm.world.metrics import METRIC_COLUMNS, steady_state_order, tick_metrics
 from zswarm.world.swarm import Swarm
@@ -38,6 +49,10 @@ def start_layout(n: int, spacing: float, jitter: float, heading: float | None, s
     common = rng.uniform(-np.pi, np.pi) if heading is None else heading
     headings = common + np.radians(rng.uniform(-spread_deg, spread_deg, size=n))
     return xy, (headings + np.pi) % (2 * np.pi) - np.pi
+
+
+# Who flies each UAV (DESIGN: failsafes as real flight stacks have).
+AGENT, HOLD, LAND, LANDED, RECOVER = "agent", "hold", "land", "landed", "recover"
 
 
 @dataclass
@@ -108,13 +123,28 @@ class WorldCore:
         self.uvdar_seen = 0  # detections made (observer–neighbour pairs), for the summary
         self.d_lim = float(scenario["flocking"]["d_lim"])
         self.mode = scenario["mode"]
+        # failsafes: per-UAV control, fed by liveliness and the age of the last reference
+        self.control = [AGENT] * self.n
+        self.alive = np.ones(self.n, dtype=bool)
+        self.last_ref_t = np.zeros(self.n)
+        self.hold_since = np.zeros(self.n)
+        self.failsafe = scenario["failsafe"]
+        # world-side faults, applied at the first tick at or after their time
+        self._faults = [f for f in scenario.get("faults", []) if f["action"] in WORLD_ACTIONS]
+        self._undo: list[tuple[float, str, object]] = []  # (until [s], description, undo)
+        self.outage = np.zeros(self.n, dtype=bool)
+        self.jump = np.zeros((self.n, 3))
+        self.camera_ok = np.ones((self.n, len(self.uvdar_params.cameras_deg)), dtype=bool)
+        self.gust = np.zeros(3)
         self.tick = 0
         self.phase = Phase.TAKEOFF
         self.t_takeoff_end: float | None = None
         self.t_flock_start: float | None = None
         self.events: list[Event] = []
+        self._events_logged = 0  # events already written to metrics.csv
         self._acc = _Acc()
         self._silent_ticks = 0
+        self.rejected_references = 0  # decoded but out of bounds
         self._csv = None
         if out_dir is not None:
             self._csv_file = open(Path(out_dir) / "metrics.csv", "w", newline="", buffering=1)
@@ -151,26 +181,123 @@ class WorldCore:
             self.phase = Phase.FLOCK
             self.t_flock_start = self.t
             self.events.append(Event(self.t, "flocking_started", ""))
+            self.last_ref_t[:] = self.t
 
     # -- sensors --------------------------------------------------------------------
 
     def sensor_frames(self) -> list[SensorFrame]:
         """This tick's own-sensor frame for every agent: GNSS fix (5 Hz), rangefinder height."""
         self._update_phase()
+        self._apply_faults()
+        self._update_control()
         st = self.swarm.state
         if self.tick > 0:
-            self.gnss_error = self.gnss.step(self.control_dt)
+            self.gnss_error = self.gnss.step(self.control_dt) + self.jump
         pos = st.position + self.gnss_error
         heading = (st.heading + self.gnss.heading_noise() + np.pi) % (2 * np.pi) - np.pi
         true_range = self.swarm.scene.rangefinder(st.position, self.rangefinder.max_range)
         hag = rangefinder.measure(true_range, self.rangefinder, self._rf_rng)
-        return [
-            SensorFrame(
-                i, self.tick, self.t, Phase.CRASHED if self.swarm.crashed[i] else self.phase,
-                tuple(pos[i]), tuple(st.velocity[i]), float(heading[i]), float(hag[i]),
-            )
-            for i in range(self.n)
-        ]
+        frames = []
+        for i in range(self.n):
+            ok = not self.outage[i]
+            frames.append(SensorFrame(
+                i, self.tick, self.t, self._phase_of(i),
+                tuple(pos[i]) if ok else (0.0, 0.0, 0.0), tuple(st.velocity[i]) if ok else (0.0, 0.0, 0.0),
+                float(heading[i]), float(hag[i]), FIX_VALID if ok else 0,
+            ))
+        return frames
+
+    def _phase_of(self, i: int) -> Phase:
+        if self.swarm.crashed[i]:
+            return Phase.CRASHED
+        if self.phase == Phase.FLOCK and self.control[i] != AGENT:
+            return Phase.HOVER  # the failsafe flies it: the agent holds and re-inits later
+        return self.phase
+
+    # -- failsafes --------------------------------------------------------------------
+
+    def set_alive(self, alive) -> None:
+        """Liveliness of every agent (from the node's liveliness subscriber)."""
+        alive = np.asarray(alive, dtype=bool)
+        for i in np.nonzero(alive != self.alive)[0]:
+            self.events.append(Event(self.t, "agent_alive" if alive[i] else "agent_lost", f"agent {i}"))
+        self.alive = alive.copy()
+
+    def _update_control(self) -> None:
+        if self.phase != Phase.FLOCK:
+            return
+        sw = self.swarm
+        st = sw.state
+        timeout = float(self.failsafe["reference_timeout_s"])
+        for i in range(self.n):
+            if sw.crashed[i]:
+                continue
+            silent = not self.alive[i] or self.t - self.last_ref_t[i] > timeout
+            c = self.control[i]
+            if c == AGENT and silent:
+                self._set_control(i, HOLD, "failsafe_hover", "silent agent: hovering in place")
+                self.hold_since[i] = self.t
+                sw.set_goals(i, st.position[i].copy(), st.heading[i])
+            elif c == HOLD and not silent:
+                self._set_control(i, AGENT, "agent_resumed", "agent took over from where the UAV is")
+            elif c == HOLD and self.t - self.hold_since[i] >= float(self.failsafe["land_after_s"]):
+                self._set_control(i, LAND, "failsafe_land", "agent silent too long: landing")
+                ground = float(height_at(self.terrain, st.position[i:i + 1, :2])[0])
+                sw.landing[i] = True
+                sw.set_goals(i, np.array([st.position[i, 0], st.position[i, 1], ground - 1.0]), st.heading[i])
+            elif c == LAND and sw.landed[i]:
+                self._set_control(i, LANDED, "landed", "motors off")
+            elif c in (LAND, LANDED) and not silent:
+                if sw.landed[i]:
+                    sw.rearm(i)
+                sw.landing[i] = False
+                self._set_control(i, RECOVER, "recovering", f"agent back: climbing to {self.takeoff_z:.1f} m")
+                sw.set_goals(i, np.array([st.position[i, 0], st.position[i, 1], self.takeoff_z]), st.heading[i])
+            elif c == RECOVER and abs(st.position[i, 2] - self.takeoff_z) < 0.3:
+                self._set_control(i, AGENT, "agent_resumed", "agent took over from where the UAV is")
+
+    def _set_control(self, i: int, to: str, kind: str, detail: str) -> None:
+        self.control[i] = to
+        self.events.append(Event(self.t, kind, f"agent {i}: {detail}"))
+
+    # -- world-side faults --------------------------------------------------------------
+
+    def _apply_faults(self) -> None:
+        t = self.t
+        for until, text, undo in [u for u in self._undo if t >= u[0] - 1e-9]:
+            undo()
+            self._undo.remove((until, text, undo))
+            self.events.append(Event(t, "fault_end", text))
+        while self._faults and self._faults[0]["t"] <= t + 1e-9:
+            f = self._faults.pop(0)
+            self._start_fault(f)
+
+    def _start_fault(self, f: dict) -> None:
+        a, t, text = f["action"], self.t, describe(f)
+        self.events.append(Event(t, "fault", text))
+        until = t + float(f.get("duration", 0.0))
+        i = int(f.get("agent", -1))
+        if a == "partition":
+            self.medium.set_partitions(f["groups"])
+        elif a == "heal":
+            self.medium.set_partitions(())
+        elif a == "degrade":
+            self.medium.degrade(f["loss"], f["delay_ms"], i, until)
+        elif a == "gnss-outage":
+            self.outage[i] = True
+            self._undo.append((until, text, lambda: self.outage.__setitem__(i, False)))
+        elif a == "gnss-jump":
+            self.jump[i] = [f["dx"], f["dy"], f["dz"]]
+            self.gnss_error = self.gnss_error + self.jump[i] * (np.arange(self.n) == i)[:, None]
+            self._undo.append((until, text, lambda: self.jump.__setitem__(i, 0.0)))
+        elif a == "camera-fail":
+            cams = slice(None) if int(f["camera"]) < 0 else int(f["camera"])
+            self.camera_ok[i, cams] = False
+            self._undo.append((until, text, lambda: self.camera_ok.__setitem__((i, cams), True)))
+        elif a == "gust":
+            d = np.radians(f["direction_deg"])
+            self.gust = f["speed"] * np.array([np.cos(d), np.sin(d), 0.0])
+            self._undo.append((until, text, lambda: setattr(self, "gust", np.zeros(3))))
 
     def _uvdar_update(self) -> None:
         """One UVDAR frame (10 Hz): who sees whom, measured in each observer's heading frame."""
@@ -182,7 +309,7 @@ class WorldCore:
         los = np.zeros((self.n, self.n), dtype=bool)
         if len(cand):
             los[cand[:, 0], cand[:, 1]] = self.swarm.scene.line_of_sight(pos, cand)
-        vis = uvdar.visible(pos, hdg, los, self.uvdar_params)
+        vis = uvdar.visible(pos, hdg, los, self.uvdar_params, self.camera_ok)
         offsets = np.zeros((self.n, self.n, 3))
         covs = np.zeros((self.n, self.n, 3, 3))
         obs, nb = np.nonzero(vis)
@@ -239,11 +366,21 @@ class WorldCore:
     def apply_reference(self, ref: Reference) -> bool:
         """Take a flight-stack reference; ignored outside flocking or for a crashed UAV."""
         i = ref.sender
-        if self.phase != Phase.FLOCK or self.swarm.crashed[i]:
+        self.last_ref_t[i] = self.t  # the agent is there, whatever it asks
+        if self.phase != Phase.FLOCK or self.swarm.crashed[i] or self.control[i] != AGENT or self.outage[i]:
+            return False
+        if not self._reference_in_bounds(ref):
+            self.rejected_references += 1
             return False
         # the flight stack flies in the GNSS frame: a fix that is off by e puts the UAV off by −e
         self.swarm.set_goals(i, np.asarray(ref.position) - self.gnss_error[i], ref.heading)
         return True
+
+    def _reference_in_bounds(self, ref: Reference) -> bool:
+        """A reference must lie over the terrain and below 150 m: anything else is garbage."""
+        x, y, z = ref.position
+        half = self.terrain.extent_m / 2 + 50.0
+        return abs(x) <= half and abs(y) <= half and -10.0 <= z <= 150.0
 
     def transmit(self, pkt: RadioPacket) -> None:
         """Put an agent's radio packet on the medium at the current sim time."""
@@ -262,7 +399,7 @@ class WorldCore:
         radio delivery hook in there)."""
         s = self.swarm
         for k in range(self.substeps):
-            s.wind = self.wind.step(s.dt)
+            s.wind = self.wind.step(s.dt) + self.gust
             ground = height_at(self.terrain, s.state.position[:, :2])
             for crash in s.step(ground):
                 who = " and ".join(f"agent {a}" for a in crash.agents)
@@ -280,7 +417,10 @@ class WorldCore:
         st = s.state
         clearance = st.position[live, 2] - height_at(self.terrain, st.position[live, :2])
         m = tick_metrics(st.position[live], st.velocity[live], st.heading[live], clearance, self.d_lim)
-        m = {"t": round(self.t, 6), **m, "phase": self.phase.name.lower()}
+        new_events = self.events[self._events_logged:]
+        self._events_logged = len(self.events)
+        m = {"t": round(self.t, 6), **m, "phase": self.phase.name.lower(),
+             "events": ";".join(f"{e.kind}:{e.detail}".replace(",", " ") for e in new_events)}
         acc = self._acc
         if self.phase in (Phase.HOVER, Phase.FLOCK):
             if m["alive"] > 1:
@@ -321,6 +461,8 @@ class WorldCore:
             "flight_time_s": round(self.flight_time, 3),
             "takeoff_time_s": None if self.t_takeoff_end is None else round(self.t_takeoff_end, 3),
             "ticks": self.tick,
+            "landed_agents": [int(i) for i in np.nonzero(self.swarm.landed)[0]],
+            "control_final": {str(i): c for i, c in enumerate(self.control)},
             "silent_agent_ticks": self._silent_ticks,
             **self.medium.stats(),
             "uvdar_detections": self.uvdar_seen,

@@ -16,7 +16,7 @@ ACTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
     "freeze": (("agent",), {"duration": 5.0}),  # SIGSTOP, SIGCONT after duration [s]
     "respawn": (("agent",), {}),  # start a new agent process for that id
     "router-kill": ((), {}),  # SIGKILL the router for good
-    "router-restart": ((), {"down": 3.0}),  # SIGKILL the router, start it again after down [s of wall time]
+    "router-restart": ((), {"down": 3.0}),  # SIGKILL the router, start it again after down [s of sim time]
     "partition": (("groups",), {}),  # radio groups that cannot hear each other
     "heal": ((), {}),  # end a partition
     "degrade": ((), {"loss": 0.0, "delay_ms": 0.0, "duration": 10.0, "agent": -1}),  # -1: every link

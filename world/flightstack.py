@@ -109,6 +109,8 @@ class SE3Gains:
     kv: float = 5.0  # ζ ≈ 1.25: no position overshoot on a tracker step
     kr: float = 300.0  # ω_n ≈ 17 rad/s, well inside the 33 rad/s motor bandwidth
     kw: float = 30.0  # ζ ≈ 0.87
+    kr_yaw: float = 40.0  # yaw is slower: ω_n ≈ 6 rad/s, within its small authority
+    kw_yaw: float = 11.0  # ζ ≈ 0.87
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -182,7 +184,9 @@ def se3_control(
         e_w = omega_body
     else:
         e_w = omega_body - np.einsum("nji,njk,nk->ni", R, R_d, omega_d)
-    moment = -gains.kr * J * e_r - gains.kw * J * e_w + _cross(omega_body, omega_body * J)
+    kr = np.array([gains.kr, gains.kr, gains.kr_yaw])
+    kw = np.array([gains.kw, gains.kw, gains.kw_yaw])
+    moment = -kr * J * e_r - kw * J * e_w + _cross(omega_body, omega_body * J)
     return np.column_stack([thrust, moment]), R_d
 
 

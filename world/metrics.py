@@ -19,6 +19,7 @@ METRIC_COLUMNS = (
     "min_clearance",
     "alive",
     "phase",
+    "events",  # what happened this tick (kind:detail; ...), e.g. faults and failsafes
 )
 
 

@@ -133,6 +133,8 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
             log.info("all %d agents alive; starting (%s)", n, scenario["pace"])
             t0 = time.monotonic()
             while not core.done and not stop.is_set():
+                alive_now = live.snapshot()
+                core.set_alive([i in alive_now for i in range(n)])
                 for pub, frame in zip(sensor_pubs, core.sensor_frames()):
                     pub.put(frame.encode())
                 if not need_radio:
@@ -152,7 +154,8 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
                 rc = EXIT_ERROR
         finally:
             summary = core.summary(wall)
-            summary["rejected_messages"] = sum(inbox.rejected.values())
+            summary["rejected_messages"] = sum(inbox.rejected.values()) + core.rejected_references
+            summary["rejected_by_kind"] = {**inbox.rejected, "reference_out_of_bounds": core.rejected_references}
             summary["wall_breakdown_s"] = {k: round(v, 3) for k, v in breakdown.items()}
             summary["world_max_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
             summary["complete"] = core.done
