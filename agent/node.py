@@ -37,6 +37,7 @@ from zswarm.wire.messages import (
     decode_detections,
     decode_sensors,
 )
+from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import open_client
 
 log = logging.getLogger("zswarm.agent")
@@ -120,21 +121,18 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
     period = 1.0 / float(scenario["control_hz"])
     need_radio = scenario["sensing"] == "gnss"
     inbox: queue.Queue = queue.Queue()
-    rejected = 0
+    rejects = Rejects(log)
     world = _World()
 
     def intake(kind: str, decode):
         def on_sample(sample: zenoh.Sample) -> None:
-            nonlocal rejected
             try:
                 msg = decode(sample.payload.to_bytes())
                 if msg.sender != agent_id:
                     raise DecodeError("addressed to another agent")
                 inbox.put((kind, msg))
             except Exception as e:  # never raise into a zenoh callback
-                rejected += 1
-                if rejected == 1 or rejected % 100 == 0:
-                    log.warning("rejected %s message: %s (%d so far)", kind, e, rejected)
+                rejects.add(kind, str(e))
 
         return on_sample
 
@@ -201,7 +199,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
             for s in subs:
                 s.undeclare()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejected, rss_mb)
+    log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
     return rc
 
 

@@ -87,6 +87,7 @@ class Medium:
         self._seq = itertools.count()  # keeps delivery order stable for equal times
         self._bad = np.zeros((n, n), dtype=bool)  # Gilbert–Elliott state per link
         self.set_partitions(self.p.partitions)
+        self._degrade: tuple[float, float, int, float] | None = None  # loss, delay [s], agent, until [s]
         self.sent = 0  # receptions attempted (one per sender–receiver pair)
         self.delivered = 0
         self.delays: list[float] = []  # [s], of delivered messages
@@ -99,6 +100,10 @@ class Medium:
                 if 0 <= i < self.n:
                     g[i] = k
         self._group = g
+
+    def degrade(self, loss: float, delay_ms: float, agent: int, until: float) -> None:
+        """Extra loss and delay on the links of ``agent`` (every link if −1) until sim time ``until``."""
+        self._degrade = (float(loss), float(delay_ms) / 1000.0, int(agent), float(until))
 
     def transmit(self, sender: int, payload: Any, t: float, positions: np.ndarray) -> None:
         """Broadcast ``payload`` from ``sender`` at sim time ``t`` [s]; positions (n, 3) [m] true."""
@@ -124,6 +129,11 @@ class Medium:
         delay = np.full(m, p.delay_ms / 1000.0)
         if p.jitter_ms > 0:
             delay = np.maximum(0.0, delay + self.rng.normal(0.0, p.jitter_ms / 1000.0, m))
+        if self._degrade is not None and t < self._degrade[3]:
+            loss, extra, agent, _ = self._degrade
+            hit = np.ones(m, dtype=bool) if agent < 0 or agent == sender else receivers == agent
+            lost |= hit & (self.rng.random(m) < loss)
+            delay = delay + np.where(hit, extra, 0.0)
         for r, dl in zip(receivers[~lost], delay[~lost]):
             heapq.heappush(self._queue, (t + float(dl), next(self._seq), int(r), (payload, float(dl))))
 

@@ -63,8 +63,11 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def visible(positions: np.ndarray, headings: np.ndarray, line_of_sight: np.ndarray, params: UvdarParams) -> np.ndarray:
-    """(N, N) bool: observer i sees neighbour j (geometry, cones, FOV, range, occlusion)."""
+def visible(positions: np.ndarray, headings: np.ndarray, line_of_sight: np.ndarray, params: UvdarParams,
+            camera_ok: np.ndarray | None = None) -> np.ndarray:
+    """(N, N) bool: observer i sees neighbour j (geometry, cones, FOV, range, occlusion).
+
+    camera_ok: (N, cameras) bool, False for a failed camera (default: all working)."""
     x = np.asarray(positions, dtype=float)
     rel = x[None, :, :] - x[:, None, :]  # rel[i, j] = x_j − x_i, world axes
     d = np.linalg.norm(rel, axis=2)
@@ -73,9 +76,12 @@ def visible(positions: np.ndarray, headings: np.ndarray, line_of_sight: np.ndarr
     az_world = np.arctan2(rel[..., 1], rel[..., 0])
     az_body = _wrap(az_world - np.asarray(headings)[:, None])
     in_fov = np.zeros_like(d, dtype=bool)
-    for cam in params.cameras_deg:
+    for k, cam in enumerate(params.cameras_deg):
         off = _wrap(az_body - np.radians(cam))
-        in_fov |= (np.abs(off) <= np.radians(params.hfov_deg) / 2) & (np.abs(elev) <= np.radians(params.vfov_deg) / 2)
+        seen = (np.abs(off) <= np.radians(params.hfov_deg) / 2) & (np.abs(elev) <= np.radians(params.vfov_deg) / 2)
+        if camera_ok is not None:
+            seen &= np.asarray(camera_ok)[:, k][:, None]
+        in_fov |= seen
     # the observer must be inside j's LED cone: elevation of i seen from j is −elev
     in_cone = np.abs(elev) <= np.radians(params.led_cone_deg) / 2
     ok = (d <= params.max_range) & in_fov & in_cone & np.asarray(line_of_sight, dtype=bool)

@@ -121,6 +121,7 @@ class WorldCore:
         self._uv_rng = np.random.default_rng([self.seed, 0x0FDA])
         self._uv_period = max(1, int(round(self.substeps / (self.uvdar_params.rate_hz * self.control_dt))))
         self.uvdar_seen = 0  # detections made (observer–neighbour pairs), for the summary
+        self.uvdar_seen_by = np.zeros(self.n, dtype=int)  # the same, per observer
         self.d_lim = float(scenario["flocking"]["d_lim"])
         self.mode = scenario["mode"]
         # failsafes: per-UAV control, fed by liveliness and the age of the last reference
@@ -324,6 +325,7 @@ class WorldCore:
             offsets[obs, nb] = np.einsum("mij,mj->mi", R, meas)
             covs[obs, nb] = np.einsum("mij,mjk,mlk->mil", R, cov, R)
             self.uvdar_seen += obs.size
+            self.uvdar_seen_by += np.bincount(obs, minlength=self.n)
         self.uvdar.update(self.swarm.t, vis, offsets, covs)
 
     def detections(self) -> list[Detections]:
@@ -466,6 +468,7 @@ class WorldCore:
             "silent_agent_ticks": self._silent_ticks,
             **self.medium.stats(),
             "uvdar_detections": self.uvdar_seen,
+            "uvdar_detections_by_agent": [int(k) for k in self.uvdar_seen_by],
             "events": [e.as_dict() for e in self.events],
         }
 

@@ -26,6 +26,7 @@ import zenoh
 
 from zswarm.wire import keys
 from zswarm.wire.messages import DecodeError, decode_radio, decode_reference
+from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import open_client
 from zswarm.world.core import WorldCore
 
@@ -39,17 +40,8 @@ class _Inbox:
 
     def __init__(self):
         self.q: queue.Queue = queue.Queue()
-        self.rejected: Counter = Counter()
-        self._lock = threading.Lock()
-        self._last_log: dict[str, float] = {}
-
-    def reject(self, kind: str, why: str) -> None:
-        with self._lock:
-            self.rejected[kind] += 1
-            now = time.monotonic()
-            if now - self._last_log.get(kind, -1e9) > 5.0:  # one line per kind every 5 s
-                self._last_log[kind] = now
-                log.warning("rejected %s message: %s (%d so far)", kind, why, self.rejected[kind])
+        self.rejects = Rejects(log)
+        self.reject = self.rejects.add
 
     def on_reference(self, sample: zenoh.Sample) -> None:
         try:
@@ -154,8 +146,8 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
                 rc = EXIT_ERROR
         finally:
             summary = core.summary(wall)
-            summary["rejected_messages"] = sum(inbox.rejected.values()) + core.rejected_references
-            summary["rejected_by_kind"] = {**inbox.rejected, "reference_out_of_bounds": core.rejected_references}
+            summary["rejected_messages"] = inbox.rejects.total + core.rejected_references
+            summary["rejected_by_kind"] = {**inbox.rejects.counts, "reference_out_of_bounds": core.rejected_references}
             summary["wall_breakdown_s"] = {k: round(v, 3) for k, v in breakdown.items()}
             summary["world_max_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
             summary["complete"] = core.done
