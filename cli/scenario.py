@@ -68,7 +68,7 @@ DEFAULTS: dict = {
     "uvdar": _fields(UvdarParams),
     "lockstep": {"tick_timeout_s": 2.0, "startup_timeout_s": 90.0},
     # a UAV whose agent is silent this long hovers, and lands after land_after_s more
-    "failsafe": {"reference_timeout_s": 1.0, "land_after_s": 5.0},
+    "failsafe": {"reference_timeout_s": 1.0, "land_after_s": 5.0, "ceiling_above_takeoff_m": 25.0},
     "faults": [],
     "flocking": {},
 }
@@ -191,6 +191,7 @@ def resolve(overrides: dict) -> dict:
         raise ScenarioError(f"wifi: {e}") from None
     _number("failsafe.reference_timeout_s", sc["failsafe"]["reference_timeout_s"], minimum=0.2)
     _number("failsafe.land_after_s", sc["failsafe"]["land_after_s"], minimum=0)
+    _number("failsafe.ceiling_above_takeoff_m", sc["failsafe"]["ceiling_above_takeoff_m"], minimum=1)
     if not isinstance(sc["faults"], list):
         raise ScenarioError("faults: expected a list of [[faults]] tables")
     try:

@@ -146,6 +146,8 @@ class WorldCore:
         self._acc = _Acc()
         self._silent_ticks = 0
         self.rejected_references = 0  # decoded but out of bounds
+        self.clamped_references = 0  # above the safety area's ceiling
+        self.max_z = self.takeoff_z + float(scenario["failsafe"].get("ceiling_above_takeoff_m", 25.0))
         self._csv = None
         if out_dir is not None:
             self._csv_file = open(Path(out_dir) / "metrics.csv", "w", newline="", buffering=1)
@@ -374,15 +376,21 @@ class WorldCore:
         if not self._reference_in_bounds(ref):
             self.rejected_references += 1
             return False
-        # the flight stack flies in the GNSS frame: a fix that is off by e puts the UAV off by −e
-        self.swarm.set_goals(i, np.asarray(ref.position) - self.gnss_error[i], ref.heading)
+        # the flight stack flies in the GNSS frame: a fix off by e puts the UAV off by −e
+        target = np.asarray(ref.position, dtype=float) - self.gnss_error[i]
+        if target[2] > self.max_z:
+            # MRS's safety area: the law's altitude integrator can run away (a neighbour
+            # right below pushes hard), the flight stack caps the reference
+            target[2] = self.max_z
+            self.clamped_references += 1
+        self.swarm.set_goals(i, target, ref.heading)
         return True
 
     def _reference_in_bounds(self, ref: Reference) -> bool:
-        """A reference must lie over the terrain and below 150 m: anything else is garbage."""
+        """A reference must lie over the terrain and below 1 km: anything else is garbage."""
         x, y, z = ref.position
         half = self.terrain.extent_m / 2 + 50.0
-        return abs(x) <= half and abs(y) <= half and -10.0 <= z <= 150.0
+        return abs(x) <= half and abs(y) <= half and -10.0 <= z <= 1000.0
 
     def transmit(self, pkt: RadioPacket) -> None:
         """Put an agent's radio packet on the medium at the current sim time."""
@@ -415,10 +423,16 @@ class WorldCore:
 
     def _record(self) -> dict:
         s = self.swarm
-        live = ~s.crashed
+        live = ~s.crashed & ~s.landed  # the flying UAVs
         st = s.state
         clearance = st.position[live, 2] - height_at(self.terrain, st.position[live, :2])
         m = tick_metrics(st.position[live], st.velocity[live], st.heading[live], clearance, self.d_lim)
+        m["alive"] = int((~s.crashed).sum())
+        # clearance is a safety margin of flight: a failsafe landing or a climb back from
+        # the ground approaches the terrain on purpose
+        flying = live & np.array([c in (AGENT, HOLD) for c in self.control])
+        if np.any(flying):
+            m["min_clearance"] = float(np.min(st.position[flying, 2] - height_at(self.terrain, st.position[flying, :2])))
         new_events = self.events[self._events_logged:]
         self._events_logged = len(self.events)
         m = {"t": round(self.t, 6), **m, "phase": self.phase.name.lower(),
@@ -464,6 +478,7 @@ class WorldCore:
             "takeoff_time_s": None if self.t_takeoff_end is None else round(self.t_takeoff_end, 3),
             "ticks": self.tick,
             "landed_agents": [int(i) for i in np.nonzero(self.swarm.landed)[0]],
+            "references_clamped": self.clamped_references,
             "control_final": {str(i): c for i, c in enumerate(self.control)},
             "silent_agent_ticks": self._silent_ticks,
             **self.medium.stats(),
