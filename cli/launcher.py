@@ -293,10 +293,9 @@ class _Progress:
     def __init__(self, metrics: Path, sc: dict, quiet: bool):
         self.path = metrics
         self.total = float(sc["takeoff_altitude_m"]) / float(sc["tracker"]["speed_mps"]) + 3.0 + float(sc["hover_s"]) + float(sc["duration_s"])
-        self.quiet = quiet
         self.tty = sys.stdout.isatty()
+        self.quiet = quiet or not self.tty  # quiet in CI and pipes: the bar is for people
         self.shown = 0.0
-        self.next_line = 0.1
         self.t_wall = time.monotonic()
         self._last_line = ""
 
@@ -340,10 +339,6 @@ class _Progress:
                 sys.stdout.write(line)
                 sys.stdout.flush()
                 self._last_line = line
-        elif frac >= self.next_line or final:
-            click.echo(f"{frac * 100:3.0f}%  {text}")
-            while self.next_line <= frac:
-                self.next_line += 0.1
         return t
 
     def close(self) -> None:

@@ -95,12 +95,16 @@ def _partition(text: str) -> list[list[int]]:
 @click.option("--uvdar-range-noise", type=click.FloatRange(0), default=None, metavar="X", help="scale on UVDAR's geometric range noise  [default: 1]")
 @click.option("--uvdar-cameras", type=click.IntRange(1, 6), default=None, help="cameras evenly spaced in yaw  [default: 2]")
 @click.option("--tick-timeout", type=click.FloatRange(0.05), default=None, help="lockstep: how long the world waits for an agent each tick [s]  [default: 2]")
+@click.option("--report", "make_report", is_flag=True, help="write report.md and PNG figures at the end")
+@click.option("--view", is_flag=True, help="stream live to the rerun viewer (the web viewer on 127.0.0.1 without a display)")
+@click.option("--no-record", is_flag=True, help="do not write recording.rrd")
 @click.option("--fault", "faults", multiple=True, metavar='"t=30 kill agent=3"', help="a scripted fault (repeatable; added to the file's [[faults]]); see the README")
 @click.option("-q", "--quiet", is_flag=True, help="no progress output")
 @_flocking_options
 def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, hover, dune_height, gnss_sigma,
         gnss_common_sigma, wind, wifi_delay, wifi_jitter, wifi_loss, wifi_range, wifi_distance_loss, wifi_burst,
-        wifi_partition, uvdar_range, uvdar_range_noise, uvdar_cameras, tick_timeout, faults, quiet, **flocking):
+        wifi_partition, uvdar_range, uvdar_range_noise, uvdar_cameras, tick_timeout, make_report, view, no_record,
+        faults, quiet, **flocking):
     """Fly a swarm: router + world + N agent processes, then print the summary.
 
     SCENARIO_FILE (optional, TOML, see scenarios/) sets everything a run takes; flags
@@ -127,6 +131,8 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
         flags["wifi"]["burst"] = dict(zip(("p_enter", "p_exit", "loss_bad", "loss_good"), b))
     if wifi_partition is not None:
         flags["wifi"]["partitions"] = _partition(wifi_partition)
+    if no_record:
+        flags["record"] = False
     if uvdar_cameras is not None:
         flags["uvdar"]["cameras_deg"] = [90.0 + 360.0 * k / uvdar_cameras for k in range(uvdar_cameras)]
     flags = _drop_none(flags)
@@ -151,12 +157,15 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
     from zswarm.cli.launcher import Launcher  # import late: --help stays fast
     from zswarm.cli.seeds import write_table
 
+    viewer = _start_live_viewer() if view else None
     runs = [sc] if seeds is None else [resolve(deep_update(deep_update(base, flags), {"seed": sc["seed"] + k})) for k in range(seeds)]
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     rc, done = 0, []
     try:
         for k, one in enumerate(runs):
             one["run_id"] = f"r{secrets.token_hex(4)}"
+            if viewer is not None:
+                one["view_url"] = viewer[1]
             folder = out_dir if seeds is None else out_dir / f"seed-{one['seed']}"
             if seeds is not None:
                 click.echo(f"== seed {one['seed']} ({k + 1} of {seeds}) -> {folder}")
@@ -168,6 +177,10 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
             rc = rc or rc_one
             if (folder / "summary.json").exists():
                 done.append(folder)
+                if make_report:
+                    from zswarm.cli.report import write_report
+
+                    click.echo(f"report: {write_report(folder)}")
     except KeyboardInterrupt:
         click.echo("\ninterrupted: stopping every process", err=True)
         rc = 130
@@ -175,7 +188,37 @@ def run(scenario_file, agents, duration, seed, seeds, mode, pace, sensing, out, 
         signal.signal(signal.SIGTERM, previous)
     if seeds is not None and done:
         click.echo(write_table(done, out_dir))
+        if make_report:
+            from zswarm.cli.report import write_report
+
+            click.echo(f"report: {write_report(out_dir)}")
+    if viewer is not None:
+        click.echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
+        try:
+            viewer[0].wait()
+        except KeyboardInterrupt:
+            viewer[0].terminate()
     sys.exit(rc)
+
+
+def _start_live_viewer():
+    """Start a viewer waiting for the live stream: (process, gRPC url for the world)."""
+    import subprocess
+
+    from zswarm.cli import viewer as v
+
+    try:
+        v.disable_analytics()
+        web = not v.has_display()
+        web_port, grpc_port = v.free_port(), v.free_port()
+        proc = subprocess.Popen(v.viewer_command(None, web, web_port, grpc_port), stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    except v.ViewerError as e:
+        raise click.UsageError(str(e)) from None
+    if web:
+        click.echo(f"live view: {v.web_url(web_port, grpc_port)}")
+    time.sleep(1.0)  # let it bind before the world connects
+    return proc, v.grpc_sink_url(grpc_port)
 
 
 def _drop_none(d: dict) -> dict:
@@ -202,6 +245,48 @@ def _new_run_dir(agents: int, seed: int, name: str | None = None) -> Path:
         k += 1
         path = base.with_name(f"{base.name}-{k}")
     return path
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--web", is_flag=True, help="serve the web viewer on 127.0.0.1 and print its URL")
+@click.option("--port", type=click.IntRange(0, 65535), default=0, help="web viewer port (0: a free one)")
+def view(run_dir, web, port):
+    """Open RUN_DIR/recording.rrd in the rerun viewer (analytics off)."""
+    import subprocess
+
+    from zswarm.cli import viewer as v
+
+    rrd = run_dir / "recording.rrd"
+    if not rrd.exists():
+        raise click.UsageError(f"{run_dir}: no recording.rrd")
+    try:
+        v.disable_analytics()
+        web_port, grpc_port = port or v.free_port(), v.free_port()
+        cmd = v.viewer_command(rrd, web, web_port, grpc_port)
+    except v.ViewerError as e:
+        raise click.UsageError(str(e)) from None
+    if web:
+        click.echo(f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)", )
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        sys.exit(proc.wait())
+    except KeyboardInterrupt:
+        proc.terminate()
+        proc.wait(timeout=10)
+        sys.exit(130)
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+def report(run_dir):
+    """Write PNG figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder)."""
+    from zswarm.cli.report import ReportError, write_report
+
+    try:
+        click.echo(write_report(run_dir))
+    except ReportError as e:
+        raise click.UsageError(str(e)) from None
 
 
 @cli.command()

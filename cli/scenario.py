@@ -70,6 +70,7 @@ DEFAULTS: dict = {
     # a UAV whose agent is silent this long hovers, and lands after land_after_s more
     "failsafe": {"reference_timeout_s": 1.0, "land_after_s": 5.0, "ceiling_above_takeoff_m": 25.0},
     "faults": [],
+    "record": True,  # write recording.rrd (rerun)
     "flocking": {},
 }
 
@@ -94,7 +95,7 @@ def _number(name: str, value, *, minimum=None, open_min=False, maximum=None) -> 
 def _merge(base: dict, over: dict, path: str) -> None:
     for key, value in over.items():
         name = f"{path}{key}"
-        if key not in base and path.rstrip(".") not in _FREE_TABLES and key not in ("run_id", "endpoint"):
+        if key not in base and path.rstrip(".") not in _FREE_TABLES and key not in ("run_id", "endpoint", "view_url"):
             allowed = ", ".join(k for k in base if k not in ("run_id", "endpoint"))
             raise ScenarioError(f"unknown setting '{name}' (allowed: {allowed})")
         if isinstance(base.get(key), dict):

@@ -143,6 +143,7 @@ class WorldCore:
         self.t_flock_start: float | None = None
         self.events: list[Event] = []
         self._events_logged = 0  # events already written to metrics.csv
+        self.last_events: list[Event] = []  # the events of the last tick
         self._acc = _Acc()
         self._silent_ticks = 0
         self.rejected_references = 0  # decoded but out of bounds
@@ -153,6 +154,10 @@ class WorldCore:
             self._csv_file = open(Path(out_dir) / "metrics.csv", "w", newline="", buffering=1)
             self._csv = csv.writer(self._csv_file)
             self._csv.writerow(METRIC_COLUMNS)
+            # ground truth per UAV and tick, for reports (t [s], x y z [m], heading [rad])
+            self._traj_file = open(Path(out_dir) / "trajectory.csv", "w", newline="", buffering=1 << 16)
+            self._traj = csv.writer(self._traj_file)
+            self._traj.writerow(("t", "id", "x", "y", "z", "heading", "control"))
 
     # -- time and phases ------------------------------------------------------------
 
@@ -330,6 +335,16 @@ class WorldCore:
             self.uvdar_seen_by += np.bincount(obs, minlength=self.n)
         self.uvdar.update(self.swarm.t, vis, offsets, covs)
 
+    def uvdar_rays(self) -> np.ndarray:
+        """(m, 2, 3) [m]: from each observer to where it believes each tracked neighbour is."""
+        pos = self.swarm.state.position
+        rays = []
+        for i in range(self.n):
+            ids, off, _, _ = self.uvdar.tracks(i, self.swarm.t)
+            for o in off:
+                rays.append((pos[i], pos[i] + o))
+        return np.array(rays, dtype=float).reshape(-1, 2, 3)
+
     def detections(self) -> list[Detections]:
         """Each agent's UVDAR tracks now, in its heading frame (uvdar sensing)."""
         self._uvdar_update()
@@ -435,6 +450,7 @@ class WorldCore:
             m["min_clearance"] = float(np.min(st.position[flying, 2] - height_at(self.terrain, st.position[flying, :2])))
         new_events = self.events[self._events_logged:]
         self._events_logged = len(self.events)
+        self.last_events = new_events
         m = {"t": round(self.t, 6), **m, "phase": self.phase.name.lower(),
              "events": ";".join(f"{e.kind}:{e.detail}".replace(",", " ") for e in new_events)}
         acc = self._acc
@@ -449,6 +465,10 @@ class WorldCore:
         acc.last = m
         if self._csv is not None:
             self._csv.writerow(_fmt(m[c]) for c in METRIC_COLUMNS)
+            for i in range(self.n):
+                p = st.position[i]
+                self._traj.writerow((f"{self.t:.3f}", i, f"{p[0]:.3f}", f"{p[1]:.3f}", f"{p[2]:.3f}",
+                                     f"{st.heading[i]:.4f}", "crashed" if s.crashed[i] else self.control[i]))
         return m
 
     def summary(self, wall_time_s: float) -> dict:
@@ -490,6 +510,7 @@ class WorldCore:
     def close(self) -> None:
         if self._csv is not None:
             self._csv_file.close()
+            self._traj_file.close()
             self._csv = None
         self.swarm.close()
 

@@ -100,6 +100,7 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
              core.terrain.size, core.terrain.resolution)
     inbox = _Inbox()
     live = _Liveliness(n)
+    recorder = _recorder(scenario, core, out_dir)
     rc = EXIT_OK
     wall = 0.0
     breakdown: Counter = Counter()  # lockstep wall time [s]: waiting for agents, physics
@@ -136,6 +137,11 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
                     m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop, breakdown)
                 else:
                     m = _realtime_tick(core, inbox, rx_pubs, t0)
+                if recorder is not None:
+                    st = core.swarm.state
+                    recorder.tick(core.t, st.position, st.heading, ~core.swarm.crashed & ~core.swarm.landed, m,
+                                  core.uvdar_rays() if not need_radio else None,
+                                  [(e.kind, e.detail) for e in core.last_events])
                 if core.tick % 25 == 0:
                     log.info("t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"])
             wall = time.monotonic() - t0
@@ -153,11 +159,26 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
             summary["complete"] = core.done
             (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             core.close()
+            if recorder is not None:
+                recorder.close()
             for s in subs:
                 s.undeclare()
             token.undeclare()
     log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
     return rc
+
+
+def _recorder(scenario: dict, core: WorldCore, out_dir: Path):
+    """The rerun recorder, unless recording is off or rerun-sdk is not installed."""
+    if not scenario.get("record", True):
+        return None
+    try:
+        from zswarm.world.recording import Recorder
+
+        return Recorder(out_dir / "recording.rrd", core.terrain, core.n, scenario["run_id"], scenario.get("view_url"))
+    except ImportError:
+        log.warning("rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[viz]')")
+        return None
 
 
 def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, timeout: float, need_radio: bool, stop, wall: Counter) -> dict:

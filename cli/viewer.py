@@ -1,0 +1,60 @@
+"""Opening recordings in the rerun viewer: native, or the web viewer on 127.0.0.1 only.
+
+rerun's analytics are turned off before any viewer starts. The viewer is a separate
+process (the ``rerun`` binary that rerun-sdk ships), never an agent's business.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import urllib.parse
+from pathlib import Path
+
+
+class ViewerError(RuntimeError):
+    pass
+
+
+def _exe() -> list[str]:
+    try:
+        import rerun  # noqa: F401
+    except ImportError:
+        raise ViewerError("rerun-sdk is not installed (pip install 'zswarm[viz]')") from None
+    return [sys.executable, "-m", "rerun"]
+
+
+def disable_analytics() -> None:
+    subprocess.run([*_exe(), "analytics", "disable"], stdin=subprocess.DEVNULL, capture_output=True, timeout=30)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def web_url(web_port: int, grpc_port: int) -> str:
+    data = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
+    return f"http://127.0.0.1:{web_port}/?url={data}"
+
+
+def viewer_command(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> list[str]:
+    """The command that starts a viewer (on ``rrd``, or waiting for a live stream)."""
+    if web:
+        cmd = [*_exe(), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
+    else:
+        if not has_display():
+            raise ViewerError("no display for the native viewer: use --web (serves on 127.0.0.1)")
+        cmd = [*_exe(), "--port", str(grpc_port)]
+    return cmd + ([str(rrd)] if rrd is not None else [])
+
+
+def grpc_sink_url(grpc_port: int) -> str:
+    return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
