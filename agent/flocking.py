@@ -18,6 +18,12 @@ import numpy as np
 
 MODES = ("2d", "3d")
 
+#: Numerical guard [m per tick]: the LJ term diverges as d → 0 (at 0.1 m, p ≈ 10⁸), and a
+#: single noisy detection would then ask for a step of 10⁸ m. The forward and vertical
+#: steps are bounded here; a 25 m step already saturates the 1 m/s tracker, so the bound
+#: changes nothing the UAV can do in a tick, and it keeps every reference finite and sane.
+MAX_STEP_M = 25.0
+
 
 @dataclass(frozen=True)
 class FlockingParams:
@@ -154,9 +160,11 @@ def reference_step(
     """
     position = np.asarray(position, dtype=float)
     px, py, pz = (float(c) for c in p_vec)
-    u = params.kappa1 * px + params.b_s
+    u = float(np.clip(params.kappa1 * px + params.b_s, -MAX_STEP_M, MAX_STEP_M))
     v = params.kappa2 * py
-    omega = params.kappa3 * pz
+    if not math.isfinite(v):
+        v = 0.0
+    omega = float(np.clip(params.kappa3 * pz, -MAX_STEP_M, MAX_STEP_M))
     heading_d = smooth_heading(state.heading_d, v, params.gamma)
     h_push = max(0.0, params.h_limit - float(height_above_ground))
     if mode == "2d":

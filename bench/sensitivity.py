@@ -1,6 +1,6 @@
 """Sensitivity of the flock to its sensing: μ̄, subgroups and the closest pair over seeds.
 
-    python bench/sensitivity.py [--seeds 5] [--out DIR]
+    python bench/sensitivity.py [--seeds 5] [--out DIR] [--only gnss-sigma wifi-loss ...]
 
 Every row is `zswarm run scenarios/desert-gnss.toml` (or desert-uvdar.toml) with one
 setting changed, over the same seeds, through the real process graph. Prints a markdown
@@ -43,6 +43,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--only", nargs="*", default=None, help="flags to sweep (e.g. --uvdar-range); default all")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="zswarm-sensitivity-"))
     lines = [
@@ -50,6 +51,8 @@ def main() -> None:
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for title, scenario, flag, values in SWEEPS:
+        if args.only and flag.lstrip("-") not in [o.lstrip("-") for o in args.only]:
+            continue
         for v in values:
             rows = run(scenario, flag, v, args.seeds, out / f"{flag.strip('-')}-{v}")
             mu = np.array([r["order_steady_state"] for r in rows], dtype=float)

@@ -211,8 +211,11 @@ def _start_live_viewer():
         v.disable_analytics()
         web = not v.has_display()
         web_port, grpc_port = v.free_port(), v.free_port()
+        from zswarm.cli.launcher import _die_with_parent
+
         proc = subprocess.Popen(v.viewer_command(None, web, web_port, grpc_port), stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=_die_with_parent)
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
     if web:
@@ -268,13 +271,23 @@ def view(run_dir, web, port):
         raise click.UsageError(str(e)) from None
     if web:
         click.echo(f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)", )
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from zswarm.cli.launcher import _die_with_parent
+
+    # the viewer dies with us, however we die (SIGTERM, SIGKILL, Ctrl-C)
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            preexec_fn=_die_with_parent)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         sys.exit(proc.wait())
     except KeyboardInterrupt:
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
         sys.exit(130)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @cli.command()

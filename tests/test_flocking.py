@@ -147,3 +147,16 @@ def test_neighbour_table_keeps_latest_and_drops_stale_and_self():
     tab.update(old)  # an older packet does not overwrite a newer one
     assert tab.positions(2.5)[0, 0] == 2
     assert tab.positions(4.1).shape == (0, 3)  # older than 2 s: dropped
+
+
+def test_a_neighbour_almost_on_top_gives_a_bounded_finite_reference():
+    from zswarm.agent.flocking import MAX_STEP_M
+
+    st = init_state([0, 0, 5], 0.0)
+    p_vec = proximal_vector(np.array([[0.05, 0.0, 0.02]]), P)  # 5 cm ahead: p ~ 10^9
+    assert abs(p_vec[0]) > 1e6
+    target, heading, st2 = reference_step(st, np.array([0, 0, 5.0]), 5.0, p_vec, P, "3d")
+    assert np.all(np.isfinite(target)) and np.isfinite(heading)
+    assert np.linalg.norm(target[:2]) == pytest.approx(MAX_STEP_M)  # straight back, bounded
+    assert target[0] < 0
+    assert st2.z_d >= 5.0 - MAX_STEP_M

@@ -227,6 +227,27 @@ RX_DTYPE = np.dtype(
 )
 
 
+def _encode_records(kind: Kind, sender: int, tick: int, t: float, records: np.ndarray, dtype: np.dtype) -> bytes:
+    rec = np.ascontiguousarray(records, dtype=dtype)
+    return _header(kind, sender, tick, t) + _RX_COUNT.pack(len(rec)) + rec.tobytes()
+
+
+def _decode_records(buf: bytes, kind: Kind, dtype: np.dtype, what: str):
+    """Header, then a u16 count, then exactly that many records of ``dtype``."""
+    buf = bytes(buf)
+    sender, tick, t = _check_header(buf, kind)
+    off = _HEADER.size
+    if len(buf) < off + _RX_COUNT.size:
+        raise DecodeError(f"{what} of {len(buf)} bytes")
+    (n,) = _RX_COUNT.unpack_from(buf, off)
+    if n > MAX_RX:
+        raise DecodeError(f"{n} records in {what}")
+    off += _RX_COUNT.size
+    if len(buf) != off + n * dtype.itemsize:
+        raise DecodeError(f"{what} of {len(buf)} bytes for {n} records")
+    return sender, tick, t, np.frombuffer(buf, dtype=dtype, count=n, offset=off).copy()
+
+
 def empty_rx() -> np.ndarray:
     return np.zeros(0, dtype=RX_DTYPE)
 
@@ -245,24 +266,12 @@ class RadioDelivery:
     packets: np.ndarray
 
     def encode(self) -> bytes:
-        rx = np.ascontiguousarray(self.packets, dtype=RX_DTYPE)
-        return _header(Kind.RADIO_RX, self.sender, self.tick, self.t) + _RX_COUNT.pack(len(rx)) + rx.tobytes()
+        return _encode_records(Kind.RADIO_RX, self.sender, self.tick, self.t, self.packets, RX_DTYPE)
 
 
 def decode_delivery(buf: bytes) -> RadioDelivery:
-    buf = bytes(buf)
-    sender, tick, t = _check_header(buf, Kind.RADIO_RX)
-    off = _HEADER.size
-    if len(buf) < off + _RX_COUNT.size:
-        raise DecodeError(f"radio delivery of {len(buf)} bytes")
-    (n_rx,) = _RX_COUNT.unpack_from(buf, off)
-    if n_rx > MAX_RX:
-        raise DecodeError(f"{n_rx} radio packets")
-    off += _RX_COUNT.size
-    if len(buf) != off + n_rx * RX_DTYPE.itemsize:
-        raise DecodeError(f"radio delivery of {len(buf)} bytes for {n_rx} packets")
-    rx = np.frombuffer(buf, dtype=RX_DTYPE, count=n_rx, offset=off).copy()
-    if n_rx:
+    sender, tick, t, rx = _decode_records(buf, Kind.RADIO_RX, RX_DTYPE, "radio delivery")
+    if len(rx):
         _check_vec("rx position", rx["position"], MAX_ABS_POSITION_M)
         _check_vec("rx velocity", rx["velocity"], MAX_ABS_VELOCITY)
         _check_vec("rx heading", rx["heading"], 1.0e3)
@@ -296,24 +305,12 @@ class Detections:
     tracks: np.ndarray
 
     def encode(self) -> bytes:
-        d = np.ascontiguousarray(self.tracks, dtype=DET_DTYPE)
-        return _header(Kind.DETECTIONS, self.sender, self.tick, self.t) + _RX_COUNT.pack(len(d)) + d.tobytes()
+        return _encode_records(Kind.DETECTIONS, self.sender, self.tick, self.t, self.tracks, DET_DTYPE)
 
 
 def decode_detections(buf: bytes) -> Detections:
-    buf = bytes(buf)
-    sender, tick, t = _check_header(buf, Kind.DETECTIONS)
-    off = _HEADER.size
-    if len(buf) < off + _RX_COUNT.size:
-        raise DecodeError(f"detections of {len(buf)} bytes")
-    (n,) = _RX_COUNT.unpack_from(buf, off)
-    if n > MAX_RX:
-        raise DecodeError(f"{n} detections")
-    off += _RX_COUNT.size
-    if len(buf) != off + n * DET_DTYPE.itemsize:
-        raise DecodeError(f"detections of {len(buf)} bytes for {n} tracks")
-    d = np.frombuffer(buf, dtype=DET_DTYPE, count=n, offset=off).copy()
-    if n:
+    sender, tick, t, d = _decode_records(buf, Kind.DETECTIONS, DET_DTYPE, "detections")
+    if len(d):
         _check_vec("detection position", d["position"], MAX_ABS_POSITION_M)
         _check_vec("detection covariance", d["cov"], 1.0e6)
         if not np.all(np.isfinite(d["t"])) or np.any(d["id"] < 0):
