@@ -42,8 +42,10 @@ from zswarm.wire.session import open_client
 
 log = logging.getLogger("zswarm.agent")
 
-#: How long an agent waits for a world it has lost before it exits [s].
+#: How long an agent waits for a world it has lost, while the router is there, before it exits [s].
 WORLD_GRACE_S = 10.0
+#: How long an agent waits for a lost router (its session re-links by itself) before it exits [s].
+ROUTER_GRACE_S = 120.0
 #: How long an agent waits for the world to appear at all [s].
 WORLD_STARTUP_S = 180.0
 
@@ -154,6 +156,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
         heard_tick = -1  # the newest tick whose radio delivery arrived
         answered_tick = -1
         next_tick = time.monotonic() + period
+        router_lost_at: float | None = None
         rc = 0
         try:
             while not stop.is_set():
@@ -161,9 +164,21 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                     log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
                     rc = 3
                     break
-                if world.lost_at is not None and time.monotonic() - world.lost_at > WORLD_GRACE_S:
-                    log.warning("world gone for %.0f s; exiting", WORLD_GRACE_S)
-                    break
+                if world.lost_at is not None:
+                    # without a router the world's token is gone too: that is not the world's end
+                    if not session.info.routers_zid():
+                        if router_lost_at is None:
+                            router_lost_at = time.monotonic()
+                            log.warning("router lost; waiting for it (up to %.0f s)", ROUTER_GRACE_S)
+                        if time.monotonic() - router_lost_at > ROUTER_GRACE_S:
+                            log.warning("router gone for %.0f s; exiting", ROUTER_GRACE_S)
+                            break
+                        world.lost_at = time.monotonic()
+                    elif time.monotonic() - world.lost_at > WORLD_GRACE_S:
+                        log.warning("world gone for %.0f s; exiting", WORLD_GRACE_S)
+                        break
+                    else:
+                        router_lost_at = None
                 wait = 0.2 if lockstep else max(0.0, next_tick - time.monotonic())
                 try:
                     kind, msg = inbox.get(timeout=wait)

@@ -52,7 +52,7 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert rows[0][:8] == METRIC_COLUMNS
     assert len(rows) - 1 == s["ticks"]
     assert float(rows[-1][0]) == pytest.approx(s["sim_time_s"])
-    flock = [r for r in rows[1:] if r[-1] == "flock"]
+    flock = [r for r in rows[1:] if r[8] == "flock"]
     assert len(flock) == 150  # 30 s at 5 Hz
     sc = (run_dir / "scenario.json").read_text()
     assert '"d_lim": 10.8' in sc and '"run_id"' in sc

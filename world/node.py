@@ -186,6 +186,11 @@ def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, t
     delivers what is due by now. Stage 2: every live agent answers with its reference."""
     tick = core.tick
     t0 = time.perf_counter()
+    # nobody alive (the router is down, say): wait, bounded, for someone to come back
+    # rather than racing through the flight with every UAV on its failsafe
+    deadline = time.monotonic() + timeout
+    while not live.snapshot() and time.monotonic() < deadline and not stop.is_set():
+        time.sleep(0.02)
     if need_radio:
         txs, silent = _collect(inbox, live, "tx", tick, timeout, stop)
         for pkt in sorted(txs, key=lambda p: (p.sender, p.tick)):
