@@ -56,6 +56,7 @@ def shot(url: str, out: str, wait: float = 25.0, size=(1280, 800)) -> None:
                     return msg.get("result", {})
 
         call("Page.enable")
+        call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
         call("Page.navigate", url=url)
         time.sleep(wait)  # the web viewer is WebAssembly: give it real time to start and draw
         data = call("Page.captureScreenshot", format="png")["data"]
