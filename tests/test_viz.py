@@ -92,7 +92,7 @@ VIEWER=$!
 for i in $(seq 1 100); do curl -s -o /dev/null http://127.0.0.1:9290/ && break; sleep 0.2; done
 URL=$(grep -o 'http://127.0.0.1:9290[^ ]*' {tmp_path}/view.out)
 {sys.executable} {TOOLS / 'browser_shot.py'} "$URL" {shot} --wait 30
-kill $VIEWER
+kill $VIEWER 2>/dev/null || true
 """
     res = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
