@@ -23,6 +23,7 @@ from pathlib import Path
 import click
 
 from zswarm.world.faults import LAUNCHER_ACTIONS
+from zswarm.world.metrics import METRIC_COLUMNS
 
 PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = 5.0
@@ -310,9 +311,8 @@ class _Progress:
             return None
         if len(lines) < 2 or lines[-1].startswith("t,"):
             return None
-        cols = ("t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive", "phase")
         vals = lines[-1].split(",")
-        return dict(zip(cols, vals)) if len(vals) >= len(cols) else None
+        return dict(zip(METRIC_COLUMNS, vals)) if len(vals) >= len(METRIC_COLUMNS) - 1 else None
 
     def note(self, msg: str) -> None:
         click.echo(("\n" if self.tty and not self.quiet else "") + f"warning: {msg}", err=True)

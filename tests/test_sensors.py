@@ -1,7 +1,6 @@
 """Each sensor and link model alone, against the statistics it is configured with."""
 
 import numpy as np
-import pybullet as p
 import pytest
 
 from zswarm.sensors import rangefinder, uvdar

@@ -248,10 +248,6 @@ def _decode_records(buf: bytes, kind: Kind, dtype: np.dtype, what: str):
     return sender, tick, t, np.frombuffer(buf, dtype=dtype, count=n, offset=off).copy()
 
 
-def empty_rx() -> np.ndarray:
-    return np.zeros(0, dtype=RX_DTYPE)
-
-
 @dataclass(frozen=True)
 class RadioDelivery:
     """The radio packets the medium delivered to agent ``sender`` at tick ``tick`` (sim time t).

@@ -12,7 +12,6 @@ import numpy as np
 import pybullet as p
 
 from zswarm.world.airframe import Airframe
-from zswarm.world.flightstack import quat_to_rot
 from zswarm.world.terrain import Terrain
 
 

@@ -440,14 +440,14 @@ class WorldCore:
         s = self.swarm
         live = ~s.crashed & ~s.landed  # the flying UAVs
         st = s.state
-        clearance = st.position[live, 2] - height_at(self.terrain, st.position[live, :2])
-        m = tick_metrics(st.position[live], st.velocity[live], st.heading[live], clearance, self.d_lim)
+        clearance = st.position[:, 2] - height_at(self.terrain, st.position[:, :2])
+        m = tick_metrics(st.position[live], st.velocity[live], st.heading[live], clearance[live], self.d_lim)
         m["alive"] = int((~s.crashed).sum())
         # clearance is a safety margin of flight: a failsafe landing or a climb back from
         # the ground approaches the terrain on purpose
         flying = live & np.array([c in (AGENT, HOLD) for c in self.control])
         if np.any(flying):
-            m["min_clearance"] = float(np.min(st.position[flying, 2] - height_at(self.terrain, st.position[flying, :2])))
+            m["min_clearance"] = float(np.min(clearance[flying]))
         new_events = self.events[self._events_logged:]
         self._events_logged = len(self.events)
         self.last_events = new_events
