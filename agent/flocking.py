@@ -1,6 +1,6 @@
 """The proximal-only Lennard-Jones flocking law of Amorim et al. (JINT 2024, Sec. 5).
 
-Pure numpy, no I/O. The paper's ambiguities are resolved as in ``DESIGN.md`` §4:
+Pure numpy, no I/O. The paper's ambiguities are resolved as in ``docs/design.md`` §4:
 θ is the polar angle from +Z (π/2 in the horizontal plane), σ = d_des / 2^{1/α} so that
 p(d_des) = 0, and the command is a position + heading reference sent at 5 Hz, as in the
 authors' implementation (thulioguilherme/flocking_behavior).
@@ -12,69 +12,31 @@ Units: distances [m], angles [rad]. ``u`` and ``ω`` are displacements per contr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-MODES = ("2d", "3d")
+from zswarm.geometry import wrap_angle
+from zswarm.scenario import MODES, FlockingParams
+
+__all__ = [
+    "MODES",
+    "MAX_STEP_M",
+    "FlockingParams",
+    "LawState",
+    "wrap_angle",
+    "lj_magnitude",
+    "proximal_vector",
+    "init_state",
+    "smooth_heading",
+    "reference_step",
+]
 
 #: Numerical guard [m per tick]: the LJ term diverges as d → 0 (at 0.1 m, p ≈ 10⁸), and a
 #: single noisy detection would then ask for a step of 10⁸ m. The forward and vertical
 #: steps are bounded here; a 25 m step already saturates the 1 m/s tracker, so the bound
 #: changes nothing the UAV can do in a tick, and it keeps every reference finite and sane.
 MAX_STEP_M = 25.0
-
-
-@dataclass(frozen=True)
-class FlockingParams:
-    """The law's parameters, defaults from the paper's Table 2.
-
-    b_s: forward bias B_s [m/tick]; kappa1, kappa2, kappa3: gains on p_x, p_y, p_z;
-    alpha: LJ exponent α; epsilon: LJ well depth ε; d_des: desired distance [m];
-    lam: λ, the perception limit as a multiple of d_des; gamma: heading smoothing γ ∈ [0, 1);
-    h_limit: minimum height above ground [m]; d_lim: perception limit [m], λ·d_des unless given.
-    """
-
-    b_s: float = 0.3
-    kappa1: float = 0.5
-    kappa2: float = 0.2
-    kappa3: float = 0.1
-    alpha: float = 2.0
-    epsilon: float = 6.0
-    d_des: float = 6.0
-    lam: float = 1.8
-    gamma: float = 0.95
-    h_limit: float = 2.0
-    d_lim: float | None = None
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if value is None:
-                continue
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
-        for name in ("alpha", "epsilon", "d_des", "lam"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 <= self.gamma < 1.0:
-            raise ValueError(f"gamma must be in [0, 1), got {self.gamma}")
-        if self.h_limit < 0:
-            raise ValueError(f"h_limit must be >= 0, got {self.h_limit}")
-        if self.d_lim is None:
-            object.__setattr__(self, "d_lim", self.lam * self.d_des)
-        elif self.d_lim <= 0:
-            raise ValueError(f"d_lim must be > 0, got {self.d_lim}")
-
-    @property
-    def sigma(self) -> float:
-        """σ = d_des / 2^{1/α} [m]: the LJ zero crossing that puts equilibrium at d_des."""
-        return self.d_des / 2.0 ** (1.0 / self.alpha)
-
-
-def wrap_angle(a):
-    """Wrap an angle or array of angles [rad] to [-π, π)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def lj_magnitude(d, epsilon: float, alpha: float, d_des: float):
@@ -175,7 +137,5 @@ def reference_step(
         ground = position[2] - float(height_above_ground)
         z_d = max(state.z_d + omega, ground + params.h_limit)
         z_target = z_d
-    target = np.array(
-        [position[0] + u * math.cos(heading_d), position[1] + u * math.sin(heading_d), z_target]
-    )
+    target = np.array([position[0] + u * math.cos(heading_d), position[1] + u * math.sin(heading_d), z_target])
     return target, heading_d, LawState(heading_d, z_d)

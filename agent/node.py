@@ -11,7 +11,6 @@ lockstep: it answers each sensor frame as it arrives. realtime: it runs on its o
 
 from __future__ import annotations
 
-import json
 import logging
 import queue
 import resource
@@ -20,12 +19,15 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zenoh
 
+from zswarm import records
 from zswarm.agent.flocking import FlockingParams, init_state, proximal_vector, reference_step
 from zswarm.agent.perception import MAX_AGE_S, NeighbourTable, to_body_frame
+from zswarm.scenario import Scenario, ScenarioError, from_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,
@@ -59,8 +61,8 @@ class Brain:
         self.mode = mode
         self.table = NeighbourTable(agent_id)
         self.state = None  # the law's state, from the first flocking tick on
-        self.tracks = None  # UVDAR sensing: the latest detections; None with GNSS + radio
-        self.last_target = None  # (position, heading) of the last reference
+        self.tracks: np.ndarray | None = None  # UVDAR sensing: the latest detections; None with GNSS + radio
+        self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
         """The packet that broadcasts our own GNSS fix."""
@@ -93,10 +95,8 @@ class Brain:
         else:
             rel = to_body_frame(pos, f.heading, self.table.positions(f.t))
         p_vec = proximal_vector(rel, self.params, self.mode)
-        target, heading, self.state = reference_step(
-            self.state, pos, f.height_above_ground, p_vec, self.params, self.mode
-        )
-        self.last_target = (tuple(float(x) for x in target), heading)
+        target, heading, self.state = reference_step(self.state, pos, f.height_above_ground, p_vec, self.params, self.mode)
+        self.last_target = ((float(target[0]), float(target[1]), float(target[2])), heading)
         return Reference(self.id, f.tick, f.t, self.last_target[0], heading)
 
 
@@ -115,13 +115,14 @@ class _World:
             self.lost_at = time.monotonic()
 
 
-def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event) -> int:
-    run = keys.check_run_id(scenario["run_id"])
-    params = FlockingParams(**scenario["flocking"])
-    brain = Brain(agent_id, params, scenario["mode"])
-    lockstep = scenario["pace"] == "lockstep"
-    period = 1.0 / float(scenario["control_hz"])
-    need_radio = scenario["sensing"] == "gnss"
+def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, record_path: Path | None = None) -> int:
+    """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
+    run = keys.check_run_id(sc.run_id)
+    brain = Brain(agent_id, sc.flocking, sc.resolved_mode)
+    lockstep = sc.pace == "lockstep"
+    period = 1.0 / sc.control_hz
+    need_radio = sc.sensing == "gnss"
+    sent = 0
     inbox: queue.Queue = queue.Queue()
     rejects = Rejects(log)
     world = _World()
@@ -130,7 +131,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
         def on_sample(sample: zenoh.Sample) -> None:
             try:
                 msg = decode(sample.payload.to_bytes())
-                if msg.sender != agent_id:
+                if msg.agent != agent_id:
                     raise DecodeError("addressed to another agent")
                 inbox.put((kind, msg))
             except Exception as e:  # never raise into a zenoh callback
@@ -150,7 +151,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
         ]
         # the token comes last: once the world sees it, everything above is in place
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
-        log.info("agent %d up (%s, %s)", agent_id, scenario["pace"], scenario["mode"])
+        log.info("agent %d up (%s, %s)", agent_id, sc.pace, sc.resolved_mode)
         t_start = time.monotonic()
         latest: SensorFrame | None = None  # the newest own-sensor frame
         heard_tick = -1  # the newest tick whose radio delivery arrived
@@ -180,10 +181,11 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                     else:
                         router_lost_at = None
                 wait = 0.2 if lockstep else max(0.0, next_tick - time.monotonic())
+                msg: Any = None
                 try:
                     kind, msg = inbox.get(timeout=wait)
                 except queue.Empty:
-                    kind, msg = None, None
+                    kind = None
                 if kind == "sensors":
                     if msg.phase == Phase.DONE:
                         log.info("run complete at t=%.1f s", msg.t)
@@ -208,6 +210,7 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                         next_tick += period
                 if ready:
                     ref_pub.put(brain.decide(latest).encode())
+                    sent += 1
                     answered_tick = latest.tick
         finally:
             token.undeclare()
@@ -215,16 +218,32 @@ def run_agent(agent_id: int, scenario: dict, connect: str, stop: threading.Event
                 s.undeclare()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
+    if record_path is not None:
+        records.write(
+            record_path,
+            records.AgentRecord(
+                agent=agent_id,
+                exit_code=rc,
+                rejected=rejects.total,
+                rejected_by_kind=dict(rejects.counts),
+                max_rss_mb=round(rss_mb, 1),
+                references_sent=sent,
+            ),
+        )
     return rc
 
 
-def main(agent_id: int, scenario_path: Path, connect: str) -> int:
+def main(agent_id: int, scenario_path: Path, connect: str, record_path: Path | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
-    scenario = json.loads(Path(scenario_path).read_text())
-    if not 0 <= agent_id < int(scenario["agents"]):
-        log.error("agent id %d out of range for %d agents", agent_id, scenario["agents"])
+    try:
+        sc = from_json(Path(scenario_path).read_bytes())
+    except ScenarioError as e:
+        log.error("%s", e)
+        return 2
+    if not 0 <= agent_id < sc.agents:
+        log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
         return 2
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    return run_agent(agent_id, scenario, connect, stop)
+    return run_agent(agent_id, sc, connect, stop, record_path)

@@ -1,6 +1,6 @@
 """From what the radio delivered to neighbour positions in the focal body frame.
 
-Pure numpy. The body frame here is the heading-rotated frame of DESIGN §4: x forward
+Pure numpy. The body frame here is the heading-rotated frame of docs/design.md §4: x forward
 along the heading η, y to the left, z up; world differences are rotated by −η.
 """
 
@@ -8,19 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Neighbour data older than this [s] is dropped (DESIGN §4).
+from zswarm.geometry import world_to_heading
+
+#: Neighbour data older than this [s] is dropped (docs/design.md §4).
 MAX_AGE_S = 2.0
 
 
 def to_body_frame(own_position, own_heading: float, positions) -> np.ndarray:
     """Rotate world-frame positions (m, 3) [m] into the focal UAV's heading frame [m]."""
     rel = np.asarray(positions, dtype=float).reshape(-1, 3) - np.asarray(own_position, dtype=float)
-    c, s = np.cos(own_heading), np.sin(own_heading)
-    out = np.empty_like(rel)
-    out[:, 0] = c * rel[:, 0] + s * rel[:, 1]
-    out[:, 1] = -s * rel[:, 0] + c * rel[:, 1]
-    out[:, 2] = rel[:, 2]
-    return out
+    return world_to_heading(rel, own_heading)
 
 
 class NeighbourTable:

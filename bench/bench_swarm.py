@@ -43,26 +43,29 @@ def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
 
 
 def runs(ns=(9,)) -> None:
-    print("| UAVs | sim s | wall s (world loop) | launcher wall s | real-time factor | order μ̄ | world max RSS MB | agent max RSS MB |")
+    print(
+        "| UAVs | sim s | wall s (world loop) | launcher wall s | real-time factor | order μ̄ | world max RSS MB | agent max RSS MB |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in ns:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
             t0 = time.monotonic()
-            res = subprocess.run([sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", "1", "--out", str(out), "-q"],
-                                 capture_output=True, text=True)
+            res = subprocess.run(
+                [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", "1", "--out", str(out), "-q"],
+                capture_output=True,
+                text=True,
+            )
             wall = time.monotonic() - t0
             if res.returncode != 0:
                 print(f"| {n} | run failed: {res.stderr.strip()[-200:]} |")
                 continue
             s = json.loads((out / "summary.json").read_text())
-            rss = []
-            for log in (out / "logs").glob("agent-*.log"):
-                for line in log.read_text().splitlines():
-                    if "max RSS" in line:
-                        rss.append(float(line.rsplit("max RSS", 1)[1].split()[0]))
-            print(f"| {n} | {s['sim_time_s']:.0f} | {s['wall_time_s']:.1f} | {wall:.1f} | {s['real_time_factor']:.1f} | "
-                  f"{s['order_steady_state']:.4f} | {s['world_max_rss_mb']:.0f} | {max(rss) if rss else float('nan'):.0f} |")
+            rss = list((s.get("agent_max_rss_mb") or {}).values())  # from each agent's exit record
+            print(
+                f"| {n} | {s['sim_time_s']:.0f} | {s['wall_time_s']:.1f} | {wall:.1f} | {s['real_time_factor']:.1f} | "
+                f"{s['order_steady_state']:.4f} | {s['world_max_rss_mb']:.0f} | {max(rss) if rss else float('nan'):.0f} |"
+            )
 
 
 if __name__ == "__main__":

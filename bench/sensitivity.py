@@ -32,8 +32,24 @@ SWEEPS = [
 
 
 def run(scenario: Path, flag: str, value, seeds: int, out: Path) -> list[dict]:
-    res = subprocess.run([sys.executable, "-m", "zswarm.cli.main", "run", str(scenario), flag, str(value),
-                          "--seeds", str(seeds), "--out", str(out), "-q"], capture_output=True, text=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "zswarm.cli.main",
+            "run",
+            str(scenario),
+            flag,
+            str(value),
+            "--seeds",
+            str(seeds),
+            "--out",
+            str(out),
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+    )
     if res.returncode not in (0, 1):
         raise SystemExit(f"{scenario.name} {flag} {value}: {res.stderr.strip()}")
     return [json.loads(p.read_text()) for p in sorted(out.glob("seed-*/summary.json"))]
@@ -59,8 +75,10 @@ def main() -> None:
             g = np.array([r["groups_final"] for r in rows], dtype=float)
             mp = np.array([r["min_pair_distance_m"] if r["min_pair_distance_m"] is not None else np.nan for r in rows])
             c = sum(r["collisions"] for r in rows)
-            line = (f"| {title} | {v} | {mu.mean():.4f} ± {mu.std(ddof=1):.4f} | {mu.min():.4f} | "
-                    f"{g.mean():.1f}, {g.max():.0f} | {np.nanmean(mp):.2f}, {np.nanmin(mp):.2f} | {c} |")
+            line = (
+                f"| {title} | {v} | {mu.mean():.4f} ± {mu.std(ddof=1):.4f} | {mu.min():.4f} | "
+                f"{g.mean():.1f}, {g.max():.0f} | {np.nanmean(mp):.2f}, {np.nanmin(mp):.2f} | {c} |"
+            )
             lines.append(line)
             print(line, flush=True)
     text = "\n".join(lines) + "\n"

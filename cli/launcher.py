@@ -9,8 +9,6 @@ forks with one open); it follows the run through the world's ``metrics.csv``.
 
 from __future__ import annotations
 
-import ctypes
-import json
 import os
 import signal
 import socket
@@ -21,25 +19,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import click
+import msgspec
 
-from zswarm.world.faults import LAUNCHER_ACTIONS
+from zswarm import records
+from zswarm.cli.processes import die_with_parent, free_port, signal_group
+from zswarm.scenario import Freeze, Kill, Respawn, RouterRestart, Scenario, to_json
 from zswarm.world.metrics import METRIC_COLUMNS
 
-PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = 5.0
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
 
 
 @dataclass
@@ -64,7 +51,7 @@ def _child_env() -> dict:
 
 
 class Launcher:
-    def __init__(self, scenario: dict, out_dir: Path, quiet: bool = False):
+    def __init__(self, scenario: Scenario, out_dir: Path, quiet: bool = False):
         self.sc = scenario
         self.out = out_dir
         self.quiet = quiet
@@ -86,7 +73,7 @@ class Launcher:
             stdout=fh,
             stderr=subprocess.STDOUT,
             start_new_session=True,  # own process group: a terminal's Ctrl-C reaches only us
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
             env=_child_env(),
         )
         fh.close()
@@ -110,7 +97,7 @@ class Launcher:
         self._stopping = True
         for c in self.children:
             if c.proc.poll() is None:
-                _signal_group(c.proc, signal.SIGTERM)
+                signal_group(c.proc, signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
         for c in self.children:
             try:
@@ -119,36 +106,52 @@ class Launcher:
                 pass
         for c in self.children:
             if c.proc.poll() is None:
-                _signal_group(c.proc, signal.SIGKILL)
+                signal_group(c.proc, signal.SIGKILL)
                 c.proc.wait()
             else:
-                _signal_group(c.proc, signal.SIGKILL)  # strays left in a dead child's group
+                signal_group(c.proc, signal.SIGKILL)  # strays left in a dead child's group
 
     # -- the run --------------------------------------------------------------------
 
     def run(self) -> int:
-        sc = self.sc
         port = free_port()
         endpoint = f"tcp/127.0.0.1:{port}"
-        sc["endpoint"] = endpoint
-        self.scenario_path.write_text(json.dumps(sc, indent=2) + "\n")
+        self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
+        self.scenario_path.write_bytes(to_json(sc))
         t0 = time.monotonic()
         self.router = self.spawn("router", "router", "--listen", endpoint)
         if not self._wait_port(port, 15.0, self.router):
             click.echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1
-        world = self.spawn("world", "world", "--scenario", str(self.scenario_path), "--connect", endpoint, "--out", str(self.out))
-        self.agents = {i: self._spawn_agent(i) for i in range(int(sc["agents"]))}
+        world_record = self.logs / "world.record.json"
+        world = self.spawn(
+            "world",
+            "world",
+            "--scenario",
+            str(self.scenario_path),
+            "--connect",
+            endpoint,
+            "--out",
+            str(self.out),
+            "--record",
+            str(world_record),
+        )
+        self.agents = {i: self._spawn_agent(i) for i in range(sc.agents)}
         agents = list(self.agents.values())
-        self._say(f"run {sc['run_id']}: router + world + {len(agents)} agents started "
-                  f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}")
+        self._say(
+            f"run {sc.run_id}: router + world + {len(agents)} agents started "
+            f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
+        )
         progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
-        self.faults = _LauncherFaults(self, [f for f in sc.get("faults", []) if f["action"] in LAUNCHER_ACTIONS], endpoint, port)
+        self.faults = _LauncherFaults(self, sc.launcher_faults(), endpoint, port)
         try:
             while world.proc.poll() is None:
                 if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
                     self.router.exit_reported = True
-                    click.echo(f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}", err=True)
+                    click.echo(
+                        f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}",
+                        err=True,
+                    )
                     return 1
                 for a in self.agents.values():
                     if a.proc.poll() not in (None, 0) and not a.exit_reported:
@@ -167,6 +170,8 @@ class Launcher:
         if rc != 0:
             what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
             click.echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
+            if world_record.exists():  # it stopped, but wrote what it had
+                records.write(self.out / "summary.json", self._summary(records.read_summary(world_record), t0))
             return 1
         # let the agents see the end-of-run frame and leave on their own
         deadline = time.monotonic() + STOP_GRACE_S
@@ -175,46 +180,61 @@ class Launcher:
                 a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
-        summary_path = self.out / "summary.json"
-        summary = json.loads(summary_path.read_text())
+        summary = self._summary(records.read_summary(world_record), t0)
+        records.write(self.out / "summary.json", summary)
+        click.echo(format_summary(summary, self.out))
+        return 0 if summary.complete else 1
+
+    def _summary(self, world: records.Summary, t0: float) -> records.Summary:
+        """The world's record with what only the launcher knows: processes, agents' records, its faults."""
         pids: dict[str, list[int]] = {}
         for c in self.children:
             pids.setdefault(c.name, []).append(c.pid)
-        summary["processes"] = {k: v[0] if len(v) == 1 else v for k, v in pids.items()}
-        summary["agent_exit_codes"] = {a.name: a.proc.returncode for a in self.agents.values()}
-        agent_rejects = {a.name: _rejected_in_log(a.log_path) for a in self.agents.values()}
-        summary["rejected_by_process"] = {"world": summary.get("rejected_messages", 0), **agent_rejects}
-        summary["rejected_messages"] = sum(summary["rejected_by_process"].values())
-        summary["events"] = sorted(summary.get("events", []) + self.faults.events, key=lambda e: e["t"])
-        summary["launcher_wall_time_s"] = round(time.monotonic() - t0, 3)
-        summary_path.write_text(json.dumps(summary, indent=2) + "\n")
-        click.echo(format_summary(summary, self.out))
-        return 0 if summary.get("complete") else 1
+        agent_records = {a.name: records.read_agent(self._record_path(i)) for i, a in self.agents.items()}
+        by_process = {
+            "world": world.rejected_messages,
+            **{name: r.rejected if r is not None else 0 for name, r in agent_records.items()},
+        }
+        events = sorted([*world.events, *(records.EventRecord(**e) for e in self.faults.events)], key=lambda e: e.t)
+        return msgspec.structs.replace(
+            world,
+            events=events,
+            rejected_messages=sum(by_process.values()),
+            processes={k: v[0] if len(v) == 1 else v for k, v in pids.items()},
+            agent_exit_codes={a.name: a.proc.returncode for a in self.agents.values()},
+            rejected_by_process=by_process,
+            agent_max_rss_mb={name: r.max_rss_mb for name, r in agent_records.items() if r is not None},
+            launcher_wall_time_s=round(time.monotonic() - t0, 3),
+        )
+
+    def _record_path(self, i: int) -> Path:
+        return self.logs / f"agent-{i}.record.json"
 
     def _spawn_agent(self, i: int) -> Child:
-        return self.spawn(f"agent-{i}", "agent", "--id", str(i), "--scenario", str(self.scenario_path), "--connect", self.sc["endpoint"])
+        self._record_path(i).unlink(missing_ok=True)  # a respawned agent writes its own
+        return self.spawn(
+            f"agent-{i}",
+            "agent",
+            "--id",
+            str(i),
+            "--scenario",
+            str(self.scenario_path),
+            "--connect",
+            self.sc.endpoint,
+            "--record",
+            str(self._record_path(i)),
+        )
 
     def _say(self, msg: str) -> None:
         if not self.quiet:
             click.echo(msg)
 
 
-def _rejected_in_log(path: Path) -> int:
-    """The agent's own count of rejected messages, from its exit line (0 if it never got there)."""
-    try:
-        for line in reversed(path.read_text(errors="replace").splitlines()):
-            if "exits (rejected " in line:
-                return int(line.split("exits (rejected ", 1)[1].split()[0])
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0
-
-
 class _LauncherFaults:
     """The faults only the launcher can do, because it owns the processes: kill, freeze,
     respawn an agent; kill or restart the router. Timed by the sim time in metrics.csv."""
 
-    def __init__(self, launcher: "Launcher", faults: list[dict], endpoint: str, port: int):
+    def __init__(self, launcher: Launcher, faults: list, endpoint: str, port: int):
         self.l = launcher
         self.pending = list(faults)
         self.endpoint = endpoint
@@ -233,7 +253,7 @@ class _LauncherFaults:
     def step(self, t: float) -> None:
         for thaw_t, child in list(self.frozen):
             if t >= thaw_t:
-                _signal_group(child.proc, signal.SIGCONT)
+                signal_group(child.proc, signal.SIGCONT)
                 self.frozen.remove((thaw_t, child))
                 self._event(t, f"thaw {child.name} (pid {child.pid})")
         if self._router_back_at is not None and t >= self._router_back_at:
@@ -241,59 +261,51 @@ class _LauncherFaults:
             self.l.router = self.l.spawn("router", "router", "--listen", self.endpoint)
             self.router_down = False
             self._event(t, f"router restarted (pid {self.l.router.pid})")
-        while self.pending and self.pending[0]["t"] <= t:
+        while self.pending and self.pending[0].t <= t:
             f = self.pending.pop(0)
-            a = f["action"]
-            if a in ("kill", "freeze", "respawn"):
-                i = int(f["agent"])
+            if isinstance(f, (Kill, Freeze, Respawn)):
+                i = f.agent
                 child = self.l.agents[i]
-                if a == "kill":
+                if isinstance(f, Kill):
                     self.killed.add(child.pid)
-                    _signal_group(child.proc, signal.SIGKILL)
+                    signal_group(child.proc, signal.SIGKILL)
                     self._event(t, f"kill agent={i} (pid {child.pid}, SIGKILL)")
-                elif a == "freeze":
-                    _signal_group(child.proc, signal.SIGSTOP)
-                    self.frozen.append((t + float(f["duration"]), child))
-                    self._event(t, f"freeze agent={i} (pid {child.pid}, SIGSTOP for {f['duration']} s)")
+                elif isinstance(f, Freeze):
+                    signal_group(child.proc, signal.SIGSTOP)
+                    self.frozen.append((t + f.duration, child))
+                    self._event(t, f"freeze agent={i} (pid {child.pid}, SIGSTOP for {f.duration} s)")
                 else:
                     if child.proc.poll() is None:
                         self.killed.add(child.pid)
-                        _signal_group(child.proc, signal.SIGKILL)
+                        signal_group(child.proc, signal.SIGKILL)
                         child.proc.wait()
                     new = self.l._spawn_agent(i)
                     self.l.agents[i] = new
                     self._event(t, f"respawn agent={i} (pid {new.pid})")
-            elif a in ("router-kill", "router-restart"):
+            else:  # router-kill, router-restart
                 self.router_down = True
-                _signal_group(self.l.router.proc, signal.SIGKILL)
+                signal_group(self.l.router.proc, signal.SIGKILL)
                 self.l.router.proc.wait()
                 self.l.router.exit_reported = True
-                if a == "router-restart":
-                    self._router_back_at = t + float(f["down"])
-                    self._event(t, f"kill router (SIGKILL), back in {f['down']} s")
+                if isinstance(f, RouterRestart):
+                    self._router_back_at = t + f.down
+                    self._event(t, f"kill router (SIGKILL), back in {f.down} s")
                 else:
                     self._event(t, "kill router for good (SIGKILL)")
 
     def release(self) -> None:
         """Never leave a child stopped: stop_all's SIGTERM must reach it."""
         for _, child in self.frozen:
-            _signal_group(child.proc, signal.SIGCONT)
+            signal_group(child.proc, signal.SIGCONT)
         self.frozen.clear()
-
-
-def _signal_group(proc: subprocess.Popen, sig: int) -> None:
-    try:
-        os.killpg(proc.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 class _Progress:
     """Progress from the tail of metrics.csv: a bar on a terminal, a line every 10 % otherwise."""
 
-    def __init__(self, metrics: Path, sc: dict, quiet: bool):
+    def __init__(self, metrics: Path, sc: Scenario, quiet: bool):
         self.path = metrics
-        self.total = float(sc["takeoff_altitude_m"]) / float(sc["tracker"]["speed_mps"]) + 3.0 + float(sc["hover_s"]) + float(sc["duration_s"])
+        self.total = sc.takeoff_altitude_m / sc.tracker.speed_mps + 3.0 + sc.hover_s + sc.duration_s
         self.tty = sys.stdout.isatty()
         self.quiet = quiet or not self.tty  # quiet in CI and pipes: the bar is for people
         self.shown = 0.0
@@ -320,6 +332,8 @@ class _Progress:
     def update(self, final: bool = False) -> float | None:
         """Show progress; return the sim time of the last metrics row (None before the first)."""
         row = self._tail()
+        if row is None:
+            return None
         try:
             t = float(row["t"])
             float(row["order"])
@@ -329,8 +343,10 @@ class _Progress:
             return t
         wall = time.monotonic() - self.t_wall
         frac = min(1.0, t / self.total) if not final else 1.0
-        text = (f"sim {t:6.1f} s  {row['phase']:<7} x{t / max(wall, 1e-9):5.1f} real time  "
-                f"order {float(row['order']):.3f}  groups {row['groups']}  alive {row['alive']}")
+        text = (
+            f"sim {t:6.1f} s  {row['phase']:<7} x{t / max(wall, 1e-9):5.1f} real time  "
+            f"order {float(row['order']):.3f}  groups {row['groups']}  alive {row['alive']}"
+        )
         if self.tty:
             width = 24
             bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
@@ -347,7 +363,9 @@ class _Progress:
             sys.stdout.flush()
 
 
-def format_summary(s: dict, out: Path) -> str:
+def format_summary(summary: records.Summary, out: Path) -> str:
+    s = msgspec.to_builtins(summary)
+
     def f(v, nd=3):
         return "n/a" if v is None else (f"{v:.{nd}f}" if isinstance(v, float) else str(v))
 

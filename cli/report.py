@@ -105,7 +105,7 @@ def write_report(run_dir: Path) -> Path:
         ax.plot(tr["x"][s_i], tr["y"][s_i], tr["z"][s_i], color=colors[i], lw=1.0)
         if np.any(s_i):
             last = np.nonzero(s_i)[0][-1]
-            ax.scatter(tr["x"][last], tr["y"][last], tr["z"][last], color=colors[i], s=20)
+            ax.scatter(tr["x"][last], tr["y"][last], tr["z"][last], color=colors[i], s=20)  # pyright: ignore[reportArgumentType]
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -145,9 +145,24 @@ def write_report(run_dir: Path) -> Path:
     fig.savefig(run_dir / FIGURES[3])
     plt.close(fig)
 
-    keys = ("agents", "sensing", "mode", "pace", "duration_s", "seed", "order_steady_state", "order_final",
-            "groups_final", "min_pair_distance_m", "collisions", "crashed_agents", "min_terrain_clearance_m",
-            "radio_loss_measured", "wall_time_s", "real_time_factor")
+    keys = (
+        "agents",
+        "sensing",
+        "mode",
+        "pace",
+        "duration_s",
+        "seed",
+        "order_steady_state",
+        "order_final",
+        "groups_final",
+        "min_pair_distance_m",
+        "collisions",
+        "crashed_agents",
+        "min_terrain_clearance_m",
+        "radio_loss_measured",
+        "wall_time_s",
+        "real_time_factor",
+    )
     lines = [
         f"# zswarm run {run_dir.name}",
         "",
@@ -157,10 +172,22 @@ def write_report(run_dir: Path) -> Path:
         "|---|---|",
         *[f"| {k} | {s.get(k)} |" for k in keys],
         "",
-        "## Trajectories", "", f"![XY trajectories]({FIGURES[0]})", "",
-        "## The flock over the terrain", "", f"![3D flock]({FIGURES[1]})", "",
-        "## Order", "", f"![order]({FIGURES[2]})", "",
-        "## Distances", "", f"![distances]({FIGURES[3]})", "",
+        "## Trajectories",
+        "",
+        f"![XY trajectories]({FIGURES[0]})",
+        "",
+        "## The flock over the terrain",
+        "",
+        f"![3D flock]({FIGURES[1]})",
+        "",
+        "## Order",
+        "",
+        f"![order]({FIGURES[2]})",
+        "",
+        "## Distances",
+        "",
+        f"![distances]({FIGURES[3]})",
+        "",
     ]
     events = [e for e in s.get("events", []) if e["kind"] not in ("takeoff_complete", "flocking_started")]
     if events:
@@ -178,7 +205,7 @@ def _seeds_report(run_dir: Path) -> Path:
     seeds = rows["seed"].astype(int)
     mu = rows["order_steady_state"]
     ax.bar([str(x) for x in seeds], mu, color="C0")
-    ax.axhline(np.nanmean(mu), color="C3", ls="--", label=f"mean μ̄ = {np.nanmean(mu):.4f}")
+    ax.axhline(float(np.nanmean(mu)), color="C3", ls="--", label=f"mean μ̄ = {np.nanmean(mu):.4f}")
     ax.set_ylim(max(0.0, np.nanmin(mu) - 0.05), 1.0)
     ax.set_xlabel("seed")
     ax.set_ylabel("μ̄ (mean ψ, last 100 s)")

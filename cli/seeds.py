@@ -10,8 +10,17 @@ from pathlib import Path
 import numpy as np
 
 #: summary keys tabulated per seed, in order
-COLUMNS = ("seed", "order_steady_state", "order_final", "groups_final", "min_pair_distance_m",
-           "collisions", "min_terrain_clearance_m", "radio_loss_measured", "wall_time_s")
+COLUMNS = (
+    "seed",
+    "order_steady_state",
+    "order_final",
+    "groups_final",
+    "min_pair_distance_m",
+    "collisions",
+    "min_terrain_clearance_m",
+    "radio_loss_measured",
+    "wall_time_s",
+)
 
 
 def _num(v):

@@ -7,7 +7,6 @@ process (the ``rerun`` binary that rerun-sdk ships), never an agent's business.
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import urllib.parse
@@ -28,12 +27,6 @@ def _exe() -> list[str]:
 
 def disable_analytics() -> None:
     subprocess.run([*_exe(), "analytics", "disable"], stdin=subprocess.DEVNULL, capture_output=True, timeout=30)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def has_display() -> bool:

@@ -1,7 +1,7 @@
 """GNSS position and heading error: a random walk pulled back to the truth.
 
 As robotsim does, each error component is an Ornstein–Uhlenbeck process: stationary
-standard deviation σ, correlation time τ. It is split (DESIGN §5) into
+standard deviation σ, correlation time τ. It is split (docs/design.md §5) into
 
 * a common-mode part shared by every receiver in the area (atmosphere, ephemeris,
   satellite clocks): σ ≈ 1.5 m (the paper's figure), slow (τ = 300 s, the order of the
@@ -18,27 +18,11 @@ Everything is seeded.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from zswarm.scenario import GnssParams
 
-@dataclass(frozen=True)
-class GnssParams:
-    sigma: float = 0.3  # independent per-receiver σ, per axis [m]
-    common_sigma: float = 1.5  # common-mode σ, per axis [m]
-    tau: float = 10.0  # per-receiver correlation time [s]
-    common_tau: float = 300.0  # common-mode correlation time [s]
-    vertical_ratio: float = 0.0  # vertical σ / horizontal σ (0: height from rangefinder/baro, as MRS)
-    heading_sigma_deg: float = 1.0  # heading noise σ [deg]
-
-    def __post_init__(self):
-        for name in ("sigma", "common_sigma", "vertical_ratio", "heading_sigma_deg"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"gnss.{name} must be >= 0")
-        for name in ("tau", "common_tau"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"gnss.{name} must be > 0")
+__all__ = ["GnssParams", "Gnss", "ou_step"]
 
 
 def ou_step(x: np.ndarray, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:

@@ -5,7 +5,7 @@ true positions, and at each tick :meth:`Medium.deliver` returns, per receiver, w
 arrived by then. Payloads are opaque to the medium. Working in sim time keeps lockstep
 runs deterministic whatever the delay and loss.
 
-Per sender–receiver pair and message (robotsim's link model, DESIGN §5):
+Per sender–receiver pair and message (robotsim's link model, docs/design.md §5):
 
 * delay = fixed + jitter, jitter ~ N(0, σ) clipped so the delay is never negative;
 * loss: independent Bernoulli(p), plus distance-based loss (d / d_ref)² when d_ref > 0
@@ -23,57 +23,13 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections import defaultdict
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from zswarm.scenario import Burst, WifiParams
 
-@dataclass(frozen=True)
-class Burst:
-    """Gilbert–Elliott: P(good→bad), P(bad→good) per message; loss in each state."""
-
-    p_enter: float = 0.0  # P(good → bad)
-    p_exit: float = 1.0  # P(bad → good)
-    loss_bad: float = 1.0
-    loss_good: float = 0.0
-
-    @property
-    def enabled(self) -> bool:
-        return self.p_enter > 0
-
-
-@dataclass(frozen=True)
-class WifiParams:
-    delay_ms: float = 0.0  # fixed delay [ms]
-    jitter_ms: float = 0.0  # σ of the normal jitter [ms]
-    loss: float = 0.0  # Bernoulli loss probability
-    range_m: float = 100.0  # hard cut-off [m] (robotsim); inf for none
-    distance_loss_ref_m: float = 0.0  # loss (d / ref)² when > 0 (robotsim: 80 m)
-    burst: Burst = field(default_factory=Burst)
-    partitions: tuple[tuple[int, ...], ...] = ()  # groups that cannot hear each other
-
-    def __post_init__(self):
-        if self.delay_ms < 0 or self.jitter_ms < 0:
-            raise ValueError("wifi delay and jitter must be >= 0")
-        if not 0 <= self.loss <= 1:
-            raise ValueError("wifi loss must be in [0, 1]")
-        if not self.range_m > 0:
-            raise ValueError("wifi range must be > 0")
-        if self.distance_loss_ref_m < 0:
-            raise ValueError("wifi distance-loss reference must be >= 0")
-        b = self.burst
-        for name in ("p_enter", "p_exit", "loss_bad", "loss_good"):
-            if not 0 <= getattr(b, name) <= 1:
-                raise ValueError(f"wifi burst {name} must be in [0, 1]")
-
-
-def wifi_params(section: dict) -> WifiParams:
-    """WifiParams from a scenario's ``wifi`` table (``burst`` a sub-table, ``partitions`` lists)."""
-    d = dict(section)
-    d["burst"] = Burst(**d.get("burst", {}))
-    d["partitions"] = tuple(tuple(int(i) for i in g) for g in d.get("partitions", ()))
-    return WifiParams(**d)
+__all__ = ["Burst", "WifiParams", "Medium"]
 
 
 class Medium:

@@ -6,15 +6,11 @@ the maximum range is reported as the maximum range (no return).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from zswarm.scenario import RangefinderParams
 
-@dataclass(frozen=True)
-class RangefinderParams:
-    sigma: float = 0.02  # [m]
-    max_range: float = 40.0  # [m]
+__all__ = ["RangefinderParams", "measure"]
 
 
 def measure(true_range: np.ndarray, params: RangefinderParams, rng: np.random.Generator) -> np.ndarray:

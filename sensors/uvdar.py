@@ -1,5 +1,5 @@
 """UVDAR: mutual relative localisation of UAVs by blinking UV LEDs and fisheye cameras
-(ctu-mrs/uvdar_core, Walter et al.), modelled from its geometry (DESIGN §5).
+(ctu-mrs/uvdar_core, Walter et al.), modelled from its geometry (docs/design.md §5).
 
 A neighbour is **detected** by an observer when
 * it is within ``max_range`` (≈ 15 m),
@@ -26,45 +26,32 @@ numpy in, numpy out, seeded.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from zswarm.geometry import wrap_angle
+from zswarm.scenario import UvdarParams
 
-@dataclass(frozen=True)
-class UvdarParams:
-    cameras_deg: tuple[float, ...] = (90.0, -90.0)  # camera yaw offsets from the heading [deg]
-    hfov_deg: float = 180.0  # horizontal field of view of one camera [deg]
-    vfov_deg: float = 115.0  # vertical field of view [deg]
-    max_range: float = 15.0  # [m]
-    led_cone_deg: float = 120.0  # full emission cone of the LEDs [deg]
-    pixel_noise: float = 2.0  # σ [px]
-    focal_px_per_rad: float = 240.0  # fisheye scale [px/rad]
-    led_baseline: float = 0.49  # apparent LED separation used for range [m]
-    min_separation_px: float = 3.0  # below this the LEDs blur into one blob [px]
-    range_noise_scale: float = 1.0  # multiplies the geometric range noise (sensitivity studies)
-    decode_s: float = 0.3  # visibility needed before a blink ID is decoded [s]
-    track_timeout_s: float = 3.0  # a track unseen this long is dropped [s]
-    rate_hz: float = 10.0  # output rate [Hz]
-    d_guess: float = 6.0  # range assumed for bearing-only detections [m]
-
-    @property
-    def bearing_sigma(self) -> float:
-        """Bearing noise σ [rad]."""
-        return self.pixel_noise / self.focal_px_per_rad
-
-    def range_sigma(self, d):
-        """Range noise σ [m] at distance d [m]: σ_px·d² / (f·b)."""
-        d = np.asarray(d, dtype=float)
-        return self.range_noise_scale * self.pixel_noise * d * d / (self.focal_px_per_rad * self.led_baseline)
+__all__ = ["UvdarParams", "bearing_sigma", "range_sigma", "visible", "measure", "UvdarTracker"]
 
 
-def _wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
+def bearing_sigma(params: UvdarParams) -> float:
+    """Bearing noise σ [rad]: pixel noise over the fisheye scale."""
+    return params.pixel_noise / params.focal_px_per_rad
 
 
-def visible(positions: np.ndarray, headings: np.ndarray, line_of_sight: np.ndarray, params: UvdarParams,
-            camera_ok: np.ndarray | None = None) -> np.ndarray:
+def range_sigma(params: UvdarParams, d):
+    """Range noise σ [m] at distance d [m]: σ_px·d² / (f·b), times ``range_noise_scale``."""
+    d = np.asarray(d, dtype=float)
+    return params.range_noise_scale * params.pixel_noise * d * d / (params.focal_px_per_rad * params.led_baseline)
+
+
+def visible(
+    positions: np.ndarray,
+    headings: np.ndarray,
+    line_of_sight: np.ndarray,
+    params: UvdarParams,
+    camera_ok: np.ndarray | None = None,
+) -> np.ndarray:
     """(N, N) bool: observer i sees neighbour j (geometry, cones, FOV, range, occlusion).
 
     camera_ok: (N, cameras) bool, False for a failed camera (default: all working)."""
@@ -74,10 +61,10 @@ def visible(positions: np.ndarray, headings: np.ndarray, line_of_sight: np.ndarr
     horiz = np.hypot(rel[..., 0], rel[..., 1])
     elev = np.arctan2(rel[..., 2], horiz)  # elevation of j seen from i
     az_world = np.arctan2(rel[..., 1], rel[..., 0])
-    az_body = _wrap(az_world - np.asarray(headings)[:, None])
+    az_body = wrap_angle(az_world - np.asarray(headings)[:, None])
     in_fov = np.zeros_like(d, dtype=bool)
     for k, cam in enumerate(params.cameras_deg):
-        off = _wrap(az_body - np.radians(cam))
+        off = wrap_angle(az_body - np.radians(cam))
         seen = (np.abs(off) <= np.radians(params.hfov_deg) / 2) & (np.abs(elev) <= np.radians(params.vfov_deg) / 2)
         if camera_ok is not None:
             seen &= np.asarray(camera_ok)[:, k][:, None]
@@ -99,10 +86,10 @@ def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator)
     d = np.linalg.norm(rel, axis=1)
     az = np.arctan2(rel[:, 1], rel[:, 0])
     el = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
-    sb = params.bearing_sigma
+    sb = bearing_sigma(params)
     sep_px = params.focal_px_per_rad * params.led_baseline / np.maximum(d, 1e-6)
     bearing_only = sep_px < params.min_separation_px
-    sr = params.range_sigma(d)
+    sr = range_sigma(params, d)
     az_m = az + sb * rng.standard_normal(m)
     el_m = el + sb * rng.standard_normal(m)
     d_m = np.where(bearing_only, params.d_guess, np.maximum(0.05, d + sr * rng.standard_normal(m)))

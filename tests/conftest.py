@@ -15,7 +15,10 @@ def zswarm(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
     """Run the real CLI in a child process."""
     return subprocess.run(
         [sys.executable, "-m", "zswarm.cli.main", *map(str, args)],
-        capture_output=True, text=True, timeout=timeout, **kw,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kw,
     )
 
 

@@ -11,6 +11,8 @@ import pytest
 
 from conftest import processes_mentioning, read_summary, wait_for, zswarm
 
+pytestmark = pytest.mark.integration
+
 
 def _events(s, kind, detail=""):
     return [e for e in s["events"] if e["kind"] == kind and detail in e["detail"]]
@@ -29,9 +31,11 @@ def _survivors(run_dir):
 
 def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
     faults = [
-        "t=12 kill agent=1", "t=24 respawn agent=1",
+        "t=12 kill agent=1",
+        "t=24 respawn agent=1",
         "t=14 freeze agent=2 duration=3",
-        "t=12 partition groups=0,1|2,3", "t=16 heal",
+        "t=12 partition groups=0,1|2,3",
+        "t=16 heal",
         "t=18 degrade loss=0.6 duration=3",
         "t=20 gnss-outage agent=3 duration=2",
         "t=27 gnss-jump agent=0 dx=3 duration=2",
@@ -45,8 +49,18 @@ def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
     s = read_summary(run_dir)
     assert s["complete"] and s["collisions"] == 0
     # every scripted fault is an event with its sim time
-    for what in ("kill agent=1", "respawn agent=1", "freeze agent=2", "thaw agent-2", "partition", "heal",
-                 "degrade", "gnss-outage", "gnss-jump", "gust"):
+    for what in (
+        "kill agent=1",
+        "respawn agent=1",
+        "freeze agent=2",
+        "thaw agent-2",
+        "partition",
+        "heal",
+        "degrade",
+        "gnss-outage",
+        "gnss-jump",
+        "gust",
+    ):
         assert _events(s, "fault", what), what
     # the killed agent's UAV hovered, then landed; the respawned agent flew it again
     t_kill = _first(s, "fault", "kill agent=1")
@@ -75,8 +89,7 @@ def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
 
 
 def test_router_restart_agents_reconnect(run_dir):
-    res = zswarm("run", "-n", 3, "--duration", 40, "--hover", 2, "--fault", "t=14 router-restart down=2",
-                 "--out", run_dir, "-q")
+    res = zswarm("run", "-n", 3, "--duration", 40, "--hover", 2, "--fault", "t=14 router-restart down=2", "--out", run_dir, "-q")
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["complete"]
@@ -92,8 +105,22 @@ def test_router_restart_agents_reconnect(run_dir):
 
 
 def test_uvdar_camera_failure_blinds_one_agent(run_dir):
-    res = zswarm("run", "-n", 3, "--sensing", "uvdar", "--duration", 12, "--hover", 1,
-                 "--fault", "t=8 camera-fail agent=0 duration=30", "--out", run_dir, "-q")
+    res = zswarm(
+        "run",
+        "-n",
+        3,
+        "--sensing",
+        "uvdar",
+        "--duration",
+        12,
+        "--hover",
+        1,
+        "--fault",
+        "t=8 camera-fail agent=0 duration=30",
+        "--out",
+        run_dir,
+        "-q",
+    )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     by = s["uvdar_detections_by_agent"]
@@ -105,6 +132,7 @@ def _wait_flocking(run_dir, proc, timeout=90):
     def flocking():
         p = run_dir / "metrics.csv"
         return p.exists() and ",flock," in p.read_text()
+
     assert wait_for(flocking, timeout), proc.stderr.read() if proc.poll() is not None else "no flocking"
 
 
@@ -128,18 +156,43 @@ def _hostile_payloads(rng, make, own: int, other: int):
 
 
 def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
+    import zenoh
+
     from zswarm.wire import keys
     from zswarm.wire.messages import (
-        Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame, DET_DTYPE, RX_DTYPE,
+        DET_DTYPE,
+        RX_DTYPE,
+        Detections,
+        Phase,
+        RadioDelivery,
+        RadioPacket,
+        Reference,
+        SensorFrame,
     )
     from zswarm.wire.session import open_client
-    import zenoh
 
     n = 3
     proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--pace", "realtime", "--duration", "14",
-         "--hover", "1", "--out", str(run_dir), "-q"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "zswarm.cli.main",
+            "run",
+            "-n",
+            str(n),
+            "--pace",
+            "realtime",
+            "--duration",
+            "14",
+            "--hover",
+            "1",
+            "--out",
+            str(run_dir),
+            "-q",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     rng = np.random.default_rng(42)
     expected = {"world": 0, **{f"agent-{i}": 0 for i in range(n)}}
@@ -148,6 +201,7 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
         sc = json.loads((run_dir / "scenario.json").read_text())
         run = sc["run_id"]
         with open_client(sc["endpoint"]) as session:
+
             def put(key, payloads, owner):
                 pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
                 for b in payloads:
@@ -211,8 +265,12 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
 
 
 def test_kill_9_of_the_router_is_reported_and_leaves_no_orphans(run_dir):
-    proc = subprocess.Popen([sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120",
-                             "--out", str(run_dir), "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _wait_flocking(run_dir, proc)
         endpoint = json.loads((run_dir / "scenario.json").read_text())["endpoint"]
@@ -229,8 +287,12 @@ def test_kill_9_of_the_router_is_reported_and_leaves_no_orphans(run_dir):
 
 
 def test_ctrl_c_during_start_up_leaves_no_orphans(run_dir):
-    proc = subprocess.Popen([sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--out", str(run_dir), "-q"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--out", str(run_dir), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert wait_for(lambda: (run_dir / "scenario.json").exists() and len(processes_mentioning(str(run_dir))) >= 3, 30)
         proc.send_signal(signal.SIGINT)
@@ -243,8 +305,12 @@ def test_ctrl_c_during_start_up_leaves_no_orphans(run_dir):
 
 
 def test_bad_fault_specs_are_one_line_exit_2(tmp_path):
-    for spec, needle in (("t=3 explode agent=1", "faults[0].action"), ("t=3 kill", "needs agent"),
-                         ("t=3 kill agent=77", "faults[0].agent"), ("t=x kill agent=1", "t: expected a number")):
+    for spec, needle in (
+        ("t=3 explode agent=1", "faults[0].action"),
+        ("t=3 kill", "needs agent"),
+        ("t=3 kill agent=77", "faults[0].agent"),
+        ("t=x kill agent=1", "t: expected a number"),
+    ):
         res = zswarm("run", "-n", 4, "--fault", spec, "--out", tmp_path / "never")
         assert res.returncode == 2, spec
         assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr, res.stderr

@@ -1,4 +1,4 @@
-"""The flocking law (DESIGN §4): pure functions, hand-computed values."""
+"""The flocking law (docs/design.md §4): pure functions, hand-computed values."""
 
 import math
 

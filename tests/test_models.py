@@ -29,9 +29,14 @@ def test_height_lookup_matches_bullet_ray_casts():
     cid = p.connect(p.DIRECT)
     try:
         h = ter.heights
-        shape = p.createCollisionShape(p.GEOM_HEIGHTFIELD, meshScale=[ter.resolution, ter.resolution, 1.0],
-                                       heightfieldData=h.ravel().tolist(), numHeightfieldRows=ter.size,
-                                       numHeightfieldColumns=ter.size, physicsClientId=cid)
+        shape = p.createCollisionShape(
+            p.GEOM_HEIGHTFIELD,
+            meshScale=[ter.resolution, ter.resolution, 1.0],
+            heightfieldData=h.ravel().tolist(),
+            numHeightfieldRows=ter.size,
+            numHeightfieldColumns=ter.size,
+            physicsClientId=cid,
+        )
         p.createMultiBody(0, shape, basePosition=[0, 0, (h.max() + h.min()) / 2], physicsClientId=cid)
         xy = np.random.default_rng(0).uniform(-39, 39, (3000, 2))
         hits = p.rayTestBatch([[x, y, 10] for x, y in xy], [[x, y, -10] for x, y in xy], physicsClientId=cid)

@@ -4,12 +4,30 @@ import pytest
 
 from conftest import read_summary, zswarm
 
+pytestmark = pytest.mark.integration
+
 SCENARIOS = __import__("pathlib").Path(__file__).resolve().parent.parent / "scenarios"
 
 
 def test_lockstep_run_with_30_percent_loss_and_200_ms_delay(run_dir):
-    res = zswarm("run", "-n", 4, "--duration", 40, "--hover", 2, "--wifi-loss", 0.3, "--wifi-delay", 200,
-                 "--wifi-distance-loss", 0, "--out", run_dir, "-q")
+    res = zswarm(
+        "run",
+        "-n",
+        4,
+        "--duration",
+        40,
+        "--hover",
+        2,
+        "--wifi-loss",
+        0.3,
+        "--wifi-delay",
+        200,
+        "--wifi-distance-loss",
+        0,
+        "--out",
+        run_dir,
+        "-q",
+    )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["complete"]
@@ -29,24 +47,26 @@ def test_uvdar_only_run_uses_no_radio(run_dir):
 
 
 def test_a_partition_splits_the_radio(run_dir):
-    res = zswarm("run", "-n", 4, "--duration", 5, "--hover", 1, "--wifi-partition", "0,1|2,3",
-                 "--wifi-distance-loss", 0, "--out", run_dir, "-q")
+    res = zswarm(
+        "run",
+        "-n",
+        4,
+        "--duration",
+        5,
+        "--hover",
+        1,
+        "--wifi-partition",
+        "0,1|2,3",
+        "--wifi-distance-loss",
+        0,
+        "--out",
+        run_dir,
+        "-q",
+    )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     # each of the 4 transmitters reaches 3 radios but only 1 of them is on its side
     assert s["radio_loss_measured"] == pytest.approx(2 / 3, abs=1e-6)
-
-
-def test_scenario_files_ship_and_resolve():
-    from zswarm.cli.scenario import load_file, resolve
-
-    g = resolve(load_file(SCENARIOS / "desert-gnss.toml"))
-    u = resolve(load_file(SCENARIOS / "desert-uvdar.toml"))
-    for sc in (g, u):
-        assert sc["agents"] == 9 and sc["duration_s"] == 160 and sc["hover_s"] == 10
-        assert sc["terrain"]["dune_height_m"] == 2.5 and sc["start"]["heading_spread_deg"] == 15
-        assert sc["wind"]["speed"] * (1 + 2 * sc["wind"]["gust_intensity"]) * 3.6 <= 13.0  # gusts (2σ) to ≈ 12 km/h
-    assert (g["sensing"], g["mode"], u["sensing"], u["mode"]) == ("gnss", "3d", "uvdar", "2d")
 
 
 @pytest.mark.parametrize(
@@ -73,8 +93,7 @@ def test_bad_scenario_files_are_one_line_exit_2(tmp_path, text, needle):
 
 def test_cli_flags_override_the_file_and_seeds_make_a_table(tmp_path):
     out = tmp_path / "multi"
-    res = zswarm("run", SCENARIOS / "desert-gnss.toml", "-n", 3, "--duration", 4, "--hover", 1, "--seeds", 2,
-                 "--out", out, "-q")
+    res = zswarm("run", SCENARIOS / "desert-gnss.toml", "-n", 3, "--duration", 4, "--hover", 1, "--seeds", 2, "--out", out, "-q")
     assert res.returncode == 0, res.stderr
     assert "order μ̄" in res.stdout
     s1, s2 = read_summary(out / "seed-1"), read_summary(out / "seed-2")

@@ -11,8 +11,8 @@ from zswarm.world.bullet import Scene
 from zswarm.world.terrain import Terrain
 from zswarm.world.wind import Wind, WindParams
 
-
 # --- GNSS ------------------------------------------------------------------------------
+
 
 def test_gnss_error_statistics_match_the_configuration():
     params = GnssParams(sigma=0.3, common_sigma=1.5, tau=10.0, common_tau=300.0, vertical_ratio=0.0)
@@ -53,6 +53,7 @@ def test_gnss_is_seeded():
 
 # --- rangefinder over a known bump -------------------------------------------------------
 
+
 def _bump_terrain():
     n, res = 41, 1.0
     h = np.zeros((n, n))
@@ -82,6 +83,7 @@ def test_rangefinder_over_a_bump():
 
 # --- wind --------------------------------------------------------------------------------
 
+
 def test_wind_mean_and_gusts():
     w = Wind(WindParams(speed=2.5, direction_deg=90.0), seed=3)
     v = np.array([w.step(0.01) for _ in range(200_000)])  # 2000 s
@@ -94,6 +96,7 @@ def test_wind_mean_and_gusts():
 
 
 # --- the Wi-Fi medium --------------------------------------------------------------------
+
 
 def _flood(medium, positions, rounds, dt=0.2):
     for k in range(rounds):
@@ -229,7 +232,7 @@ def test_uvdar_noise_grows_with_range_and_matches_the_geometry():
         bearing = np.arctan2(meas[:, 0], meas[:, 1])
         assert bearing.std() == pytest.approx(2.0 / 240.0, rel=0.1)
         assert not bearing_only.any()
-        assert np.sqrt(cov[0, 1, 1]) == pytest.approx(P.range_sigma(d), rel=0.1)
+        assert np.sqrt(cov[0, 1, 1]) == pytest.approx(uvdar.range_sigma(P, d), rel=0.1)
     assert errs[10.0] > 5 * errs[3.0]  # ∝ d²
     # LEDs too close together in the image: bearing only, long covariance along the bearing
     blur = uvdar.UvdarParams(min_separation_px=20.0)  # 240·0.49/20 ≈ 5.9 m

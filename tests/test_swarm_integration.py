@@ -7,17 +7,40 @@ import signal
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import processes_mentioning, read_summary, wait_for, zswarm
 
+pytestmark = pytest.mark.integration
+
 REQUIRED_KEYS = {
-    "agents", "sensing", "mode", "pace", "duration_s", "seed", "order_steady_state", "order_final",
-    "groups_final", "min_pair_distance_m", "collisions", "crashed_agents", "min_terrain_clearance_m",
-    "wall_time_s", "real_time_factor",
+    "agents",
+    "sensing",
+    "mode",
+    "pace",
+    "duration_s",
+    "seed",
+    "order_steady_state",
+    "order_final",
+    "groups_final",
+    "min_pair_distance_m",
+    "collisions",
+    "crashed_agents",
+    "min_terrain_clearance_m",
+    "wall_time_s",
+    "real_time_factor",
 }
 # measurements of the machine, not of the flight
-WALL_CLOCK_KEYS = {"wall_time_s", "real_time_factor", "launcher_wall_time_s", "processes", "wall_breakdown_s", "world_max_rss_mb"}
+WALL_CLOCK_KEYS = {
+    "wall_time_s",
+    "real_time_factor",
+    "launcher_wall_time_s",
+    "processes",
+    "wall_breakdown_s",
+    "world_max_rss_mb",
+    "agent_max_rss_mb",
+}
 METRIC_COLUMNS = ["t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive"]
 
 
@@ -75,6 +98,15 @@ def test_same_seed_twice_gives_the_same_summary(tmp_path):
     other = read_summary(out)
     assert other["min_pair_distance_m"] != summaries[0]["min_pair_distance_m"]
     assert other["radio_delivered"] != summaries[0]["radio_delivered"]
+    # the process graph flies exactly what the core flies with the brains in process
+    from zswarm.cli.inprocess import run_inprocess
+    from zswarm.scenario import from_json
+
+    inproc = tmp_path / "inprocess"
+    inproc.mkdir()
+    run_inprocess(from_json((tmp_path / "run0" / "scenario.json").read_bytes()), inproc)
+    assert (inproc / "metrics.csv").read_text() == (tmp_path / "run0" / "metrics.csv").read_text()
+    assert (inproc / "trajectory.csv").read_text() == (tmp_path / "run0" / "trajectory.csv").read_text()
 
 
 def test_2d_mode_holds_a_common_altitude(run_dir):
@@ -83,6 +115,17 @@ def test_2d_mode_holds_a_common_altitude(run_dir):
     s = read_summary(run_dir)
     assert s["mode"] == "2d" and s["complete"]
     assert "min pair distance" in res.stdout
+    t_flock = next(e["t"] for e in s["events"] if e["kind"] == "flocking_started")
+    rows = list(csv.DictReader(open(run_dir / "trajectory.csv")))
+    z = np.array(
+        [
+            [float(r["z"]) for r in rows if float(r["t"]) == t]
+            for t in sorted({float(r["t"]) for r in rows if float(r["t"]) >= t_flock})
+        ]
+    )
+    assert z.shape[0] >= 40 and z.shape[1] == 3
+    assert (z.max(axis=1) - z.min(axis=1)).max() < 0.3  # one common altitude...
+    assert np.abs(z - z[0].mean()).max() < 0.3  # ...held from the start of flocking
 
 
 def test_realtime_pace_reports_its_real_time_factor(run_dir):
@@ -104,12 +147,16 @@ def _survivors(run_dir) -> list[int]:
 def _start_run(run_dir, *extra):
     return subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), *map(str, extra)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
 def _wait_for_flight(run_dir, proc):
-    assert wait_for(lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 20, 90), proc.stderr.read() if proc.poll() is not None else "no metrics"
+    assert wait_for(
+        lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 20, 90
+    ), proc.stderr.read() if proc.poll() is not None else "no metrics"
 
 
 def test_world_death_is_reported_and_leaves_no_orphans(run_dir):

@@ -10,14 +10,29 @@ import pytest
 
 from conftest import read_summary, zswarm
 
+pytestmark = pytest.mark.integration
+
 TOOLS = Path(__file__).resolve().parent / "tools"
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("viz") / "run"
-    res = zswarm("run", "-n", 3, "--duration", 8, "--hover", 1, "--report", "--fault", "t=9 gust speed=4 duration=2",
-                 "--out", run_dir, "-q")
+    res = zswarm(
+        "run",
+        "-n",
+        3,
+        "--duration",
+        8,
+        "--hover",
+        1,
+        "--report",
+        "--fault",
+        "t=9 gust speed=4 duration=2",
+        "--out",
+        run_dir,
+        "-q",
+    )
     assert res.returncode == 0, res.stderr
     assert "report:" in res.stdout
     return run_dir
@@ -29,8 +44,16 @@ def test_recording_reads_back(recorded):
     s = read_summary(recorded)
     store = RrdReader(recorded / "recording.rrd").store()
     paths = set(store.schema().entity_paths())
-    assert {"/world/terrain", "/world/uav", "/world/uav_heading", "/world/trail", "/metrics/order",
-            "/metrics/groups", "/metrics/min_pair_distance", "/events"} <= paths
+    assert {
+        "/world/terrain",
+        "/world/uav",
+        "/world/uav_heading",
+        "/world/trail",
+        "/metrics/order",
+        "/metrics/groups",
+        "/metrics/min_pair_distance",
+        "/events",
+    } <= paths
     times, counts, texts, terrain_static = [], set(), [], None
     for chunk in store.stream().to_chunks():
         rb = chunk.to_record_batch()
@@ -53,8 +76,12 @@ def test_report_figures_and_markdown(recorded):
     from PIL import Image
 
     md = (recorded / "report.md").read_text()
-    expected = {"trajectories_xy.png": (960, 840), "flock_3d.png": (1080, 840), "order.png": (1080, 480),
-                "distances.png": (1080, 480)}
+    expected = {
+        "trajectories_xy.png": (960, 840),
+        "flock_3d.png": (1080, 840),
+        "order.png": (1080, 480),
+        "distances.png": (1080, 480),
+    }
     for name, size in expected.items():
         img = Image.open(recorded / name)
         assert img.size == size, name
@@ -91,7 +118,7 @@ ip link set lo up
 VIEWER=$!
 for i in $(seq 1 100); do curl -s -o /dev/null http://127.0.0.1:9290/ && break; sleep 0.2; done
 URL=$(grep -o 'http://127.0.0.1:9290[^ ]*' {tmp_path}/view.out)
-{sys.executable} {TOOLS / 'browser_shot.py'} "$URL" {shot} --wait 30
+{sys.executable} {TOOLS / "browser_shot.py"} "$URL" {shot} --wait 30
 kill $VIEWER 2>/dev/null || true
 """
     res = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True, text=True, timeout=600)

@@ -10,16 +10,16 @@ from zswarm.wire import keys
 from zswarm.wire.messages import (
     DET_DTYPE,
     RX_DTYPE,
-    Detections,
-    decode_detections,
     SCHEMA_VERSION,
     DecodeError,
+    Detections,
     Phase,
     RadioDelivery,
     RadioPacket,
     Reference,
     SensorFrame,
     decode_delivery,
+    decode_detections,
     decode_radio,
     decode_reference,
     decode_sensors,
@@ -27,8 +27,16 @@ from zswarm.wire.messages import (
 
 
 def _frame(**kw):
-    base = dict(sender=3, tick=7, t=1.4, phase=Phase.FLOCK, position=(1.0, 2.0, 5.0),
-                velocity=(0.5, 0.0, 0.1), heading=0.3, height_above_ground=4.2)
+    base = dict(
+        agent=3,
+        tick=7,
+        t=1.4,
+        phase=Phase.FLOCK,
+        position=(1.0, 2.0, 5.0),
+        velocity=(0.5, 0.0, 0.1),
+        heading=0.3,
+        height_above_ground=4.2,
+    )
     base.update(kw)
     return SensorFrame(**base)
 
@@ -44,7 +52,7 @@ def test_round_trips():
     rx["sender"] = [1, 5]
     rx["position"] = [[1, 2, 3], [4, 5, 6]]
     d = decode_delivery(RadioDelivery(0, 3, 0.6, rx).encode())
-    assert d.sender == 0 and d.tick == 3 and np.array_equal(d.packets, rx)
+    assert d.agent == 0 and d.tick == 3 and np.array_equal(d.packets, rx)
     assert decode_delivery(RadioDelivery(0, 3, 0.6, np.zeros(0, RX_DTYPE)).encode()).packets.size == 0
 
 
@@ -108,7 +116,13 @@ def test_keys_are_scoped_and_ids_parse():
     assert keys.reference("r1", 3) == "zswarm/r1/agent/3/reference"
     assert keys.radio_tx("r1", 3) == "zswarm/r1/radio/tx/3"
     assert keys.alive("r1", "agent", 3) == "zswarm/r1/alive/agent/3"
-    for k in (keys.sensors("r", 12), keys.radio_rx("r", 12), keys.reference("r", 12), keys.radio_tx("r", 12), keys.alive("r", "agent", 12)):
+    for k in (
+        keys.sensors("r", 12),
+        keys.radio_rx("r", 12),
+        keys.reference("r", 12),
+        keys.radio_tx("r", 12),
+        keys.alive("r", "agent", 12),
+    ):
         assert keys.agent_id_of(k) == 12
     assert keys.agent_id_of("zswarm/r/agent/x/reference") is None
     with pytest.raises(ValueError):
@@ -122,7 +136,7 @@ def test_detections_round_trip_and_reject_garbage():
     d["position"] = [[3, 1, 0], [-4, 2, 0.5]]
     d["cov"] = np.eye(3) * 0.01
     out = decode_detections(Detections(1, 4, 0.8, d).encode())
-    assert out.sender == 1 and np.array_equal(out.tracks, d)
+    assert out.agent == 1 and np.array_equal(out.tracks, d)
     bad = d.copy()
     bad["cov"][0, 0, 0] = np.nan
     with pytest.raises(DecodeError):

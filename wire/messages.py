@@ -2,7 +2,11 @@
 
 Every message starts with the same header::
 
-    magic "ZS" | schema version u8 | kind u8 | sender i32 | tick u32 | sim time t f64 [s]
+    magic "ZS" | schema version u8 | kind u8 | agent id i32 | tick u32 | sim time t f64 [s]
+
+The agent id is the sender of an agent → world message (``RadioPacket.sender``,
+``Reference.sender``) and the addressee of a world → agent one (``SensorFrame.agent``,
+``RadioDelivery.agent``, ``Detections.agent``).
 
 A payload that does not decode or fails validation (wrong magic, version or kind, wrong
 length, NaN/inf, values out of range) raises :class:`DecodeError`; the nodes count it and
@@ -53,14 +57,14 @@ class DecodeError(ValueError):
     """A payload that is not a valid message of the expected kind."""
 
 
-def _header(kind: Kind, sender: int, tick: int, t: float) -> bytes:
-    return _HEADER.pack(MAGIC, SCHEMA_VERSION, int(kind), int(sender), int(tick), float(t))
+def _header(kind: Kind, agent: int, tick: int, t: float) -> bytes:
+    return _HEADER.pack(MAGIC, SCHEMA_VERSION, int(kind), int(agent), int(tick), float(t))
 
 
 def _check_header(buf: bytes, kind: Kind) -> tuple[int, int, float]:
     if len(buf) < _HEADER.size:
         raise DecodeError(f"truncated: {len(buf)} bytes")
-    magic, version, k, sender, tick, t = _HEADER.unpack_from(buf)
+    magic, version, k, agent, tick, t = _HEADER.unpack_from(buf)
     if magic != MAGIC:
         raise DecodeError("bad magic")
     if version != SCHEMA_VERSION:
@@ -69,9 +73,9 @@ def _check_header(buf: bytes, kind: Kind) -> tuple[int, int, float]:
         raise DecodeError(f"kind {k}, expected {int(kind)}")
     if not math.isfinite(t) or not (0.0 <= t < 1.0e7):
         raise DecodeError("sim time out of range")
-    if not (0 <= sender < 1_000_000):
-        raise DecodeError("sender id out of range")
-    return sender, tick, t
+    if not (0 <= agent < 1_000_000):
+        raise DecodeError("agent id out of range")
+    return agent, tick, t
 
 
 def _check_vec(name: str, v, limit: float) -> None:
@@ -140,9 +144,7 @@ class Reference:
     heading: float
 
     def encode(self) -> bytes:
-        return _header(Kind.REFERENCE, self.sender, self.tick, self.t) + _REF_BODY.pack(
-            *self.position, self.heading
-        )
+        return _header(Kind.REFERENCE, self.sender, self.tick, self.t) + _REF_BODY.pack(*self.position, self.heading)
 
 
 def decode_reference(buf: bytes) -> Reference:
@@ -166,14 +168,14 @@ FIX_VALID = 1
 
 @dataclass(frozen=True)
 class SensorFrame:
-    """One control tick's own sensor data for agent ``sender`` (the receiving agent's id).
+    """One control tick's own sensor data for agent ``agent`` (the addressee).
 
     phase: :class:`Phase`; position [m] and velocity [m/s]: own GNSS fix, world frame;
     heading [rad]; height_above_ground [m]: downward rangefinder; flags: :data:`FIX_VALID`
     (without it, position and velocity carry no information).
     """
 
-    sender: int
+    agent: int
     tick: int
     t: float
     phase: Phase
@@ -188,14 +190,14 @@ class SensorFrame:
         return bool(self.flags & FIX_VALID)
 
     def encode(self) -> bytes:
-        return _header(Kind.SENSORS, self.sender, self.tick, self.t) + _SENS_BODY.pack(
+        return _header(Kind.SENSORS, self.agent, self.tick, self.t) + _SENS_BODY.pack(
             int(self.phase), int(self.flags), *self.position, *self.velocity, self.heading, self.height_above_ground
         )
 
 
 def decode_sensors(buf: bytes) -> SensorFrame:
     buf = bytes(buf)
-    sender, tick, t = _check_header(buf, Kind.SENSORS)
+    agent, tick, t = _check_header(buf, Kind.SENSORS)
     if len(buf) != _HEADER.size + _SENS_BODY.size:
         raise DecodeError(f"sensor frame of {len(buf)} bytes")
     v = _SENS_BODY.unpack_from(buf, _HEADER.size)
@@ -209,7 +211,7 @@ def decode_sensors(buf: bytes) -> SensorFrame:
     _check_vec("heading", v[6], 1.0e3)
     if not math.isfinite(v[7]) or v[7] < 0.0:
         raise DecodeError("height above ground not finite or negative")
-    return SensorFrame(sender, tick, t, Phase(phase), tuple(v[0:3]), tuple(v[3:6]), v[6], v[7], flags)
+    return SensorFrame(agent, tick, t, Phase(phase), tuple(v[0:3]), tuple(v[3:6]), v[6], v[7], flags)
 
 
 # --- radio delivery: what one agent's radio received ------------------------------------
@@ -227,15 +229,15 @@ RX_DTYPE = np.dtype(
 )
 
 
-def _encode_records(kind: Kind, sender: int, tick: int, t: float, records: np.ndarray, dtype: np.dtype) -> bytes:
+def _encode_records(kind: Kind, agent: int, tick: int, t: float, records: np.ndarray, dtype: np.dtype) -> bytes:
     rec = np.ascontiguousarray(records, dtype=dtype)
-    return _header(kind, sender, tick, t) + _RX_COUNT.pack(len(rec)) + rec.tobytes()
+    return _header(kind, agent, tick, t) + _RX_COUNT.pack(len(rec)) + rec.tobytes()
 
 
 def _decode_records(buf: bytes, kind: Kind, dtype: np.dtype, what: str):
     """Header, then a u16 count, then exactly that many records of ``dtype``."""
     buf = bytes(buf)
-    sender, tick, t = _check_header(buf, kind)
+    agent, tick, t = _check_header(buf, kind)
     off = _HEADER.size
     if len(buf) < off + _RX_COUNT.size:
         raise DecodeError(f"{what} of {len(buf)} bytes")
@@ -245,35 +247,35 @@ def _decode_records(buf: bytes, kind: Kind, dtype: np.dtype, what: str):
     off += _RX_COUNT.size
     if len(buf) != off + n * dtype.itemsize:
         raise DecodeError(f"{what} of {len(buf)} bytes for {n} records")
-    return sender, tick, t, np.frombuffer(buf, dtype=dtype, count=n, offset=off).copy()
+    return agent, tick, t, np.frombuffer(buf, dtype=dtype, count=n, offset=off).copy()
 
 
 @dataclass(frozen=True)
 class RadioDelivery:
-    """The radio packets the medium delivered to agent ``sender`` at tick ``tick`` (sim time t).
+    """The radio packets the medium delivered to agent ``agent`` at tick ``tick`` (sim time t).
 
     packets: structured array of :data:`RX_DTYPE`. In lockstep one is sent every tick,
     possibly empty, so the agent knows the tick's radio is complete.
     """
 
-    sender: int
+    agent: int
     tick: int
     t: float
     packets: np.ndarray
 
     def encode(self) -> bytes:
-        return _encode_records(Kind.RADIO_RX, self.sender, self.tick, self.t, self.packets, RX_DTYPE)
+        return _encode_records(Kind.RADIO_RX, self.agent, self.tick, self.t, self.packets, RX_DTYPE)
 
 
 def decode_delivery(buf: bytes) -> RadioDelivery:
-    sender, tick, t, rx = _decode_records(buf, Kind.RADIO_RX, RX_DTYPE, "radio delivery")
+    agent, tick, t, rx = _decode_records(buf, Kind.RADIO_RX, RX_DTYPE, "radio delivery")
     if len(rx):
         _check_vec("rx position", rx["position"], MAX_ABS_POSITION_M)
         _check_vec("rx velocity", rx["velocity"], MAX_ABS_VELOCITY)
         _check_vec("rx heading", rx["heading"], 1.0e3)
         if not np.all(np.isfinite(rx["t"])) or np.any(rx["sender"] < 0):
             raise DecodeError("rx time not finite or sender negative")
-    return RadioDelivery(sender, tick, t, rx)
+    return RadioDelivery(agent, tick, t, rx)
 
 
 # --- UVDAR detections: the neighbours one agent's cameras see -------------------------
@@ -293,22 +295,22 @@ DET_DTYPE = np.dtype(
 
 @dataclass(frozen=True)
 class Detections:
-    """UVDAR output for agent ``sender`` at tick ``tick``: structured array of :data:`DET_DTYPE`."""
+    """UVDAR output for agent ``agent`` at tick ``tick``: structured array of :data:`DET_DTYPE`."""
 
-    sender: int
+    agent: int
     tick: int
     t: float
     tracks: np.ndarray
 
     def encode(self) -> bytes:
-        return _encode_records(Kind.DETECTIONS, self.sender, self.tick, self.t, self.tracks, DET_DTYPE)
+        return _encode_records(Kind.DETECTIONS, self.agent, self.tick, self.t, self.tracks, DET_DTYPE)
 
 
 def decode_detections(buf: bytes) -> Detections:
-    sender, tick, t, d = _decode_records(buf, Kind.DETECTIONS, DET_DTYPE, "detections")
+    agent, tick, t, d = _decode_records(buf, Kind.DETECTIONS, DET_DTYPE, "detections")
     if len(d):
         _check_vec("detection position", d["position"], MAX_ABS_POSITION_M)
         _check_vec("detection covariance", d["cov"], 1.0e6)
         if not np.all(np.isfinite(d["t"])) or np.any(d["id"] < 0):
             raise DecodeError("detection time not finite or id negative")
-    return Detections(sender, tick, t, d)
+    return Detections(agent, tick, t, d)

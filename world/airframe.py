@@ -1,6 +1,6 @@
 """The F450-class quadrotor: mass properties, rotors, motors and drag.
 
-Values from DESIGN §5 (mrs_multirotor_simulator's f450: 1.7 kg, arm 0.225 m,
+Values from docs/design.md §5 (mrs_multirotor_simulator's f450: 1.7 kg, arm 0.225 m,
 kf 1.2216e-7 N/rpm², 1360–9068 rpm; motor time constant 0.03 s from its x500).
 The inertia is a point-mass estimate (four 70 g motor+prop sets at the arm tips and a
 1.42 kg central body of 0.15 m): no source lists the F450's tensor. The yaw-torque to
@@ -44,9 +44,7 @@ class Airframe:
 
     def __post_init__(self) -> None:
         s = self.arm / np.sqrt(2.0)
-        object.__setattr__(
-            self, "rotor_xy", np.array([[s, s], [-s, s], [-s, -s], [s, -s]], dtype=float)
-        )
+        object.__setattr__(self, "rotor_xy", np.array([[s, s], [-s, s], [-s, -s], [s, -s]], dtype=float))
 
     @property
     def thrust_min(self) -> float:

@@ -35,9 +35,7 @@ class Scene:
             physicsClientId=self.cid,
         )
         # Bullet centres a heightfield on its height range: shift it back to true heights.
-        self.terrain_id = p.createMultiBody(
-            0, shape, basePosition=[0, 0, (h.max() + h.min()) / 2], physicsClientId=self.cid
-        )
+        self.terrain_id = p.createMultiBody(0, shape, basePosition=[0, 0, (h.max() + h.min()) / 2], physicsClientId=self.cid)
         box = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(airframe.half_extents), physicsClientId=self.cid)
         self.ids: list[int] = []
         for pos, yaw in zip(np.asarray(starts, dtype=float), np.asarray(headings, dtype=float)):
@@ -127,14 +125,13 @@ class Scene:
         centre first hits UAV j (terrain and other UAVs occlude). Batches of 16,384 rays."""
         out = np.zeros(len(pairs), dtype=bool)
         for start in range(0, len(pairs), 16384):
-            chunk = pairs[start:start + 16384]
+            chunk = pairs[start : start + 16384]
             hits = p.rayTestBatch(pos[chunk[:, 0]].tolist(), pos[chunk[:, 1]].tolist(), physicsClientId=self.cid)
             target = np.array([self.ids[j] for j in chunk[:, 1]])
             first = np.array([h[0] for h in hits])
-            out[start:start + len(chunk)] = (first == target) | (first < 0)
+            out[start : start + len(chunk)] = (first == target) | (first < 0)
         return out
 
     def close(self) -> None:
         if p.isConnected(self.cid):
             p.disconnect(self.cid)
-

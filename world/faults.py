@@ -1,106 +1,96 @@
-"""Scripted faults: parsing and checking, for scenario files and ``--fault``.
+"""World-side scripted faults: the schedule, and what each fault does and undoes.
 
-A fault is a dict ``{"t": sim time [s], "action": ..., params}``; on the command line
-``"t=30 kill agent=3"``, in a scenario file a ``[[faults]]`` table. Process faults are
-carried out by the launcher (it owns the processes), the others by the world at the
-first control tick at or after ``t``.
+Faults are typed in the scenario (:mod:`zswarm.scenario`, ``[[faults]]`` and ``--fault``).
+The launcher carries out the process faults (kill, freeze, respawn, router-*); the world
+carries out the rest here, each at the first control tick at or after its time ``t``, and
+undoes a timed one at the first tick at or after ``t + duration``:
+
+* partition / heal: radio groups on the medium;
+* degrade: extra loss and delay on the medium (the medium ends it itself);
+* gnss-outage, gnss-jump: the agent's fix invalid, or shifted by (dx, dy, dz);
+* camera-fail: UVDAR cameras of one agent blind;
+* gust: a uniform extra wind.
 """
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 
-#: action -> (required params, optional params with defaults)
-ACTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
-    "kill": (("agent",), {}),  # SIGKILL the agent process
-    "freeze": (("agent",), {"duration": 5.0}),  # SIGSTOP, SIGCONT after duration [s]
-    "respawn": (("agent",), {}),  # start a new agent process for that id
-    "router-kill": ((), {}),  # SIGKILL the router for good
-    "router-restart": ((), {"down": 3.0}),  # SIGKILL the router, start it again after down [s of sim time]
-    "partition": (("groups",), {}),  # radio groups that cannot hear each other
-    "heal": ((), {}),  # end a partition
-    "degrade": ((), {"loss": 0.0, "delay_ms": 0.0, "duration": 10.0, "agent": -1}),  # -1: every link
-    "gnss-outage": (("agent",), {"duration": 10.0}),
-    "gnss-jump": (("agent",), {"dx": 0.0, "dy": 0.0, "dz": 0.0, "duration": 10.0}),
-    "camera-fail": (("agent",), {"camera": -1, "duration": 10.0}),  # -1: every camera
-    "gust": ((), {"speed": 5.0, "direction_deg": 0.0, "duration": 5.0}),
-}
-LAUNCHER_ACTIONS = ("kill", "freeze", "respawn", "router-kill", "router-restart")
-WORLD_ACTIONS = tuple(a for a in ACTIONS if a not in LAUNCHER_ACTIONS)
+import numpy as np
+
+from zswarm.scenario import CameraFail, Degrade, GnssJump, GnssOutage, Gust, Heal, Partition
+from zswarm.sensors.medium import Medium
+from zswarm.world.events import Event, EventKind
 
 
-class FaultError(ValueError):
-    pass
+@dataclass
+class FaultTargets:
+    """What world-side faults act on (owned by the world core's parts)."""
+
+    medium: Medium
+    outage: np.ndarray  # (n,) bool: GNSS fix invalid
+    jump: np.ndarray  # (n, 3) [m]: GNSS fix offset
+    camera_ok: np.ndarray  # (n, cameras) bool
+    gust: np.ndarray  # (3,) [m/s]: extra wind, world frame
 
 
-def parse(text: str) -> dict:
-    """``"t=30 kill agent=3"`` -> ``{"t": 30.0, "action": "kill", "agent": 3}``."""
-    fault: dict = {}
-    for tok in text.split():
-        if "=" in tok:
-            k, v = tok.split("=", 1)
-            fault[k.strip()] = _value(k.strip(), v.strip())
-        elif "action" in fault:
-            raise FaultError(f"fault {text!r}: two actions ({fault['action']}, {tok})")
-        else:
-            fault["action"] = tok
-    return fault
+class FaultSchedule:
+    """The world's faults in time order; :meth:`advance` starts and ends them."""
 
+    def __init__(self, faults, targets: FaultTargets):
+        self._pending = sorted((f for f in faults if f.by == "world"), key=lambda f: f.t)
+        self._active: list[tuple[float, object]] = []  # (ends at [s], fault)
+        self.on = targets
 
-def _value(key: str, v: str):
-    if key == "groups":
-        try:
-            return [[int(i) for i in g.split(",") if i] for g in v.split("|")]
-        except ValueError:
-            raise FaultError(f"groups: expected like 0,1,2|3,4, got {v!r}") from None
-    if key == "action":
-        return v
-    try:
-        return int(v) if v.lstrip("-").isdigit() else float(v)
-    except ValueError:
-        raise FaultError(f"{key}: expected a number, got {v!r}") from None
+    def advance(self, t: float) -> list[Event]:
+        """End what is due, then start what is due, at sim time ``t`` [s]."""
+        events = []
+        for until, f in [a for a in self._active if t >= a[0] - 1e-9]:
+            self._end(f)
+            self._active.remove((until, f))
+            events.append(Event(t, EventKind.FAULT_END, f.describe()))  # type: ignore[attr-defined]
+        while self._pending and self._pending[0].t <= t + 1e-9:
+            f = self._pending.pop(0)
+            events.append(Event(t, EventKind.FAULT, f.describe()))
+            if self._begin(f, t):
+                self._active.append((t + f.duration, f))
+        return events
 
+    def _begin(self, f, t: float) -> bool:
+        """Start ``f``; True when it must be undone after its duration."""
+        on = self.on
+        if isinstance(f, Partition):
+            on.medium.set_partitions(f.groups)
+        elif isinstance(f, Heal):
+            on.medium.set_partitions(())
+        elif isinstance(f, Degrade):
+            on.medium.degrade(f.loss, f.delay_ms, f.agent, t + f.duration)  # the medium ends it
+        elif isinstance(f, GnssOutage):
+            on.outage[f.agent] = True
+            return True
+        elif isinstance(f, GnssJump):
+            on.jump[f.agent] = [f.dx, f.dy, f.dz]
+            return True
+        elif isinstance(f, CameraFail):
+            on.camera_ok[f.agent, self._cameras(f)] = False
+            return True
+        elif isinstance(f, Gust):
+            d = np.radians(f.direction_deg)
+            on.gust[:] = f.speed * np.array([np.cos(d), np.sin(d), 0.0])
+            return True
+        return False
 
-def check(fault: dict, n_agents: int, where: str = "fault") -> dict:
-    """Validate one fault and fill in its defaults; raise FaultError naming the key."""
-    if not isinstance(fault, dict):
-        raise FaultError(f"{where}: expected a table")
-    action = fault.get("action")
-    if action not in ACTIONS:
-        raise FaultError(f"{where}.action: expected one of {', '.join(ACTIONS)}, got {action!r}")
-    required, optional = ACTIONS[action]
-    allowed = {"t", "action", *required, *optional}
-    for k in fault:
-        if k not in allowed:
-            raise FaultError(f"{where}.{k}: not a parameter of {action} (allowed: {', '.join(sorted(allowed))})")
-    out = {"t": fault.get("t"), "action": action, **optional}
-    t = out["t"]
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
-        raise FaultError(f"{where}.t: expected a sim time >= 0 [s], got {t!r}")
-    for k in required:
-        if k not in fault:
-            raise FaultError(f"{where}: {action} needs {k}=")
-    for k, v in fault.items():
-        if k in ("t", "action"):
-            continue
-        if k == "groups":
-            if not isinstance(v, list) or not all(isinstance(g, list) and all(isinstance(i, int) and 0 <= i < n_agents for i in g) for g in v):
-                raise FaultError(f"{where}.groups: expected lists of agent ids in 0..{n_agents - 1}")
-        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise FaultError(f"{where}.{k}: expected a number, got {v!r}")
-        out[k] = v
-    if "agent" in out and not (-1 <= out["agent"] < n_agents) or ("agent" in required and out["agent"] < 0):
-        raise FaultError(f"{where}.agent: expected an agent id in 0..{n_agents - 1}, got {out['agent']}")
-    for k in ("duration", "down", "delay_ms", "speed"):
-        if k in out and out[k] < 0:
-            raise FaultError(f"{where}.{k}: must be >= 0, got {out[k]}")
-    if "loss" in out and not 0 <= out["loss"] <= 1:
-        raise FaultError(f"{where}.loss: must be in [0, 1], got {out['loss']}")
-    out["t"] = float(t)
-    return out
+    def _end(self, f) -> None:
+        on = self.on
+        if isinstance(f, GnssOutage):
+            on.outage[f.agent] = False
+        elif isinstance(f, GnssJump):
+            on.jump[f.agent] = 0.0
+        elif isinstance(f, CameraFail):
+            on.camera_ok[f.agent, self._cameras(f)] = True
+        elif isinstance(f, Gust):
+            on.gust[:] = 0.0
 
-
-def describe(f: dict) -> str:
-    """One line for logs and events: ``kill agent=3``."""
-    params = " ".join(f"{k}={v}" for k, v in f.items() if k not in ("t", "action"))
-    return f"{f['action']} {params}".strip()
+    @staticmethod
+    def _cameras(f: CameraFail):
+        return slice(None) if f.camera < 0 else f.camera

@@ -11,11 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zswarm.geometry import wrap_angle
 from zswarm.world.airframe import GRAVITY, Airframe
-
-
-def _wrap(a):
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -93,8 +90,8 @@ class ConstrainedTracker:
         self.a = dv / dt
         self.v = self.v + dv
         self.p = self.p + self.v * dt
-        dh = _wrap(self.goal_heading - self.heading)
-        self.heading = _wrap(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
+        dh = wrap_angle(self.goal_heading - self.heading)
+        self.heading = wrap_angle(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
 
 
 @dataclass(frozen=True)
@@ -157,13 +154,7 @@ def se3_control(
     m = af.mass
     J = np.asarray(af.inertia)
     e3 = np.array([0.0, 0.0, 1.0])
-    f_des = (
-        -gains.kp * m * (pos - ref_p)
-        - gains.kv * m * (vel - ref_v)
-        + m * ref_a
-        + m * GRAVITY * e3
-        + af.drag * vel
-    )
+    f_des = -gains.kp * m * (pos - ref_p) - gains.kv * m * (vel - ref_v) + m * ref_a + m * GRAVITY * e3 + af.drag * vel
     # never ask for thrust pointing down, and keep the tilt under ~35°
     f_des[:, 2] = np.maximum(f_des[:, 2], 0.2 * m * GRAVITY)
     horiz = np.linalg.norm(f_des[:, :2], axis=1)
@@ -206,9 +197,7 @@ class SE3Controller:
         self.omega_d = np.zeros((n, 3))
 
     def __call__(self, pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading) -> np.ndarray:
-        wrench, R_d = se3_control(
-            pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d
-        )
+        wrench, R_d = se3_control(pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d)
         if self._R_d_prev is not None:
             dR = np.einsum("nji,njk->nik", R_d, R_d - self._R_d_prev) / self.dt
             w = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)

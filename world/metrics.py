@@ -1,4 +1,4 @@
-"""Swarm metrics (DESIGN §6), pure numpy over ground truth.
+"""Swarm metrics (docs/design.md §6), pure numpy over ground truth.
 
 order ψ = |Σ e^{jη_i}| / N over headings; subgroups = connected components of the
 graph linking UAVs closer than d_lim; distances in metres.

@@ -1,9 +1,10 @@
 """The world process: wires :class:`zswarm.world.core.WorldCore` to Zenoh and paces it.
 
-lockstep: each tick, publish every agent's sensor frame, wait until every live agent
-has answered with its reference (and, with GNSS sensing, its radio packet) for that
-tick or the tick timeout passes, then run the physics. realtime: publish, take whatever
-arrived, run the physics, sleep until the wall clock catches up.
+The core's tick decides what happens when; this module only moves bytes, through a
+:class:`ZenohLink` (the core's ``AgentLink``). lockstep: each tick, publish every agent's
+sensor frame, wait until every live agent has answered with its radio packet (GNSS
+sensing) and its reference for that tick, or the tick timeout passes. realtime: publish,
+take whatever arrived after each physics step, sleep until the wall clock catches up.
 
 Subscriptions: one wildcard subscriber per kind of input (references, radio), whose
 callbacks only decode and enqueue; the main loop does everything else.
@@ -11,7 +12,6 @@ callbacks only decode and enqueue; the main loop does everything else.
 
 from __future__ import annotations
 
-import json
 import logging
 import queue
 import resource
@@ -19,13 +19,24 @@ import signal
 import sys
 import threading
 import time
-from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import zenoh
 
+from zswarm import records
+from zswarm.scenario import Scenario, ScenarioError, from_json
 from zswarm.wire import keys
-from zswarm.wire.messages import DecodeError, decode_radio, decode_reference
+from zswarm.wire.messages import (
+    DecodeError,
+    Detections,
+    RadioDelivery,
+    RadioPacket,
+    Reference,
+    SensorFrame,
+    decode_radio,
+    decode_reference,
+)
 from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import open_client
 from zswarm.world.core import WorldCore
@@ -87,77 +98,185 @@ class _Liveliness:
             return set(self.alive)
 
 
-def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event) -> int:
-    run = keys.check_run_id(scenario["run_id"])
-    n = int(scenario["agents"])
-    lockstep = scenario["pace"] == "lockstep"
-    tick_timeout = float(scenario["lockstep"]["tick_timeout_s"])
-    need_radio = scenario["sensing"] == "gnss"
-    sys.setswitchinterval(0.0005)  # let the zenoh callback threads in quickly (DESIGN §7)
+class ZenohLink:
+    """The core's :class:`~zswarm.world.core.AgentLink` over Zenoh publishers and the inbox."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run: str,
+        n: int,
+        lockstep: bool,
+        tick_timeout: float,
+        inbox: _Inbox,
+        live: _Liveliness,
+        stop: threading.Event,
+    ):
+        self.lockstep = lockstep
+        self.n = n
+        self.timeout = tick_timeout
+        self.inbox, self.live, self.stop = inbox, live, stop
+        self.t0 = time.monotonic()  # wall clock of sim time 0 (realtime), set by start()
+        block = zenoh.CongestionControl.BLOCK
+        self.sensor_pubs = [session.declare_publisher(keys.sensors(run, i), congestion_control=block) for i in range(n)]
+        self.rx_pubs = [session.declare_publisher(keys.radio_rx(run, i), congestion_control=block) for i in range(n)]
+        self.uv_pubs = [session.declare_publisher(keys.uvdar(run, i), congestion_control=block) for i in range(n)]
+        self._tick = -1  # the tick whose "anybody there?" wait is done
+
+    def start(self) -> None:
+        self.t0 = time.monotonic()
+
+    def alive(self) -> np.ndarray:
+        now = self.live.snapshot()
+        return np.array([i in now for i in range(self.n)], dtype=bool)
+
+    def send_sensors(self, frames: list[SensorFrame], detections: list[Detections] | None) -> None:
+        for pub, frame in zip(self.sensor_pubs, frames):
+            pub.put(frame.encode())
+        for pub, det in zip(self.uv_pubs, detections or ()):
+            pub.put(det.encode())
+
+    def send_final(self, frames: list[SensorFrame]) -> None:
+        for pub, frame in zip(self.sensor_pubs, frames):
+            pub.put(frame.encode())
+
+    def send_radio(self, deliveries: list[RadioDelivery]) -> None:
+        for rx in deliveries:
+            self.rx_pubs[rx.agent].put(rx.encode())
+
+    def _await_anybody(self, tick: int) -> None:
+        # nobody alive (the router is down, say): wait, bounded, for someone to come back
+        # rather than racing through the flight with every UAV on its failsafe
+        if self._tick == tick:
+            return
+        self._tick = tick
+        deadline = time.monotonic() + self.timeout
+        while not self.live.snapshot() and time.monotonic() < deadline and not self.stop.is_set():
+            time.sleep(0.02)
+
+    def radio_packets(self, tick: int) -> list[RadioPacket]:
+        self._await_anybody(tick)
+        pkts, silent = self._collect("tx", tick)
+        if silent:
+            log.warning("tick %d: no radio packet from agents %s", tick, sorted(silent))
+        return pkts  # type: ignore[return-value]
+
+    def references(self, tick: int) -> tuple[list[Reference], set[int]]:
+        self._await_anybody(tick)
+        refs, silent = self._collect("ref", tick)
+        if silent:
+            log.warning("tick %d: no reference from agents %s", tick, sorted(silent))
+        return refs, silent  # type: ignore[return-value]
+
+    def _collect(self, want: str, tick: int) -> tuple[list, set[int]]:
+        """Wait until every live agent sent a ``want`` message ("tx" or "ref") for ``tick``.
+
+        Returns (the messages of that tick, one per agent; the ids still silent at the timeout).
+        Stale messages of other ticks are dropped: in lockstep they carry nothing usable.
+        """
+        got: dict[int, object] = {}
+        deadline = time.monotonic() + self.timeout
+        while not self.stop.is_set():
+            waiting = self.live.snapshot() - set(got)
+            if not waiting:
+                break
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return list(got.values()), waiting
+            try:
+                kind, msg = self.inbox.q.get(timeout=min(remaining, 0.1))
+            except queue.Empty:
+                continue
+            if kind == want and msg.tick == tick:
+                got[msg.sender] = msg
+        return list(got.values()), set()
+
+    def arrivals(self) -> tuple[list[Reference], list[RadioPacket]]:
+        refs, pkts = [], []
+        while True:
+            try:
+                kind, msg = self.inbox.q.get_nowait()
+            except queue.Empty:
+                break
+            (refs if kind == "ref" else pkts).append(msg)
+        return refs, pkts
+
+    def pace(self, sim_t: float) -> None:
+        lag = (self.t0 + sim_t) - time.monotonic()
+        if lag > 0:
+            time.sleep(lag)
+
+
+def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, record_path: Path | None = None) -> int:
+    """Run the world of ``sc`` until done or ``stop``; write its record (the summary) to
+    ``record_path`` (default: ``out_dir/summary.json``)."""
+    run = keys.check_run_id(sc.run_id)
+    n = sc.agents
+    lockstep = sc.pace == "lockstep"
+    sys.setswitchinterval(0.0005)  # let the zenoh callback threads in quickly (docs/design.md §7)
     t_build = time.monotonic()
-    core = WorldCore(scenario, out_dir)
-    log.info("world built in %.2f s: %d UAVs, terrain %d² at %.2f m", time.monotonic() - t_build, n,
-             core.terrain.size, core.terrain.resolution)
+    core = WorldCore(sc, out_dir)
+    log.info(
+        "world built in %.2f s: %d UAVs, terrain %d² at %.2f m",
+        time.monotonic() - t_build,
+        n,
+        core.terrain.size,
+        core.terrain.resolution,
+    )
     inbox = _Inbox()
     live = _Liveliness(n)
-    recorder = _recorder(scenario, core, out_dir)
+    recorder = _recorder(sc, core, out_dir)
     rc = EXIT_OK
     wall = 0.0
-    breakdown: Counter = Counter()  # lockstep wall time [s]: waiting for agents, physics
     with open_client(connect) as session:
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
-        block = zenoh.CongestionControl.BLOCK
-        sensor_pubs = [session.declare_publisher(keys.sensors(run, i), congestion_control=block) for i in range(n)]
-        rx_pubs = [session.declare_publisher(keys.radio_rx(run, i), congestion_control=block) for i in range(n)]
-        uv_pubs = [session.declare_publisher(keys.uvdar(run, i), congestion_control=block) for i in range(n)]
+        link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, inbox, live, stop)
         subs = [
             session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
             session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
             session.liveliness().declare_subscriber(keys.alive(run, "agent", "*"), live.on_sample, history=True),
         ]
         try:
-            deadline = time.monotonic() + float(scenario["lockstep"]["startup_timeout_s"])
+            deadline = time.monotonic() + sc.lockstep.startup_timeout_s
             while len(live.snapshot()) < n and not stop.is_set():
                 if time.monotonic() > deadline:
                     missing = sorted(set(range(n)) - live.snapshot())
                     log.error("agents %s did not come up within the start-up timeout", missing)
                     return EXIT_AGENTS_MISSING
                 time.sleep(0.02)
-            log.info("all %d agents alive; starting (%s)", n, scenario["pace"])
+            log.info("all %d agents alive; starting (%s)", n, sc.pace)
             t0 = time.monotonic()
+            link.start()
             while not core.done and not stop.is_set():
-                alive_now = live.snapshot()
-                core.set_alive([i in alive_now for i in range(n)])
-                for pub, frame in zip(sensor_pubs, core.sensor_frames()):
-                    pub.put(frame.encode())
-                if not need_radio:
-                    for pub, det in zip(uv_pubs, core.detections()):
-                        pub.put(det.encode())
-                if lockstep:
-                    m = _lockstep_tick(core, inbox, live, rx_pubs, tick_timeout, need_radio, stop, breakdown)
-                else:
-                    m = _realtime_tick(core, inbox, rx_pubs, t0)
+                m = core.tick(link)
                 if recorder is not None:
-                    st = core.swarm.state
-                    recorder.tick(core.t, st.position, st.heading, ~core.swarm.crashed & ~core.swarm.landed, m,
-                                  core.uvdar_rays() if not need_radio else None,
-                                  [(e.kind, e.detail) for e in core.last_events])
-                if core.tick % 25 == 0:
-                    log.info("t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"])
+                    pos, heading, flying = core.truth()
+                    recorder.tick(
+                        core.t,
+                        pos,
+                        heading,
+                        flying,
+                        m,
+                        core.uvdar_rays() if core.uvdar_on else None,
+                        [(str(e.kind), e.detail) for e in core.last_events],
+                    )
+                if core.tick_count % 25 == 0:
+                    log.info(
+                        "t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"]
+                    )
             wall = time.monotonic() - t0
-            for pub, frame in zip(sensor_pubs, core.final_frames()):
-                pub.put(frame.encode())
+            link.send_final(core.final_frames())
             if stop.is_set():
                 log.warning("stopped at t=%.1f s", core.t)
                 rc = EXIT_ERROR
         finally:
-            summary = core.summary(wall)
-            summary["rejected_messages"] = inbox.rejects.total + core.rejected_references
-            summary["rejected_by_kind"] = {**inbox.rejects.counts, "reference_out_of_bounds": core.rejected_references}
-            summary["wall_breakdown_s"] = {k: round(v, 3) for k, v in breakdown.items()}
-            summary["world_max_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
-            summary["complete"] = core.done
-            (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            summary = core.summary(
+                wall,
+                rejected_by_kind=dict(inbox.rejects.counts),
+                wall_breakdown=lockstep,
+                max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            )
+            records.write(record_path or out_dir / "summary.json", summary)
             core.close()
             if recorder is not None:
                 recorder.close()
@@ -168,102 +287,28 @@ def run_world(scenario: dict, connect: str, out_dir: Path, stop: threading.Event
     return rc
 
 
-def _recorder(scenario: dict, core: WorldCore, out_dir: Path):
+def _recorder(sc: Scenario, core: WorldCore, out_dir: Path):
     """The rerun recorder, unless recording is off or rerun-sdk is not installed."""
-    if not scenario.get("record", True):
+    if not sc.record:
         return None
     try:
         from zswarm.world.recording import Recorder
 
-        return Recorder(out_dir / "recording.rrd", core.terrain, core.n, scenario["run_id"], scenario.get("view_url"))
+        return Recorder(out_dir / "recording.rrd", core.terrain, core.n, sc.run_id, sc.view_url)
     except ImportError:
         log.warning("rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[viz]')")
         return None
 
 
-def _lockstep_tick(core: WorldCore, inbox: _Inbox, live: _Liveliness, rx_pubs, timeout: float, need_radio: bool, stop, wall: Counter) -> dict:
-    """One deterministic tick. Stage 1: every live agent transmits its fix; the medium
-    delivers what is due by now. Stage 2: every live agent answers with its reference."""
-    tick = core.tick
-    t0 = time.perf_counter()
-    # nobody alive (the router is down, say): wait, bounded, for someone to come back
-    # rather than racing through the flight with every UAV on its failsafe
-    deadline = time.monotonic() + timeout
-    while not live.snapshot() and time.monotonic() < deadline and not stop.is_set():
-        time.sleep(0.02)
-    if need_radio:
-        txs, silent = _collect(inbox, live, "tx", tick, timeout, stop)
-        for pkt in sorted(txs, key=lambda p: (p.sender, p.tick)):
-            core.transmit(pkt)
-        for pub, rx in zip(rx_pubs, core.deliveries(everyone=True)):
-            pub.put(rx.encode())
-        if silent:
-            log.warning("tick %d: no radio packet from agents %s", tick, sorted(silent))
-    refs, silent = _collect(inbox, live, "ref", tick, timeout, stop)
-    if silent:
-        core.note_silent(silent)
-        log.warning("tick %d: no reference from agents %s", tick, sorted(silent))
-    for ref in sorted(refs, key=lambda r: r.sender):
-        core.apply_reference(ref)
-    t1 = time.perf_counter()
-    m = core.advance()
-    wall["waiting_for_agents_s"] += t1 - t0
-    wall["physics_s"] += time.perf_counter() - t1
-    return m
-
-
-def _collect(inbox: _Inbox, live: _Liveliness, want: str, tick: int, timeout: float, stop):
-    """Wait until every live agent sent a ``want`` message ("tx" or "ref") for ``tick``.
-
-    Returns (the messages of that tick, one per agent; the ids still silent at the timeout).
-    Stale messages of other ticks are dropped: in lockstep they carry nothing usable.
-    """
-    got: dict[int, object] = {}
-    deadline = time.monotonic() + timeout
-    while not stop.is_set():
-        waiting = live.snapshot() - set(got)
-        if not waiting:
-            break
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            return list(got.values()), waiting
-        try:
-            kind, msg = inbox.q.get(timeout=min(remaining, 0.1))
-        except queue.Empty:
-            continue
-        if kind == want and msg.tick == tick:
-            got[msg.sender] = msg
-    return list(got.values()), set()
-
-
-def _realtime_tick(core: WorldCore, inbox: _Inbox, rx_pubs, t0: float) -> dict:
-    """One tick on the wall clock: after each physics step, take what arrived, deliver
-    what is due, and sleep until the wall clock catches up with sim time."""
-
-    def between_steps():
-        while True:
-            try:
-                kind, msg = inbox.q.get_nowait()
-            except queue.Empty:
-                break
-            if kind == "ref":
-                core.apply_reference(msg)
-            else:
-                core.transmit(msg)
-        for rx in core.deliveries(everyone=False):
-            rx_pubs[rx.sender].put(rx.encode())
-        lag = (t0 + core.swarm.t) - time.monotonic()
-        if lag > 0:
-            time.sleep(lag)
-
-    return core.advance(between_steps)
-
-
-def main(scenario_path: Path, connect: str, out_dir: Path) -> int:
+def main(scenario_path: Path, connect: str, out_dir: Path, record_path: Path | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
-    scenario = json.loads(Path(scenario_path).read_text())
+    try:
+        sc = from_json(Path(scenario_path).read_bytes())
+    except ScenarioError as e:
+        log.error("%s", e)
+        return 2
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     out_dir.mkdir(parents=True, exist_ok=True)
-    return run_world(scenario, connect, out_dir, stop)
+    return run_world(sc, connect, out_dir, stop, record_path)

@@ -17,7 +17,12 @@ from zswarm.world.terrain import Terrain
 
 #: Entity paths, a contract for readers of recording.rrd.
 TERRAIN, UAVS, HEADINGS, TRAIL, UVDAR_RAYS, EVENTS = (
-    "world/terrain", "world/uav", "world/uav_heading", "world/trail", "world/uvdar", "events",
+    "world/terrain",
+    "world/uav",
+    "world/uav_heading",
+    "world/trail",
+    "world/uvdar",
+    "events",
 )
 SCALARS = ("metrics/order", "metrics/groups", "metrics/min_pair_distance")
 TRAIL_S = 30.0  # the trail shows the last 30 s
@@ -46,7 +51,7 @@ class Recorder:
         self.rr = rr
         self.n = n
         self.rec = rr.RecordingStream("zswarm", recording_id=run_id)
-        sinks = [rr.FileSink(str(path))]
+        sinks: list = [rr.FileSink(str(path))]
         if live:
             sinks.append(rr.GrpcSink(live))
         self.rec.set_sinks(*sinks)
@@ -59,8 +64,12 @@ class Recorder:
             rrb.Horizontal(
                 rrb.Vertical(
                     rrb.Spatial3DView(name="flock", origin="/world", contents=["/world/**", "- /world/trail"]),
-                    rrb.Spatial3DView(name=f"trails (last {TRAIL_S:.0f} s)", origin="/world",
-                                      contents=["/world/terrain", "/world/trail"], time_ranges=[trail_range]),
+                    rrb.Spatial3DView(
+                        name=f"trails (last {TRAIL_S:.0f} s)",
+                        origin="/world",
+                        contents=["/world/terrain", "/world/trail"],
+                        time_ranges=[trail_range],
+                    ),
                 ),
                 rrb.Vertical(
                     rrb.TimeSeriesView(name="order ψ", origin="/metrics/order"),

@@ -35,9 +35,7 @@ class Terrain:
         return float(self.heights.max())
 
 
-def generate_dunes(
-    seed: int, extent_m: float = 400.0, resolution: float = 1.0, max_height: float = 2.5
-) -> Terrain:
+def generate_dunes(seed: int, extent_m: float = 400.0, resolution: float = 1.0, max_height: float = 2.5) -> Terrain:
     """A seeded field of dunes: ridges of a few wavelengths (15–80 m) with random
     orientations and phases, shaped asymmetrically like wind-blown dunes, plus small
     ripples; rescaled to [0, max_height] [m]. ``max_height`` 0 gives flat ground."""

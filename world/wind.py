@@ -9,18 +9,11 @@ as drag on its air-relative velocity. Units: m/s, s, rad.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from zswarm.scenario import WindParams
 
-
-@dataclass(frozen=True)
-class WindParams:
-    speed: float = 2.5  # mean wind [m/s]; 0 turns wind and gusts off
-    direction_deg: float | None = None  # where it blows to [deg]; None: seeded
-    gust_intensity: float = 0.2  # σ_u / W (vertical: half of it)
-    length_scale: float = 36.0  # L_u [m] (vertical: 5 m)
+__all__ = ["WindParams", "Wind"]
 
 
 class Wind:

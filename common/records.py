@@ -1,0 +1,100 @@
+"""Records that processes leave behind, typed: the run summary and each agent's exit record.
+
+``summary.json`` is one :class:`Summary`. The world fills in everything it knows and
+writes it as its exit record; the launcher (``zswarm run``) adds what only it knows
+(process ids, exit codes, the agents' reject counts, its own fault events) and writes
+``summary.json`` once. A world run on its own writes its record as ``summary.json``.
+Each agent writes an :class:`AgentRecord` when it exits, so nobody scrapes a log.
+Keys are contracts for scripts: add fields, never rename them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+from msgspec import Struct
+
+
+class EventRecord(Struct, frozen=True, forbid_unknown_fields=True):
+    t: float  # sim time [s]
+    kind: str
+    detail: str
+
+
+class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=True):
+    """The run's summary (metres, seconds; None where a value does not exist, e.g. no pair)."""
+
+    agents: int
+    sensing: str
+    mode: str
+    pace: str
+    duration_s: float
+    seed: int
+    order_steady_state: float | None  # μ̄: mean order over the last 100 s of flocking
+    order_final: float | None
+    groups_final: int
+    min_pair_distance_m: float | None
+    collisions: int
+    crashed_agents: list[int]
+    min_terrain_clearance_m: float | None
+    wall_time_s: float
+    real_time_factor: float | None
+    sim_time_s: float
+    flight_time_s: float
+    takeoff_time_s: float | None
+    ticks: int
+    landed_agents: list[int]
+    references_clamped: int
+    control_final: dict[str, str]
+    silent_agent_ticks: int
+    radio_sent: int
+    radio_delivered: int
+    radio_loss_measured: float | None
+    radio_delay_p50_ms: float | None
+    radio_delay_p99_ms: float | None
+    uvdar_detections: int
+    uvdar_detections_by_agent: list[int]
+    events: list[EventRecord]
+    rejected_messages: int
+    rejected_by_kind: dict[str, int]
+    wall_breakdown_s: dict[str, float]
+    world_max_rss_mb: float
+    complete: bool
+    # added by the launcher
+    processes: dict[str, int | list[int]] | None = None
+    agent_exit_codes: dict[str, int | None] | None = None
+    rejected_by_process: dict[str, int] | None = None
+    agent_max_rss_mb: dict[str, float] | None = None
+    launcher_wall_time_s: float | None = None
+
+
+class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
+    """What one agent process reports when it exits."""
+
+    agent: int
+    exit_code: int
+    rejected: int  # messages rejected in all
+    rejected_by_kind: dict[str, int]
+    max_rss_mb: float
+    references_sent: int
+
+
+def write(path: Path, record: Struct) -> None:
+    """Write a record as indented JSON, atomically (a reader never sees half a file)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(msgspec.json.format(msgspec.json.encode(record), indent=2) + b"\n")
+    tmp.replace(path)
+
+
+def read_summary(path: Path) -> Summary:
+    return msgspec.json.decode(Path(path).read_bytes(), type=Summary)
+
+
+def read_agent(path: Path) -> AgentRecord | None:
+    """An agent's exit record, or None if it never wrote one (killed, say)."""
+    try:
+        return msgspec.json.decode(Path(path).read_bytes(), type=AgentRecord)
+    except (OSError, msgspec.DecodeError, msgspec.ValidationError):
+        return None

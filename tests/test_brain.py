@@ -1,0 +1,72 @@
+"""The agent's pure core (Brain) fed frames directly: no Zenoh, no process."""
+
+import numpy as np
+import pytest
+
+from zswarm.agent.node import Brain
+from zswarm.scenario import FlockingParams
+from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RX_DTYPE, Phase, SensorFrame
+
+P = FlockingParams()
+
+
+def frame(tick, t, phase=Phase.FLOCK, pos=(0.0, 0.0, 5.0), heading=0.0, hag=5.0, flags=FIX_VALID):
+    return SensorFrame(0, tick, t, phase, pos, (0.0, 0.0, 0.0), heading, hag, flags)
+
+
+def rx(sender, t, pos):
+    r = np.zeros(1, dtype=RX_DTYPE)
+    r["sender"], r["t"], r["position"] = sender, t, pos
+    return r
+
+
+def test_outside_flocking_it_holds_where_it_is():
+    b = Brain(0, P, "3d")
+    ref = b.decide(frame(0, 0.0, Phase.HOVER, pos=(1.0, 2.0, 5.0), heading=0.3))
+    assert ref.position == (1.0, 2.0, 5.0) and ref.heading == 0.3 and b.state is None
+
+
+def test_alone_it_flies_forward_by_the_bias():
+    b = Brain(0, P, "3d")
+    ref = b.decide(frame(5, 1.0, heading=np.pi / 2))
+    assert ref.tick == 5 and ref.sender == 0
+    assert np.allclose(ref.position, (0.0, P.b_s, 5.0), atol=1e-12)
+
+
+def test_without_a_fix_it_repeats_the_last_reference():
+    b = Brain(0, P, "3d")
+    first = b.decide(frame(1, 0.2, pos=(10.0, -4.0, 5.0)))
+    lost = b.decide(frame(2, 0.4, pos=(0.0, 0.0, 0.0), flags=0))
+    assert lost.position == first.position and lost.heading == first.heading
+    assert lost.tick == 2
+    # a brain that never had a fix asks for nothing it could not know: the origin, its heading
+    assert Brain(1, P, "3d").decide(frame(0, 0.0, heading=0.7, flags=0)).position == (0.0, 0.0, 0.0)
+
+
+def test_a_neighbour_heard_on_the_radio_attracts_and_goes_stale():
+    b = Brain(0, P, "3d")
+    b.hear(rx(1, 1.0, (9.0, 0.0, 5.0)))  # 9 m ahead: beyond d_des, inside d_lim 10.8 m
+    ref = b.decide(frame(6, 1.2))
+    assert ref.position[0] > P.b_s + 0.1  # pulled forward beyond the bias
+    b2 = Brain(0, P, "3d")
+    b2.hear(rx(1, 1.0, (9.0, 0.0, 5.0)))
+    stale = b2.decide(frame(20, 3.2))  # heard 2.2 s ago: dropped
+    assert stale.position[0] == pytest.approx(P.b_s)
+    b3 = Brain(0, P, "3d")
+    b3.hear(rx(0, 1.0, (3.0, 0.0, 5.0)))  # a packet claiming to be from us is no neighbour
+    assert b3.decide(frame(6, 1.2)).position[0] == pytest.approx(P.b_s)
+
+
+def test_uvdar_tracks_are_used_in_the_heading_frame_and_age_out():
+    b = Brain(0, P, "2d")
+    d = np.zeros(1, dtype=DET_DTYPE)
+    d["id"], d["t"], d["position"] = 1, 1.0, (0.0, 3.0, 0.0)  # 3 m to the left: too close, push right
+    b.see(d)
+    ref = b.decide(frame(6, 1.2, heading=0.0))
+    assert b.state is not None and b.state.heading_d < 0  # turned away (to the right)
+    b.see(d)
+    again = Brain(0, P, "2d")
+    again.see(d)
+    old = again.decide(frame(20, 3.3, heading=0.0))  # 2.3 s old: ignored
+    assert again.state.heading_d == pytest.approx(0.0) and old.position[0] == pytest.approx(P.b_s)
+    assert ref.position[2] == pytest.approx(5.0)  # 2d: the altitude is held

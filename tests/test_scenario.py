@@ -1,0 +1,135 @@
+"""The typed scenario tree: defaults, round trips, the schema, and errors people can act on."""
+
+from pathlib import Path
+
+import jsonschema
+import msgspec
+import pytest
+
+from zswarm.scenario import (
+    FlockingParams,
+    GnssParams,
+    Scenario,
+    ScenarioError,
+    WifiParams,
+    from_json,
+    load_file,
+    resolve,
+    schema,
+    to_json,
+)
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def test_defaults_resolve_and_round_trip_exactly():
+    sc = resolve({})
+    assert (sc.agents, sc.mode, sc.pace, sc.sensing) == (9, "3d", "lockstep", "gnss")
+    assert sc.terrain.seed == sc.seed and sc.start.spacing_m == sc.flocking.d_des
+    assert sc.flocking.d_lim == pytest.approx(1.8 * 6.0)
+    assert sc.wifi.distance_loss_ref_m == WifiParams().distance_loss_ref_m == 80.0  # one default, one place
+    assert from_json(to_json(sc)) == sc
+    assert resolve(sc) == sc  # idempotent
+    assert resolve({"sensing": "uvdar"}).mode == "2d"
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_scenario_validates_against_the_schema_and_resolves(path):
+    tables = load_file(path)
+    jsonschema.validate(tables, schema())
+    sc = resolve(tables)
+    assert from_json(to_json(sc)) == sc
+    # the resolved file validates too (what the launcher writes as scenario.json)
+    jsonschema.validate(msgspec.json.decode(to_json(sc)), schema())
+
+
+def test_the_schema_rejects_what_resolve_rejects():
+    s = schema()
+    for bad in ({"wifi": {"loss": 1.5}}, {"duraton_s": 3}, {"mode": "4d"}, {"faults": [{"t": 1, "action": "boom"}]}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, s)
+        with pytest.raises(ScenarioError):
+            resolve(bad)
+
+
+@pytest.mark.parametrize(
+    "tables, needles",
+    [
+        ({"wifi": {"loss": 1.5}}, ["wifi.loss", "1.5", "<= 1"]),
+        ({"duraton_s": 3}, ["duraton_s", "did you mean 'duration_s'"]),
+        ({"wifi": {"los": 0.3}}, ["wifi.los", "did you mean 'loss'"]),
+        ({"wifi": {"partitions": [[0, 1], [1, 2]]}}, ["wifi.partitions", "agent 1 is in two groups"]),
+        ({"wifi": {"partitions": [[0, 12]]}}, ["wifi.partitions", "12"]),
+        ({"gnss": {"sigma": float("nan")}}, ["gnss.sigma", "finite", "nan"]),
+        ({"wind": {"direction_deg": float("inf")}}, ["wind.direction_deg", "finite"]),
+        ({"agents": True}, ["agents", "True"]),
+        ({"mode": "4d"}, ["mode", "2d, 3d", "'4d'"]),
+        ({"start": {"jitter_m": 5.0}}, ["start.jitter_m", "5.0"]),
+        ({"physics_hz": 1.0}, ["physics_hz", "control_hz"]),
+        ({"flocking": {"lam": 2.0, "lambda": 2.0}}, ["flocking", "both"]),
+        ({"faults": [{"t": 1, "action": "kill"}]}, ["faults[0]", "needs agent"]),
+        ({"faults": [{"t": 1, "action": "kill", "agent": 77}]}, ["faults[0].agent", "0..8", "77"]),
+        ({"faults": [{"t": 1, "action": "kill", "agent": 1, "speed": 2}]}, ["faults[0].speed", "not a parameter of kill"]),
+        ({"faults": [{"t": 1, "action": "boom"}]}, ["faults[0].action", "gnss-outage", "'boom'"]),
+    ],
+)
+def test_errors_name_the_key_the_value_and_what_is_allowed(tables, needles):
+    with pytest.raises(ScenarioError) as e:
+        resolve(tables)
+    msg = str(e.value)
+    assert "\n" not in msg
+    for needle in needles:
+        assert needle in msg, msg
+
+
+def test_lambda_is_accepted_as_the_cli_spells_it():
+    assert resolve({"flocking": {"lambda": 2.0}}).flocking.lam == 2.0
+    assert resolve({"flocking": {"lambda": 2.0}}).flocking.d_lim == pytest.approx(12.0)
+    assert "lambda" in schema()["$defs"]["FlockingParams"]["properties"]
+
+
+def test_sections_built_in_code_are_checked_like_files():
+    with pytest.raises(ValueError, match="sigma"):
+        GnssParams(sigma=-1.0)
+    with pytest.raises(ValueError, match="gamma"):
+        FlockingParams(gamma=1.0)
+    with pytest.raises(ValueError, match="two groups"):
+        WifiParams(partitions=((0, 1), (1,)))
+
+
+def test_a_file_that_is_not_utf8_is_one_line(tmp_path):
+    f = tmp_path / "bin.toml"
+    f.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ScenarioError, match="not UTF-8") as e:
+        load_file(f)
+    assert str(f) in str(e.value)
+
+
+def test_faults_are_typed_sorted_and_described_as_before():
+    sc = resolve(
+        {
+            "faults": [
+                {"t": 50, "action": "freeze", "agent": 5, "duration": 4.0},
+                {"t": 40.0, "action": "kill", "agent": 3},
+                {"t": 90, "action": "partition", "groups": [[0, 1, 2, 3], [4, 5, 6, 7, 8]]},
+            ]
+        }
+    )
+    assert [f.t for f in sc.faults] == [40.0, 50.0, 90.0]
+    assert [f.describe() for f in sc.faults] == [
+        "kill agent=3",
+        "freeze duration=4.0 agent=5",
+        "partition groups=[[0, 1, 2, 3], [4, 5, 6, 7, 8]]",
+    ]
+    assert [f.by for f in sc.faults] == ["launcher", "launcher", "world"]
+    assert isinstance(sc, Scenario)
+
+
+def test_scenario_files_ship_and_resolve():
+    g = resolve(load_file(SCENARIOS / "desert-gnss.toml"))
+    u = resolve(load_file(SCENARIOS / "desert-uvdar.toml"))
+    for sc in (g, u):
+        assert sc.agents == 9 and sc.duration_s == 160 and sc.hover_s == 10
+        assert sc.terrain.dune_height_m == 2.5 and sc.start.heading_spread_deg == 15
+        assert sc.wind.speed * (1 + 2 * sc.wind.gust_intensity) * 3.6 <= 13.0  # gusts (2σ) to ≈ 12 km/h
+    assert (g.sensing, g.mode, u.sensing, u.mode) == ("gnss", "3d", "uvdar", "2d")

@@ -1,0 +1,263 @@
+"""The world core driven directly, with every agent's brain in process (no Zenoh):
+failsafe timing, world-side faults and their undo, the reference gate, determinism."""
+
+import msgspec
+import numpy as np
+import pytest
+
+from zswarm.cli.inprocess import InProcessLink, run_inprocess
+from zswarm.scenario import resolve
+from zswarm.wire.messages import Phase, Reference
+from zswarm.world.core import WorldCore
+from zswarm.world.events import EventKind
+from zswarm.world.failsafe import Control
+
+
+def small(**over):
+    """A quick world: 60 m of dunes, short hover, no wind, exact GNSS unless asked."""
+    base = {
+        "agents": 4,
+        "seed": 3,
+        "duration_s": 20.0,
+        "hover_s": 2.0,
+        "terrain": {"extent_m": 60.0},
+        "wind": {"speed": 0.0},
+        "record": False,
+    }
+    for k, v in over.items():
+        base[k] = {**base.get(k, {}), **v} if isinstance(v, dict) else v
+    return resolve(base)
+
+
+def events_of(summary, kind):
+    return [e for e in summary.events if e.kind == kind]
+
+
+def flock_start(summary) -> float:
+    return events_of(summary, "flocking_started")[0].t
+
+
+def test_a_silent_agent_hovers_lands_and_recovers_on_time():
+    sc = small(duration_s=40.0, failsafe={"reference_timeout_s": 1.0, "land_after_s": 5.0})
+    mute_at = {}
+
+    def on_tick(core, link, row):
+        if core.phase == Phase.FLOCK and not mute_at:
+            mute_at["t"] = core.t + 2.0
+        if mute_at and abs(core.t - mute_at["t"]) < 1e-9:
+            link.mute.add(2)
+        if mute_at and abs(core.t - (mute_at["t"] + 14.0)) < 1e-9:
+            link.mute.discard(2)
+
+    core, s = run_inprocess(sc, on_tick=on_tick)
+    t_mute = mute_at["t"]
+    hover = [e for e in events_of(s, "failsafe_hover") if "agent 2" in e.detail]
+    land = [e for e in events_of(s, "failsafe_land") if "agent 2" in e.detail]
+    landed = [e for e in events_of(s, "landed") if "agent 2" in e.detail]
+    recover = [e for e in events_of(s, "recovering") if "agent 2" in e.detail]
+    resumed = [e for e in events_of(s, "agent_resumed") if "agent 2" in e.detail]
+    assert len(hover) == len(land) == len(recover) == 1, s.events
+    # its last reference answered the tick at t_mute - 0.2: silent once that is over 1 s old
+    assert t_mute + 0.8 - 1e-6 <= hover[0].t <= t_mute + 1.0 + 1e-6
+    assert land[0].t == pytest.approx(hover[0].t + 5.0, abs=1e-6)
+    assert landed and land[0].t < landed[0].t < t_mute + 14.0  # touched down before it came back
+    assert recover[0].t == pytest.approx(t_mute + 14.2, abs=0.21)  # the first tick after it spoke again
+    assert resumed and resumed[-1].t > recover[0].t  # once back at the take-off altitude
+    assert s.control_final["2"] == "agent" and s.silent_agent_ticks == pytest.approx(14.0 / 0.2, abs=1)
+    assert s.collisions == 0 and not s.landed_agents
+    # the other agents never left their agents' control
+    assert all("agent 2" in e.detail for e in s.events if e.kind.startswith("failsafe"))
+
+
+def test_a_lost_liveliness_token_hovers_at_once():
+    fired = {}
+
+    def on_tick(core, link, row):
+        if core.phase == Phase.FLOCK and "t" not in fired:
+            fired["t"] = core.t
+            link.dead.add(1)
+
+    core, s = run_inprocess(small(duration_s=4.0), on_tick=on_tick)
+    lost = events_of(s, "agent_lost")
+    hover = [e for e in events_of(s, "failsafe_hover") if "agent 1" in e.detail]
+    # on_tick runs after a tick: core.t is already the next tick's time
+    assert [e.detail for e in lost] == ["agent 1"] and lost[0].t == pytest.approx(fired["t"])
+    assert hover[0].t == lost[0].t
+    assert s.control_final["1"] == "hold"
+
+
+class Probe(InProcessLink):
+    """Keeps every sensor frame the world sent, per tick."""
+
+    def __init__(self, sc):
+        super().__init__(sc)
+        self.frames = []
+
+    def send_sensors(self, frames, detections):
+        self.frames.append(frames)
+        super().send_sensors(frames, detections)
+
+
+def fly(sc, until_s, at=None):
+    """Tick a core through a Probe; ``at(core, link)`` runs before every tick."""
+    core = WorldCore(sc)
+    link = Probe(sc)
+    rows = []
+    try:
+        while core.t < until_s - 1e-9:
+            if at is not None:
+                at(core, link)
+            rows.append(core.tick(link))
+    finally:
+        core.close()
+    return core, link, rows
+
+
+def test_gnss_outage_and_jump_start_and_end_on_time():
+    sc = small(
+        gnss={"sigma": 0.0, "common_sigma": 0.0, "heading_sigma_deg": 0.0},
+        faults=[
+            {"t": 3.0, "action": "gnss-outage", "agent": 1, "duration": 2.0},
+            {"t": 3.0, "action": "gnss-jump", "agent": 2, "dx": 4.0, "dy": -3.0, "duration": 1.0},
+        ],
+    )
+    truth = {}
+
+    def at(core, link):
+        truth[core.tick_count] = core.swarm.state.position.copy()
+
+    core, link, _ = fly(sc, 6.0, at)
+    for k, frames in enumerate(link.frames):
+        t = k * 0.2
+        out = 3.0 - 1e-9 <= t < 5.0 - 1e-9
+        assert frames[1].fix_valid is (not out), t
+        if out:
+            assert frames[1].position == (0.0, 0.0, 0.0)
+        jumped = 3.0 - 1e-9 <= t < 4.0 - 1e-9
+        offset = np.array(frames[2].position) - truth[k][2]
+        assert np.allclose(offset, [4.0, -3.0, 0.0] if jumped else 0.0, atol=1e-9), (t, offset)
+        assert np.allclose(np.array(frames[0].position), truth[k][0], atol=1e-9)  # the others untouched
+    ends = {e.detail for e in core.events if e.kind == EventKind.FAULT_END}
+    assert ends == {"gnss-outage duration=2.0 agent=1", "gnss-jump dx=4.0 dy=-3.0 dz=0.0 duration=1.0 agent=2"}
+
+
+def test_radio_faults_partition_heal_and_degrade():
+    sc = small(
+        wifi={"distance_loss_ref_m": 0.0},
+        faults=[
+            {"t": 4.0, "action": "partition", "groups": [[0, 1], [2, 3]]},
+            {"t": 6.0, "action": "heal"},
+            {"t": 8.0, "action": "degrade", "agent": 3, "loss": 1.0, "duration": 2.0},
+        ],
+    )
+    heard = []
+
+    class Ears(Probe):
+        def send_radio(self, deliveries):
+            heard.append({rx.agent: sorted(int(p["sender"]) for p in rx.packets) for rx in deliveries})
+            super().send_radio(deliveries)
+
+    core = WorldCore(sc)
+    link = Ears(sc)
+    try:
+        while core.t < 11.0:
+            core.tick(link)
+    finally:
+        core.close()
+    for k, got in enumerate(heard):
+        t = k * 0.2
+        if 4.0 - 1e-9 <= t < 6.0 - 1e-9:
+            assert got[0] == [1] and got[2] == [3], t
+        elif 8.0 - 1e-9 <= t < 10.0 - 1e-9:
+            assert got[3] == [] and 3 not in got[0], t  # every link of agent 3 lost
+        else:
+            assert got[0] == [1, 2, 3] and got[3] == [0, 1, 2], t
+
+
+def test_camera_failure_and_gust_are_undone():
+    sc = small(
+        sensing="uvdar",
+        faults=[
+            {"t": 2.0, "action": "camera-fail", "agent": 0, "camera": 1, "duration": 1.0},
+            {"t": 2.0, "action": "gust", "speed": 4.0, "direction_deg": 90.0, "duration": 1.0},
+        ],
+    )
+    seen = {}
+
+    def at(core, link):
+        seen[round(core.t, 3)] = (core.uvdar.camera_ok.copy(), core.gust.copy())
+
+    fly(sc, 4.0, at)
+    # the state the tick before acts on: faults start at the tick at t, end at t + duration
+    cams, gust = seen[2.2]
+    assert not cams[0, 1] and cams[0, 0] and cams[1:].all()
+    assert np.allclose(gust, [0.0, 4.0, 0.0], atol=1e-9)
+    cams, gust = seen[3.2]
+    assert cams.all() and not gust.any()
+
+
+def test_reference_gate_rejects_garbage_clamps_the_ceiling_and_ignores_non_agents():
+    sc = small(failsafe={"ceiling_above_takeoff_m": 10.0})
+    core = WorldCore(sc)
+    link = InProcessLink(sc)
+    try:
+        assert not core.apply_reference(Reference(0, 0, 0.0, (1.0, 1.0, 6.0), 0.0))  # not flocking yet
+        while core.phase != Phase.FLOCK:
+            core.tick(link)
+        p = core.swarm.state.position[0]
+        assert core.apply_reference(Reference(0, core.tick_count, core.t, (p[0], p[1], 500.0), 0.0))
+        assert core.swarm.tracker.goal[0, 2] == pytest.approx(core.takeoff_z + 10.0)
+        assert core.gate.clamped == 1
+        for bad in ((1e4, 0.0, 5.0), (0.0, 0.0, 2000.0), (0.0, 0.0, -50.0)):
+            assert not core.apply_reference(Reference(1, core.tick_count, core.t, bad, 0.0))
+        assert core.gate.rejected == 3
+        s = core.summary(1.0)
+        assert s.rejected_by_kind["reference_out_of_bounds"] == 3 and s.references_clamped == 1
+        core.swarm.crashed[3] = True
+        assert not core.apply_reference(Reference(3, core.tick_count, core.t, (0.0, 0.0, 5.0), 0.0))
+    finally:
+        core.close()
+
+
+def test_the_same_seed_gives_the_same_ticks_and_summary():
+    sc = small(
+        agents=5,
+        duration_s=20.0,
+        gnss={"sigma": 0.3},
+        wind={"speed": 2.5},
+        wifi={"loss": 0.2, "delay_ms": 50.0, "jitter_ms": 20.0},
+    )
+    a_rows = fly(sc, 30.0)[2]
+    b_rows = fly(sc, 30.0)[2]
+    assert len(a_rows) == 150 and a_rows == b_rows
+    c_rows = fly(msgspec.structs.replace(sc, seed=4), 30.0)[2]
+    assert c_rows != a_rows  # a different seed is a different flight
+    s1 = run_inprocess(sc)[1]
+    s2 = run_inprocess(sc)[1]
+    strip = ("wall_time_s", "real_time_factor", "wall_breakdown_s")
+    assert {k: v for k, v in _dict(s1).items() if k not in strip} == {k: v for k, v in _dict(s2).items() if k not in strip}
+
+
+def _dict(s):
+    return msgspec.to_builtins(s)
+
+
+def test_2d_mode_holds_a_common_altitude():
+    sc = small(sensing="uvdar", agents=5, duration_s=30.0)
+    assert sc.mode == "2d"
+    z = []
+
+    def at(core, link):
+        if core.phase == Phase.FLOCK:
+            z.append(core.swarm.state.position[:, 2].copy())
+
+    core, _, _ = fly(sc, 45.0, at)
+    z = np.array(z)
+    assert len(z) > 100
+    assert np.abs(z - core.takeoff_z).max() < 0.3  # the dunes (≤ 2.5 m) never push: h ≥ h_limit
+    assert (z.max(axis=1) - z.min(axis=1)).max() < 0.3
+
+
+def test_failsafe_control_values_are_what_files_show():
+    assert [str(c) for c in Control] == ["agent", "hold", "land", "landed", "recover"]
+    assert str(EventKind.FAILSAFE_HOVER) == "failsafe_hover"

@@ -1,0 +1,115 @@
+"""The run's log: per-tick metrics (metrics.csv), ground truth (trajectory.csv), and the
+running aggregates the summary needs. Rows are written as they happen (line-buffered),
+so a crash loses at most the last tick.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from zswarm.wire.messages import Phase
+from zswarm.world.events import Event
+from zswarm.world.metrics import METRIC_COLUMNS, steady_state_order, tick_metrics
+
+#: μ̄ is the mean order over this last stretch of flocking [s] (the paper's 100 s).
+STEADY_WINDOW_S = 100.0
+
+
+@dataclass
+class Aggregates:
+    """Running aggregates for the summary."""
+
+    t: list = field(default_factory=list)  # sim times of flocking ticks [s]
+    order: list = field(default_factory=list)
+    min_pair: float = math.inf  # [m], over hover and flocking
+    min_clearance: float = math.inf  # [m]
+    last: dict = field(default_factory=dict)  # the last tick's metrics
+
+    def steady_state_order(self, t_end: float) -> float:
+        return steady_state_order(self.t, self.order, t_end, STEADY_WINDOW_S)
+
+
+class RunLog:
+    def __init__(self, out_dir: Path | None):
+        self.acc = Aggregates()
+        self._files = []
+        self._csv = self._traj = None
+        if out_dir is not None:
+            m = open(Path(out_dir) / "metrics.csv", "w", newline="", buffering=1)
+            self._csv = csv.writer(m)
+            self._csv.writerow(METRIC_COLUMNS)
+            # ground truth per UAV and tick, for reports (t [s], x y z [m], heading [rad])
+            tr = open(Path(out_dir) / "trajectory.csv", "w", newline="", buffering=1 << 16)
+            self._traj = csv.writer(tr)
+            self._traj.writerow(("t", "id", "x", "y", "z", "heading", "control"))
+            self._files = [m, tr]
+
+    def record(
+        self,
+        t: float,
+        phase: Phase,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        heading: np.ndarray,
+        clearance: np.ndarray,
+        flying: np.ndarray,
+        agent_flown: np.ndarray,
+        alive: int,
+        d_lim: float,
+        events: list[Event],
+        control: list[str],
+    ) -> dict:
+        """Log one tick of the true state [m, m/s, rad]; returns the tick's metrics row.
+
+        flying: (n,) not crashed nor landed; agent_flown: flying under agent or hover control
+        (clearance is a margin of flight: a landing approaches the terrain on purpose)."""
+        m = tick_metrics(position[flying], velocity[flying], heading[flying], clearance[flying], d_lim)
+        m["alive"] = alive
+        if np.any(agent_flown):
+            m["min_clearance"] = float(np.min(clearance[agent_flown]))
+        m = {
+            "t": round(t, 6),
+            **m,
+            "phase": phase.name.lower(),
+            "events": ";".join(f"{e.kind}:{e.detail}".replace(",", " ") for e in events),
+        }
+        acc = self.acc
+        if phase in (Phase.HOVER, Phase.FLOCK):
+            if m["alive"] > 1:
+                acc.min_pair = min(acc.min_pair, m["min_pair_distance"])
+            if m["alive"] > 0:
+                acc.min_clearance = min(acc.min_clearance, m["min_clearance"])
+        if phase == Phase.FLOCK:
+            acc.t.append(t)
+            acc.order.append(m["order"])
+        acc.last = m
+        if self._csv is not None and self._traj is not None:
+            self._csv.writerow(_fmt(m[c]) for c in METRIC_COLUMNS)
+            for i in range(len(heading)):
+                p = position[i]
+                self._traj.writerow((f"{t:.3f}", i, f"{p[0]:.3f}", f"{p[1]:.3f}", f"{p[2]:.3f}", f"{heading[i]:.4f}", control[i]))
+        return m
+
+    def close(self) -> None:
+        for f in self._files:
+            f.close()
+        self._files = []
+        self._csv = self._traj = None
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return v
+
+
+def rounded(v: float | None, nd: int = 6) -> float | None:
+    """``v`` rounded for the summary; None for a missing or non-finite value."""
+    if v is None or not math.isfinite(v):
+        return None
+    return round(float(v), nd)
