@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from zswarm.scenario import ScenarioError, from_json
+
 FIGURES = ("trajectories_xy.png", "flock_3d.png", "order.png", "distances.png")
 
 
@@ -53,11 +55,14 @@ def write_report(run_dir: Path) -> Path:
         if not (run_dir / need).exists():
             raise ReportError(f"{run_dir}: no {need} (is this a zswarm run folder?)")
     s = json.loads((run_dir / "summary.json").read_text())
-    sc = json.loads((run_dir / "scenario.json").read_text())
+    try:
+        sc = from_json((run_dir / "scenario.json").read_bytes())
+    except ScenarioError as e:
+        raise ReportError(f"{run_dir}: {e}") from None
     m = _read_csv(run_dir / "metrics.csv")
     tr = _read_csv(run_dir / "trajectory.csv")
     plt = _plt()
-    n = int(sc["agents"])
+    n = sc.agents
     ids = tr["id"].astype(int)
     t_all = tr["t"]
     flock = m["phase"] == "flock"
@@ -87,8 +92,8 @@ def write_report(run_dir: Path) -> Path:
     # the flock over the terrain, in 3D
     from zswarm.world.terrain import generate_dunes
 
-    ter = sc["terrain"]
-    terrain = generate_dunes(int(ter["seed"]), float(ter["extent_m"]), float(ter["resolution_m"]), float(ter["dune_height_m"]))
+    ter = sc.terrain
+    terrain = generate_dunes(ter.seed if ter.seed is not None else sc.seed, ter.extent_m, ter.resolution_m, ter.dune_height_m)
     sel = t_all >= t0
     lo = np.array([tr["x"][sel].min(), tr["y"][sel].min()]) - 10
     hi = np.array([tr["x"][sel].max(), tr["y"][sel].max()]) + 10
@@ -135,7 +140,7 @@ def write_report(run_dir: Path) -> Path:
     fig, ax = plt.subplots(figsize=(9, 4), dpi=120)
     ax.plot(tf, m["mean_nn_distance"][flock], lw=1.2, label="mean nearest-neighbour distance")
     ax.plot(tf, m["min_pair_distance"][flock], lw=1.2, label="closest pair")
-    d_des = sc["flocking"]["d_des"]
+    d_des = sc.flocking.d_des
     ax.axhline(d_des, color="k", ls=":", lw=1, label=f"d_des = {d_des} m")
     ax.set_xlabel("time since flocking started [s]")
     ax.set_ylabel("distance [m]")
@@ -166,7 +171,7 @@ def write_report(run_dir: Path) -> Path:
     lines = [
         f"# zswarm run {run_dir.name}",
         "",
-        f"{sc.get('description') or ''}".strip(),
+        sc.description.strip(),
         "",
         "| metric | value |",
         "|---|---|",
