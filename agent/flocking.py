@@ -29,7 +29,10 @@ __all__ = [
     "proximal_vector",
     "init_state",
     "smooth_heading",
+    "interp_heading",
+    "highest_neighbour",
     "reference_step",
+    "MAX_TURN_RAD",
 ]
 
 #: Numerical guard [m per tick]: the LJ term diverges as d → 0 (at 0.1 m, p ≈ 10⁸), and a
@@ -53,10 +56,12 @@ def lj_magnitude(d, epsilon: float, alpha: float, d_des: float):
 
 
 def proximal_vector(rel, params: FlockingParams, mode: str = "3d") -> np.ndarray:
-    """(p_x, p_y, p_z) from neighbour positions ``rel`` (m, 3) [m] in the focal body frame.
+    """(p_x, p_y, p_z) from neighbour positions ``rel`` (m, 3) [m] in the focal heading frame.
 
     Neighbours farther than ``params.d_lim`` (or at the focal UAV's own position) are
-    ignored. In "2d" mode θ = π/2, distances are horizontal and p_z = 0.
+    ignored. In "2d" mode θ = π/2, distances are horizontal and p_z = 0. In "3d" mode a
+    neighbour less than ``params.dz_3d_m`` higher or lower counts in the plane too, as the
+    authors' flown code does (``SensorNeighbor.cpp``: 3D only when |Δh| ≥ 1 m).
     An empty array gives zeros.
     """
     if mode not in MODES:
@@ -66,28 +71,34 @@ def proximal_vector(rel, params: FlockingParams, mode: str = "3d") -> np.ndarray
         return np.zeros(3)
     x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
     horizontal = np.hypot(x, y)
-    d = horizontal if mode == "2d" else np.sqrt(horizontal**2 + z**2)
+    planar = np.ones_like(z, dtype=bool) if mode == "2d" else np.abs(z) < params.dz_3d_m
+    d = np.where(planar, horizontal, np.sqrt(horizontal**2 + z**2))
     keep = (d <= params.d_lim) & (d > 1e-6)
     if not np.any(keep):
         return np.zeros(3)
-    x, y, z, d, horizontal = x[keep], y[keep], z[keep], d[keep], horizontal[keep]
+    x, y, z, d, horizontal, planar = x[keep], y[keep], z[keep], d[keep], horizontal[keep], planar[keep]
     p = lj_magnitude(d, params.epsilon, params.alpha, params.d_des)
     phi = np.arctan2(y, x)
-    theta = np.full_like(d, np.pi / 2) if mode == "2d" else np.arctan2(horizontal, z)
+    theta = np.where(planar, np.pi / 2, np.arctan2(horizontal, z))
     sin_t = np.sin(theta)
-    out = np.array(
-        [
-            np.sum(p * sin_t * np.cos(phi)),
-            np.sum(p * sin_t * np.sin(phi)),
-            0.0 if mode == "2d" else np.sum(p * np.cos(theta)),
-        ]
-    )
-    return out
+    cos_t = np.where(planar, 0.0, np.cos(theta))
+    return np.array([np.sum(p * sin_t * np.cos(phi)), np.sum(p * sin_t * np.sin(phi)), np.sum(p * cos_t)])
+
+
+def highest_neighbour(rel, params: FlockingParams) -> float:
+    """The largest height difference [m] of a neighbour within d_lim above us, 0 if none is
+    higher: the paper's 2-D altitude rule follows it (``max_height_diff`` in the authors' code)."""
+    rel = np.asarray(rel, dtype=float).reshape(-1, 3)
+    if rel.shape[0] == 0:
+        return 0.0
+    near = np.hypot(rel[:, 0], rel[:, 1]) <= params.d_lim
+    return float(max(0.0, rel[near, 2].max())) if np.any(near) else 0.0
 
 
 @dataclass(frozen=True)
 class LawState:
-    """What the law remembers between ticks: smoothed heading η_d [rad], altitude z_d [m]."""
+    """What the law remembers between ticks: the smoothed heading [rad] (the desired one
+    with the paper's law, the measured one with the flown law) and the last altitude target [m]."""
 
     heading_d: float
     z_d: float
@@ -98,9 +109,20 @@ def init_state(position, heading: float) -> LawState:
     return LawState(float(wrap_angle(heading)), float(position[2]))
 
 
+#: A heading increment is bounded below half a turn before it is wrapped: wrapping an
+#: unbounded κ2·p_y folds a hard turn away from a close neighbour into a turn towards it.
+MAX_TURN_RAD = math.pi * (1.0 - 1e-9)
+
+
 def smooth_heading(heading_d: float, v: float, gamma: float) -> float:
     """SLERP of the desired heading: η_d + (1−γ)·wrap(η_des − η_d), η_des = η_d + v. [rad]"""
     return float(wrap_angle(heading_d + (1.0 - gamma) * wrap_angle(v)))
+
+
+def interp_heading(a: float, b: float, coeff: float) -> float:
+    """The angle ``coeff`` of the way from ``a`` to ``b`` along the shorter arc [rad]
+    (mrs_lib's ``radians::interp``, which the authors' code uses)."""
+    return float(wrap_angle(a + coeff * wrap_angle(b - a)))
 
 
 def reference_step(
@@ -110,32 +132,45 @@ def reference_step(
     p_vec,
     params: FlockingParams,
     mode: str = "3d",
-    z_common: float | None = None,
+    heading: float | None = None,
+    climb_to: float = 0.0,
 ):
     """One control tick of the law: returns (target position (3,) [m], heading [rad], new state).
 
     position: own position [m] (world frame); height_above_ground [m]; p_vec: the
-    proximal vector from :func:`proximal_vector`. u = κ1·p_x + B_s is the forward step
-    along the smoothed heading, v = κ2·p_y the heading increment, ω = κ3·p_z the altitude
-    step (3D). h_push = max(0, h_limit − height) lifts the altitude reference. In 2D the
-    altitude is held at ``z_common`` (default: the state's z_d) plus h_push.
+    proximal vector from :func:`proximal_vector`; heading: the measured heading [rad]
+    (the flown law steers from it; default: the state's); climb_to: 2D only, the height
+    difference to the highest neighbour [m] (:func:`highest_neighbour`).
+
+    u = κ1·p_x + B_s is the forward step, v = κ2·p_y the heading increment (bounded below
+    half a turn), ω = κ3·p_z the altitude step (3D). Heading, ``params.heading_law``:
+    "paper": η_d ← SLERP(η_d, η_d + v, 1 − γ), forward along η_d, reference η_d;
+    "flown": s ← interp(s, η, γ), forward along the measured η, reference s + v.
+    Altitude as the authors' code, from the current altitude z (it never winds up):
+    h_push = max(0, h_limit − height); 3D: z + ω + h_push, or z + h_push when that would
+    leave the UAV below h_limit; 2D: z + h_push + climb_to (the paper's 2-D rule).
     """
     position = np.asarray(position, dtype=float)
     px, py, pz = (float(c) for c in p_vec)
     u = float(np.clip(params.kappa1 * px + params.b_s, -MAX_STEP_M, MAX_STEP_M))
     v = params.kappa2 * py
-    if not math.isfinite(v):
-        v = 0.0
-    omega = float(np.clip(params.kappa3 * pz, -MAX_STEP_M, MAX_STEP_M))
-    heading_d = smooth_heading(state.heading_d, v, params.gamma)
-    h_push = max(0.0, params.h_limit - float(height_above_ground))
-    if mode == "2d":
-        base = state.z_d if z_common is None else z_common
-        z_d = base  # the held altitude does not ratchet up with h_push
-        z_target = base + h_push
+    v = float(np.clip(v, -MAX_TURN_RAD, MAX_TURN_RAD)) if math.isfinite(v) else 0.0
+    omega = float(np.clip(params.kappa3 * pz, -MAX_STEP_M, MAX_STEP_M)) if mode == "3d" else 0.0
+    measured = state.heading_d if heading is None else float(heading)
+    if params.heading_law == "flown":
+        smoothed = interp_heading(state.heading_d, measured, params.gamma)
+        forward, ref_heading = measured, float(wrap_angle(smoothed + v))
     else:
-        ground = position[2] - float(height_above_ground)
-        z_d = max(state.z_d + omega, ground + params.h_limit)
-        z_target = z_d
-    target = np.array([position[0] + u * math.cos(heading_d), position[1] + u * math.sin(heading_d), z_target])
-    return target, heading_d, LawState(heading_d, z_d)
+        smoothed = smooth_heading(state.heading_d, v, params.gamma)
+        forward, ref_heading = smoothed, smoothed
+    hag = float(height_above_ground)
+    h_push = max(0.0, params.h_limit - hag)
+    z = float(position[2])
+    if mode == "2d":
+        z_target = z + h_push + max(0.0, float(climb_to))
+    elif omega + h_push + hag <= params.h_limit:
+        z_target = z + h_push
+    else:
+        z_target = z + omega + h_push
+    target = np.array([position[0] + u * math.cos(forward), position[1] + u * math.sin(forward), z_target])
+    return target, ref_heading, LawState(smoothed, z_target)

@@ -25,7 +25,7 @@ import numpy as np
 import zenoh
 
 from zswarm import records
-from zswarm.agent.flocking import FlockingParams, init_state, proximal_vector, reference_step
+from zswarm.agent.flocking import FlockingParams, highest_neighbour, init_state, proximal_vector, reference_step
 from zswarm.agent.perception import MAX_AGE_S, NeighbourTable, to_body_frame
 from zswarm.scenario import Scenario, ScenarioError, from_json
 from zswarm.wire import keys
@@ -65,8 +65,8 @@ class Brain:
         self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
-        """The packet that broadcasts our own GNSS fix."""
-        return RadioPacket(self.id, f.tick, f.t, f.position, f.velocity, f.heading)
+        """The packet that broadcasts our own GNSS fix and rangefinder height."""
+        return RadioPacket(self.id, f.tick, f.t, f.position, f.velocity, f.heading, f.height_above_ground)
 
     def hear(self, packets) -> None:
         self.table.update(packets)
@@ -93,9 +93,16 @@ class Brain:
         if self.tracks is not None:
             rel = self.tracks["position"][f.t - self.tracks["t"] <= MAX_AGE_S]
         else:
-            rel = to_body_frame(pos, f.heading, self.table.positions(f.t))
+            _, positions, heights, _ = self.table.fresh(f.t)
+            rel = to_body_frame(pos, f.heading, positions)
+            if self.params.vertical == "height":
+                # as flown: z of a neighbour from the two rangefinder heights (odometry/height)
+                rel[:, 2] = heights - f.height_above_ground
         p_vec = proximal_vector(rel, self.params, self.mode)
-        target, heading, self.state = reference_step(self.state, pos, f.height_above_ground, p_vec, self.params, self.mode)
+        climb = highest_neighbour(rel, self.params) if self.mode == "2d" and self.params.altitude_law_2d == "paper" else 0.0
+        target, heading, self.state = reference_step(
+            self.state, pos, f.height_above_ground, p_vec, self.params, self.mode, heading=f.heading, climb_to=climb
+        )
         self.last_target = ((float(target[0]), float(target[1]), float(target[2])), heading)
         return Reference(self.id, f.tick, f.t, self.last_target[0], heading)
 

@@ -21,11 +21,11 @@ def to_body_frame(own_position, own_heading: float, positions) -> np.ndarray:
 
 
 class NeighbourTable:
-    """The latest GNSS state heard from each neighbour, with its fix time [s]."""
+    """The latest state heard from each neighbour (sample and hold), with its fix time [s]."""
 
     def __init__(self, own_id: int):
         self.own_id = own_id
-        self._latest: dict[int, tuple[float, np.ndarray]] = {}
+        self._latest: dict[int, tuple[float, np.ndarray, float]] = {}  # id -> (t, position, height)
 
     def update(self, rx: np.ndarray) -> None:
         """Take a structured array of received packets (``zswarm.wire.messages.RX_DTYPE``)."""
@@ -36,9 +36,16 @@ class NeighbourTable:
             t = float(rec["t"])
             old = self._latest.get(sender)
             if old is None or t >= old[0]:
-                self._latest[sender] = (t, np.array(rec["position"], dtype=float))
+                self._latest[sender] = (t, np.array(rec["position"], dtype=float), float(rec["height"]))
+
+    def fresh(self, now: float, max_age: float = MAX_AGE_S):
+        """(ids (m,), world positions (m, 3) [m], heights above ground (m,) [m], ages (m,) [s])
+        of the neighbours heard within ``max_age`` of ``now``, by id."""
+        rows = [(sid, p, h, now - t) for sid, (t, p, h) in sorted(self._latest.items()) if now - t <= max_age]
+        ids = np.array([r[0] for r in rows], dtype=int)
+        pos = np.array([r[1] for r in rows], dtype=float).reshape(-1, 3)
+        return ids, pos, np.array([r[2] for r in rows], dtype=float), np.array([r[3] for r in rows], dtype=float)
 
     def positions(self, now: float, max_age: float = MAX_AGE_S) -> np.ndarray:
         """World positions (m, 3) [m] of neighbours heard within ``max_age`` of ``now``, by id."""
-        fresh = [p for sid, (t, p) in sorted(self._latest.items()) if now - t <= max_age]
-        return np.array(fresh).reshape(-1, 3)
+        return self.fresh(now, max_age)[1]

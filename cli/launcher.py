@@ -305,7 +305,7 @@ class _Progress:
 
     def __init__(self, metrics: Path, sc: Scenario, quiet: bool):
         self.path = metrics
-        self.total = sc.takeoff_altitude_m / sc.tracker.speed_mps + 3.0 + sc.hover_s + sc.duration_s
+        self.total = sc.takeoff_altitude_m / sc.tracker.vertical_speed_mps + 3.0 + sc.hover_s + sc.duration_s
         self.tty = sys.stdout.isatty()
         self.quiet = quiet or not self.tty  # quiet in CI and pipes: the bar is for people
         self.shown = 0.0

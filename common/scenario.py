@@ -145,6 +145,31 @@ class FlockingParams(_Section, frozen=True, kw_only=True):
     gamma: Annotated[float, Meta(ge=0, lt=1, description="heading smoothing γ in [0, 1)")] = 0.95
     h_limit: Annotated[float, Meta(ge=0, description="minimum height above ground [m]")] = 2.0
     d_lim: Annotated[float, Meta(gt=0, description="perception limit [m]")] | None = None
+    heading_law: Annotated[
+        Literal["paper", "flown"],
+        Meta(
+            description="paper: SLERP of the desired heading (the paper's equation); flown: smoothed measured heading + κ2·p_y (the authors' Formation.cpp)"
+        ),
+    ] = "paper"
+    vertical: Annotated[
+        Literal["height", "altitude"],
+        Meta(
+            description="z of neighbours from each UAV's rangefinder height, shared on the radio (as flown), or from its altitude fix"
+        ),
+    ] = "height"
+    altitude_law_2d: Annotated[
+        Literal["paper", "flown"],
+        Meta(
+            description="2D altitude: paper: climb to the highest neighbour within d_lim; flown: hold (the authors' code has it commented out)"
+        ),
+    ] = "paper"
+    dz_3d_m: Annotated[
+        float,
+        Meta(
+            ge=0,
+            description="3D law: neighbours less than this much higher or lower count in the plane (θ = π/2), as flown [m]; 0: always 3D",
+        ),
+    ] = 1.0
 
     def check(self) -> None:
         if self.d_lim is None:
@@ -298,11 +323,15 @@ class StartParams(_Section, frozen=True, kw_only=True):
 
 
 class TrackerParams(_Section, frozen=True, kw_only=True):
-    """The flight stack's constrained tracker (MRS "slow" constraints)."""
+    """The flight stack's constrained tracker: the "slow" constraints the authors flew
+    (tiagopn/flocking_behavior, tmux_real_experiments/custom_configs/constraint_manager.yaml)."""
 
-    speed_mps: Annotated[float, Meta(gt=0, description="speed limit, horizontal and vertical [m/s]")] = 1.0
-    accel_mps2: Annotated[float, Meta(gt=0, description="acceleration limit [m/s²]")] = 1.0
-    heading_rate_radps: Annotated[float, Meta(gt=0, description="heading rate limit [rad/s]")] = 1.0
+    speed_mps: Annotated[float, Meta(gt=0, description="horizontal speed limit [m/s]")] = 1.0
+    accel_mps2: Annotated[float, Meta(gt=0, description="horizontal acceleration limit [m/s²]")] = 0.5
+    vertical_speed_mps: Annotated[float, Meta(gt=0, description="vertical speed limit [m/s]")] = 1.0
+    vertical_accel_mps2: Annotated[float, Meta(gt=0, description="vertical acceleration limit [m/s²]")] = 1.0
+    heading_rate_radps: Annotated[float, Meta(gt=0, description="heading rate limit [rad/s]")] = 0.5
+    heading_accel_radps2: Annotated[float, Meta(gt=0, description="heading acceleration limit [rad/s²]")] = 0.5
 
 
 class FailsafeParams(_Section, frozen=True, kw_only=True):

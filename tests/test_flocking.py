@@ -7,7 +7,9 @@ import pytest
 
 from zswarm.agent.flocking import (
     FlockingParams,
+    highest_neighbour,
     init_state,
+    interp_heading,
     lj_magnitude,
     proximal_vector,
     reference_step,
@@ -109,15 +111,77 @@ def test_reference_step_forward_bias_and_altitude():
     # no neighbours: B_s metres ahead along the heading, same altitude
     assert target == pytest.approx([0.3 * math.cos(0.5), 0.3 * math.sin(0.5), 5.0])
     assert heading == pytest.approx(0.5)
-    # below h_limit: the altitude reference is lifted to ground + h_limit
+    # below h_limit: the altitude reference is lifted by h_push from the current altitude
     target, _, st3 = reference_step(st, np.array([0, 0, 5.0]), 1.2, np.zeros(3), P, "3d")
     assert target[2] == pytest.approx(5.0 + 0.8)
-    # 3D: ω = κ3·p_z accumulates into z_d
+    # 3D: ω = κ3·p_z on top of the current altitude
     target, _, st4 = reference_step(st, np.array([0, 0, 5.0]), 5.0, np.array([0, 0, 2.0]), P, "3d")
     assert target[2] == pytest.approx(5.2) and st4.z_d == pytest.approx(5.2)
-    # 2D: p_z is ignored and the common altitude is held, h_push lifts without ratcheting
+    # 3D: a push down that would leave the UAV below h_limit is not taken (Formation.cpp)
+    target, _, _ = reference_step(st, np.array([0, 0, 5.0]), 2.5, np.array([0, 0, -10.0]), P, "3d")
+    assert target[2] == pytest.approx(5.0)
+    # 2D: p_z is ignored; h_push lifts from the current altitude
     target, _, st5 = reference_step(st, np.array([0, 0, 5.0]), 1.5, np.array([0, 0, 2.0]), P, "2d")
-    assert target[2] == pytest.approx(5.5) and st5.z_d == pytest.approx(5.0)
+    assert target[2] == pytest.approx(5.5)
+
+
+def test_a_neighbour_4_m_to_the_left_turns_us_right():
+    # p at 4.0 m is −16.9, so κ2·p_y = −3.37 rad: wrapping it unbounded gave +0.145 (towards)
+    st = init_state([0, 0, 5], 0.0)
+    p_vec = proximal_vector(np.array([[0.0, 4.0, 0.0]]), P)
+    assert P.kappa2 * p_vec[1] < -math.pi
+    _, heading, _ = reference_step(st, np.array([0, 0, 5.0]), 5.0, p_vec, P)
+    assert heading < 0  # away from it
+    assert heading == pytest.approx(-(1 - P.gamma) * math.pi, rel=1e-6)
+    flown = FlockingParams(heading_law="flown")
+    _, heading, _ = reference_step(st, np.array([0, 0, 5.0]), 5.0, p_vec, flown, heading=0.0)
+    assert -math.pi < heading < 0
+
+
+def test_the_altitude_target_does_not_wind_up():
+    # a neighbour 4 m right below, at a fixed position, for ten ticks
+    st = init_state([0, 0, 9.0], 0.0)
+    pos = np.array([0.0, 0.0, 9.0])
+    p_vec = proximal_vector(np.array([[0.0, 0.0, -4.0]]), P)
+    omega = P.kappa3 * p_vec[2]
+    assert omega > 1.0  # it pushes up hard
+    targets = []
+    for _ in range(10):
+        target, _, st = reference_step(st, pos, 9.0, p_vec, P, "3d")
+        targets.append(target[2])
+    assert max(targets) - 9.0 == pytest.approx(omega)  # one tick's ω, not ten
+
+
+def test_the_paper_2d_rule_follows_the_highest_neighbour():
+    rel = np.array([[5.0, 0.0, 0.8], [0.0, -6.0, 0.3], [3.0, 3.0, -0.5], [20.0, 0.0, 3.0]])  # the last beyond d_lim
+    assert highest_neighbour(rel, P) == pytest.approx(0.8)
+    assert highest_neighbour(np.array([[5.0, 0.0, -1.0]]), P) == 0.0  # nobody higher: hold
+    st = init_state([0, 0, 5.0], 0.0)
+    target, _, _ = reference_step(st, np.array([1.0, 2.0, 5.0]), 4.0, np.zeros(3), P, "2d", climb_to=0.8)
+    assert target[2] == pytest.approx(5.8)
+    target, _, _ = reference_step(st, np.array([1.0, 2.0, 5.0]), 1.5, np.zeros(3), P, "2d", climb_to=0.8)
+    assert target[2] == pytest.approx(5.0 + 0.5 + 0.8)  # h_push and the climb add
+
+
+def test_flown_heading_law_smooths_the_measured_heading():
+    flown = FlockingParams(heading_law="flown")
+    st = init_state([0, 0, 5], 0.0)
+    # measured heading 0.4 rad: s = interp(0, 0.4, 0.95) = 0.38; forward along the measured 0.4
+    target, heading, st2 = reference_step(st, np.array([0, 0, 5.0]), 5.0, np.array([0.0, 1.0, 0.0]), flown, heading=0.4)
+    assert st2.heading_d == pytest.approx(0.38)
+    assert heading == pytest.approx(0.38 + 0.2 * 1.0)
+    assert target[:2] == pytest.approx([0.3 * math.cos(0.4), 0.3 * math.sin(0.4)])
+    assert interp_heading(math.pi - 0.1, -math.pi + 0.1, 0.5) == pytest.approx(-math.pi, abs=1e-9) or interp_heading(
+        math.pi - 0.1, -math.pi + 0.1, 0.5
+    ) == pytest.approx(math.pi, abs=1e-9)
+
+
+def test_neighbours_within_a_metre_of_height_count_in_the_plane():
+    rel = np.array([[5.0, 0.0, 0.6]])
+    p3 = proximal_vector(rel, P, "3d")
+    assert p3[2] == 0.0 and p3[0] == pytest.approx(lj_magnitude(5.0, 6.0, 2.0, 6.0))
+    always_3d = FlockingParams(dz_3d_m=0.0)
+    assert proximal_vector(rel, always_3d, "3d")[2] != 0.0
 
 
 def test_reference_step_turns_toward_attraction():

@@ -38,24 +38,26 @@ def flock_start(summary) -> float:
 
 
 def test_a_silent_agent_hovers_lands_and_recovers_on_time():
-    sc = small(duration_s=40.0, failsafe={"reference_timeout_s": 1.0, "land_after_s": 5.0})
+    # one UAV: a silenced agent's UAV hovers where it is, and a flock flying into it would
+    # crash (the others cannot see a silent agent): this test is about the timing
+    sc = small(agents=1, duration_s=40.0, failsafe={"reference_timeout_s": 1.0, "land_after_s": 5.0})
     mute_at = {}
 
     def on_tick(core, link, row):
         if core.phase == Phase.FLOCK and not mute_at:
             mute_at["t"] = core.t + 2.0
         if mute_at and abs(core.t - mute_at["t"]) < 1e-9:
-            link.mute.add(2)
+            link.mute.add(0)
         if mute_at and abs(core.t - (mute_at["t"] + 14.0)) < 1e-9:
-            link.mute.discard(2)
+            link.mute.discard(0)
 
     core, s = run_inprocess(sc, on_tick=on_tick)
     t_mute = mute_at["t"]
-    hover = [e for e in events_of(s, "failsafe_hover") if "agent 2" in e.detail]
-    land = [e for e in events_of(s, "failsafe_land") if "agent 2" in e.detail]
-    landed = [e for e in events_of(s, "landed") if "agent 2" in e.detail]
-    recover = [e for e in events_of(s, "recovering") if "agent 2" in e.detail]
-    resumed = [e for e in events_of(s, "agent_resumed") if "agent 2" in e.detail]
+    hover = [e for e in events_of(s, "failsafe_hover") if "agent 0" in e.detail]
+    land = [e for e in events_of(s, "failsafe_land") if "agent 0" in e.detail]
+    landed = [e for e in events_of(s, "landed") if "agent 0" in e.detail]
+    recover = [e for e in events_of(s, "recovering") if "agent 0" in e.detail]
+    resumed = [e for e in events_of(s, "agent_resumed") if "agent 0" in e.detail]
     assert len(hover) == len(land) == len(recover) == 1, s.events
     # its last reference answered the tick at t_mute - 0.2: silent once that is over 1 s old
     assert t_mute + 0.8 - 1e-6 <= hover[0].t <= t_mute + 1.0 + 1e-6
@@ -63,10 +65,8 @@ def test_a_silent_agent_hovers_lands_and_recovers_on_time():
     assert landed and land[0].t < landed[0].t < t_mute + 14.0  # touched down before it came back
     assert recover[0].t == pytest.approx(t_mute + 14.2, abs=0.21)  # the first tick after it spoke again
     assert resumed and resumed[-1].t > recover[0].t  # once back at the take-off altitude
-    assert s.control_final["2"] == "agent" and s.silent_agent_ticks == pytest.approx(14.0 / 0.2, abs=1)
+    assert s.control_final["0"] == "agent" and s.silent_agent_ticks == pytest.approx(14.0 / 0.2, abs=1)
     assert s.collisions == 0 and not s.landed_agents
-    # the other agents never left their agents' control
-    assert all("agent 2" in e.detail for e in s.events if e.kind.startswith("failsafe"))
 
 
 def test_a_lost_liveliness_token_hovers_at_once():
@@ -242,8 +242,9 @@ def _dict(s):
     return msgspec.to_builtins(s)
 
 
-def test_2d_mode_holds_a_common_altitude():
-    sc = small(sensing="uvdar", agents=5, duration_s=30.0)
+@pytest.mark.parametrize("law", ["paper", "flown"])
+def test_2d_mode_flies_one_common_altitude(law):
+    sc = small(sensing="uvdar", agents=5, duration_s=30.0, flocking={"altitude_law_2d": law})
     assert sc.mode == "2d"
     z = []
 
@@ -254,8 +255,11 @@ def test_2d_mode_holds_a_common_altitude():
     core, _, _ = fly(sc, 45.0, at)
     z = np.array(z)
     assert len(z) > 100
-    assert np.abs(z - core.takeoff_z).max() < 0.3  # the dunes (≤ 2.5 m) never push: h ≥ h_limit
-    assert (z.max(axis=1) - z.min(axis=1)).max() < 0.3
+    if law == "paper":
+        assert (z.max(axis=1) - z.min(axis=1)).max() < 0.3  # one altitude: the flock follows its highest
+        assert z.min() > core.takeoff_z - 0.3  # never below the take-off altitude
+    else:  # the authors' code: each holds its current altitude, lifted only by h_push
+        assert np.abs(z - core.takeoff_z).max() < 1.0
 
 
 def test_failsafe_control_values_are_what_files_show():

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAGIC = b"ZS"
 
 _HEADER = struct.Struct("<2sBBiId")
@@ -88,7 +88,7 @@ def _check_vec(name: str, v, limit: float) -> None:
 
 # --- radio packet: what an agent transmits about itself -------------------------------
 
-_RADIO_BODY = struct.Struct("<3d3dd")  # position [m], velocity [m/s], heading [rad]
+_RADIO_BODY = struct.Struct("<3d3ddd")  # position [m], velocity [m/s], heading [rad], height [m]
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,8 @@ class RadioPacket:
     """An agent's broadcast of its own GNSS state.
 
     sender: agent id; tick: the agent's tick counter; t: sim time of the fix [s];
-    position [m] and velocity [m/s] in the world frame; heading [rad].
+    position [m] and velocity [m/s] in the world frame; heading [rad]; height: its
+    rangefinder height above ground [m] (the flown system shared ``odometry/height``).
     """
 
     sender: int
@@ -105,10 +106,11 @@ class RadioPacket:
     position: tuple[float, float, float]
     velocity: tuple[float, float, float]
     heading: float
+    height: float = 0.0
 
     def encode(self) -> bytes:
         return _header(Kind.RADIO, self.sender, self.tick, self.t) + _RADIO_BODY.pack(
-            *self.position, *self.velocity, self.heading
+            *self.position, *self.velocity, self.heading, self.height
         )
 
 
@@ -121,7 +123,9 @@ def decode_radio(buf: bytes) -> RadioPacket:
     _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
     _check_vec("velocity", v[3:6], MAX_ABS_VELOCITY)
     _check_vec("heading", v[6], 1.0e3)
-    return RadioPacket(sender, tick, t, tuple(v[0:3]), tuple(v[3:6]), v[6])
+    if not math.isfinite(v[7]) or not 0.0 <= v[7] <= MAX_ABS_POSITION_M:
+        raise DecodeError("height not finite or out of range")
+    return RadioPacket(sender, tick, t, tuple(v[0:3]), tuple(v[3:6]), v[6], v[7])
 
 
 # --- reference: what an agent asks of its flight stack --------------------------------
@@ -225,6 +229,7 @@ RX_DTYPE = np.dtype(
         ("position", "<f8", (3,)),
         ("velocity", "<f8", (3,)),
         ("heading", "<f8"),
+        ("height", "<f8"),
     ]
 )
 
@@ -273,6 +278,7 @@ def decode_delivery(buf: bytes) -> RadioDelivery:
         _check_vec("rx position", rx["position"], MAX_ABS_POSITION_M)
         _check_vec("rx velocity", rx["velocity"], MAX_ABS_VELOCITY)
         _check_vec("rx heading", rx["heading"], 1.0e3)
+        _check_vec("rx height", rx["height"], MAX_ABS_POSITION_M)
         if not np.all(np.isfinite(rx["t"])) or np.any(rx["sender"] < 0):
             raise DecodeError("rx time not finite or sender negative")
     return RadioDelivery(agent, tick, t, rx)

@@ -126,7 +126,14 @@ class WorldCore:
             starts,
             headings,
             airframe=af,
-            limits=TrackerLimits(speed=tr.speed_mps, accel=tr.accel_mps2, heading_rate=tr.heading_rate_radps),
+            limits=TrackerLimits(
+                speed=tr.speed_mps,
+                accel=tr.accel_mps2,
+                heading_rate=tr.heading_rate_radps,
+                vertical_speed=tr.vertical_speed_mps,
+                vertical_accel=tr.vertical_accel_mps2,
+                heading_accel=tr.heading_accel_radps2,
+            ),
             dt=self.control_dt / self.substeps,
         )
         self.takeoff_z = float(ground.max() + sc.takeoff_altitude_m)
@@ -244,7 +251,7 @@ class WorldCore:
 
     def transmit(self, pkt: RadioPacket) -> None:
         """Put an agent's radio packet on the medium at the current sim time."""
-        rec = (pkt.sender, pkt.t, pkt.position, pkt.velocity, pkt.heading)
+        rec = (pkt.sender, pkt.t, pkt.position, pkt.velocity, pkt.heading, pkt.height)
         self.medium.transmit(pkt.sender, rec, self.swarm.t, self.swarm.state.position)
 
     def deliveries(self, everyone: bool = True) -> list[RadioDelivery]:

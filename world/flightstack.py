@@ -34,6 +34,7 @@ class TrackerLimits:
     heading_rate: float = 1.0  # [rad/s]
     vertical_speed: float | None = None  # [m/s], default: as horizontal
     vertical_accel: float | None = None  # [m/s²], default: as horizontal
+    heading_accel: float | None = None  # [rad/s²], default: unlimited
 
 
 def _limited_motion(e, v, speed, accel, dt):
@@ -63,6 +64,7 @@ class ConstrainedTracker:
         self.v = np.zeros_like(self.p)
         self.a = np.zeros_like(self.p)
         self.heading = np.array(headings, dtype=float)
+        self.heading_rate = np.zeros_like(self.heading)  # [rad/s]
         self.goal = self.p.copy()
         self.goal_heading = self.heading.copy()
 
@@ -76,6 +78,7 @@ class ConstrainedTracker:
         self.v[index] = 0.0
         self.a[index] = 0.0
         self.heading[index] = headings
+        self.heading_rate[index] = 0.0
         self.goal[index] = positions
         self.goal_heading[index] = headings
 
@@ -91,7 +94,12 @@ class ConstrainedTracker:
         self.v = self.v + dv
         self.p = self.p + self.v * dt
         dh = wrap_angle(self.goal_heading - self.heading)
-        self.heading = wrap_angle(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
+        if lim.heading_accel is None:
+            self.heading = wrap_angle(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
+        else:  # rate and acceleration limited, as the position (MRS limits both)
+            r = self.heading_rate[:, None]
+            self.heading_rate = (r + _limited_motion(dh[:, None], r, lim.heading_rate, lim.heading_accel, dt))[:, 0]
+            self.heading = wrap_angle(self.heading + self.heading_rate * dt)
 
 
 @dataclass(frozen=True)
@@ -108,6 +116,10 @@ class SE3Gains:
     kw: float = 30.0  # ζ ≈ 0.87
     kr_yaw: float = 40.0  # yaw is slower: ω_n ≈ 6 rad/s, within its small authority
     kw_yaw: float = 11.0  # ζ ≈ 0.87
+    #: integral on the vertical error [1/s³] per unit mass, the role of MRS Se3Controller's
+    #: mass estimator: every tilt transient costs lift, and without it the mean altitude
+    #: error is not zero (stable while ki_z < kp·kv)
+    ki_z: float = 2.0
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -143,11 +155,13 @@ def se3_control(
     af: Airframe,
     gains: SE3Gains,
     omega_d: np.ndarray | None = None,
+    z_integral: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Lee's SE(3) controller for all UAVs.
 
     pos [m], vel [m/s] world frame; R (N, 3, 3) body→world; omega_body [rad/s];
-    omega_d: desired body rates [rad/s] (e.g. from :class:`SE3Controller`), default 0.
+    omega_d: desired body rates [rad/s] (e.g. from :class:`SE3Controller`), default 0;
+    z_integral: ∫(ref z − z) dt per UAV [m·s], default 0.
     The drag the airframe feels at ``vel`` is fed forward.
     Returns (wrenches (N, 4) = (T [N], M [N·m]), desired attitudes R_d (N, 3, 3)).
     """
@@ -155,6 +169,8 @@ def se3_control(
     J = np.asarray(af.inertia)
     e3 = np.array([0.0, 0.0, 1.0])
     f_des = -gains.kp * m * (pos - ref_p) - gains.kv * m * (vel - ref_v) + m * ref_a + m * GRAVITY * e3 + af.drag * vel
+    if z_integral is not None:
+        f_des[:, 2] += gains.ki_z * m * z_integral
     # never ask for thrust pointing down, and keep the tilt under ~35°
     f_des[:, 2] = np.maximum(f_des[:, 2], 0.2 * m * GRAVITY)
     horiz = np.linalg.norm(f_des[:, :2], axis=1)
@@ -195,9 +211,14 @@ class SE3Controller:
         self.dt = dt
         self._R_d_prev: np.ndarray | None = None
         self.omega_d = np.zeros((n, 3))
+        self.z_integral = np.zeros(n)  # ∫(ref z − z) dt [m·s]
 
     def __call__(self, pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading) -> np.ndarray:
-        wrench, R_d = se3_control(pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d)
+        # bounded: ±0.5 m·s is ±10 % of the weight at ki_z = 2
+        self.z_integral = np.clip(self.z_integral + (ref_p[:, 2] - pos[:, 2]) * self.dt, -0.5, 0.5)
+        wrench, R_d = se3_control(
+            pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d, self.z_integral
+        )
         if self._R_d_prev is not None:
             dR = np.einsum("nji,njk->nik", R_d, R_d - self._R_d_prev) / self.dt
             w = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
