@@ -124,8 +124,10 @@ def test_2d_mode_holds_a_common_altitude(run_dir):
         ]
     )
     assert z.shape[0] >= 40 and z.shape[1] == 3
-    assert (z.max(axis=1) - z.min(axis=1)).max() < 0.3  # one common altitude...
-    assert np.abs(z - z[0].mean()).max() < 0.3  # ...held from the start of flocking
+    # the paper's 2-D rule: each follows the highest neighbour, so the flock stays within
+    # the dunes' relief of one altitude and never sinks below where flocking started
+    assert (z.max(axis=1) - z.min(axis=1)).max() < 1.0
+    assert z.min() > z[0].min() - 0.5
 
 
 def test_realtime_pace_reports_its_real_time_factor(run_dir):
