@@ -5,8 +5,11 @@ transmits its own GNSS state on the radio key, and publishes a position + headin
 reference computed by the pure law in :mod:`zswarm.agent.flocking`. No state is shared
 with any other process.
 
-lockstep: it answers each sensor frame as it arrives. realtime: it runs on its own
-5 Hz timer with the latest frame, as an onboard computer would.
+The world sends each agent its frame at the agent's own control instant (5 Hz, at a
+seeded phase), after what its radio received since the last one (or its UVDAR tracks).
+The agent answers each instant once both are in: in its radio slot (1 Hz, as the authors'
+nimbro relay) its state goes on air, then its reference. Lockstep and realtime differ
+only in whether the world waits for the answer.
 """
 
 from __future__ import annotations
@@ -126,8 +129,6 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
     brain = Brain(agent_id, sc.flocking, sc.resolved_mode)
-    lockstep = sc.pace == "lockstep"
-    period = 1.0 / sc.control_hz
     need_radio = sc.sensing == "gnss"
     sent = 0
     inbox: queue.Queue = queue.Queue()
@@ -163,7 +164,6 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
         latest: SensorFrame | None = None  # the newest own-sensor frame
         heard_tick = -1  # the newest tick whose radio delivery arrived
         answered_tick = -1
-        next_tick = time.monotonic() + period
         router_lost_at: float | None = None
         rc = 0
         try:
@@ -187,7 +187,7 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
                         break
                     else:
                         router_lost_at = None
-                wait = 0.2 if lockstep else max(0.0, next_tick - time.monotonic())
+                wait = 0.2
                 msg: Any = None
                 try:
                     kind, msg = inbox.get(timeout=wait)
@@ -198,8 +198,6 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
                         log.info("run complete at t=%.1f s", msg.t)
                         break
                     latest = msg
-                    if need_radio and msg.fix_valid:
-                        tx_pub.put(brain.transmit(msg).encode())  # a fresh fix goes on air at once
                 elif kind == "radio" and need_radio:
                     brain.hear(msg.packets)
                     heard_tick = max(heard_tick, msg.tick)
@@ -208,14 +206,10 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
                     heard_tick = max(heard_tick, msg.tick)
                 if latest is None:
                     continue
-                if lockstep:
-                    # answer a tick once its own frame and its radio delivery (or UVDAR) are in
-                    ready = latest.tick > answered_tick and heard_tick >= latest.tick
-                else:
-                    ready = time.monotonic() >= next_tick  # our own 5 Hz timer, as onboard
-                    if ready:
-                        next_tick += period
-                if ready:
+                # answer an instant once its own frame and its radio delivery (or UVDAR) are in
+                if latest.tick > answered_tick and heard_tick >= latest.tick:
+                    if need_radio and latest.radio_slot and latest.fix_valid:
+                        tx_pub.put(brain.transmit(latest).encode())  # our slot: our state on air
                     ref_pub.put(brain.decide(latest).encode())
                     sent += 1
                     answered_tick = latest.tick

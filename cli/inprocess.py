@@ -1,9 +1,9 @@
 """The world core and every agent's brain in one process: no Zenoh, no OS processes.
 
 The agents are the same :class:`~zswarm.agent.node.Brain` objects the agent processes
-run, answering exactly as an agent process does in lockstep (fix on air at once, then a
-reference once its tick's radio or UVDAR is in), so a lockstep run in process gives the
-same metrics as the process graph. It is the reference for what process isolation
+run, answering exactly as an agent process does in lockstep (what the radio received,
+then the frame; in its radio slot its state on air, then its reference), so a lockstep
+run in process gives the same metrics as the process graph. It is the reference for what process isolation
 costs, and the fast seam for tests: agents can be silenced or declared dead.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 from zswarm.agent.node import Brain
 from zswarm.records import Summary
 from zswarm.scenario import Scenario
-from zswarm.wire.messages import Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
+from zswarm.wire.messages import Detections, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.core import WorldCore
 
 
@@ -32,37 +32,26 @@ class InProcessLink:
         self.brains = [Brain(i, sc.flocking, sc.resolved_mode) for i in range(self.n)]
         self.dead: set[int] = set()  # no liveliness token
         self.mute: set[int] = set()  # alive, but sends nothing
-        self._frames: list[SensorFrame] = []
-        self._tx: list[RadioPacket] = []
+        self._frames: dict[int, SensorFrame] = {}
 
     def alive(self) -> np.ndarray:
         return np.array([i not in self.dead for i in range(self.n)], dtype=bool)
 
-    def _answering(self):
-        return (i for i in range(self.n) if i not in self.dead and i not in self.mute)
-
-    def send_sensors(self, frames: list[SensorFrame], detections: list[Detections] | None) -> None:
-        self._frames = frames
-        self._tx = [
-            self.brains[i].transmit(frames[i])
-            for i in self._answering()
-            if self.radio and frames[i].fix_valid and frames[i].phase != Phase.DONE
-        ]
-        if detections is not None:
-            for i in self._answering():
-                self.brains[i].see(detections[i].tracks)
-
-    def radio_packets(self, tick: int) -> list[RadioPacket]:
-        return self._tx
-
-    def send_radio(self, deliveries: list[RadioDelivery]) -> None:
-        for rx in deliveries:
+    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+        for rx in radio or ():
             if rx.agent not in self.dead and rx.agent not in self.mute:
                 self.brains[rx.agent].hear(rx.packets)
+        for det in detections or ():
+            if det.agent not in self.dead and det.agent not in self.mute:
+                self.brains[det.agent].see(det.tracks)
+        for f in frames:
+            self._frames[f.agent] = f
 
-    def references(self, tick: int) -> tuple[list[Reference], set[int]]:
-        refs = [self.brains[i].decide(self._frames[i]) for i in self._answering()]
-        return refs, set(self.mute) - self.dead
+    def replies(self, tick: int, agents: list[int], radio_from: set[int]) -> tuple[list[Reference], list[RadioPacket], set[int]]:
+        answering = [i for i in agents if i not in self.dead and i not in self.mute]
+        pkts = [self.brains[i].transmit(self._frames[i]) for i in answering if i in radio_from]
+        refs = [self.brains[i].decide(self._frames[i]) for i in answering]
+        return refs, pkts, {i for i in agents if i in self.mute and i not in self.dead}
 
     def arrivals(self) -> tuple[list[Reference], list[RadioPacket]]:
         return [], []

@@ -53,6 +53,9 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     radio_loss_measured: float | None
     radio_delay_p50_ms: float | None
     radio_delay_p99_ms: float | None
+    neighbour_age_mean_s: float | None  # age of the neighbour data held at control instants (GNSS sensing)
+    neighbour_age_p50_s: float | None
+    neighbour_age_p90_s: float | None
     uvdar_detections: int
     uvdar_detections_by_agent: list[int]
     events: list[EventRecord]

@@ -513,6 +513,20 @@ class Scenario(_Section, frozen=True, kw_only=True):
     takeoff_timeout_s: Annotated[float, Meta(ge=1, description="hover starts after this even if not all UAVs settled [s]")] = 30.0
     control_hz: Annotated[float, Meta(ge=0.1, le=100, description="control rate of the agents [Hz] (the authors': 5 Hz)")] = 5.0
     physics_hz: Annotated[float, Meta(le=2000, description="physics and flight-stack rate [Hz], at least control_hz")] = 100.0
+    radio_hz: Annotated[
+        float,
+        Meta(
+            gt=0,
+            le=100,
+            description="how often each UAV shares its state on the radio [Hz] (the authors' nimbro.yaml: 1 Hz); control_hz / radio_hz whole",
+        ),
+    ] = 1.0
+    control_phases: Annotated[
+        Literal["seeded", "aligned"],
+        Meta(
+            description="seeded: each agent's control and radio instants at its own seeded phase, as on real UAVs; aligned: all at once"
+        ),
+    ] = "seeded"
     terrain: TerrainParams = field(default_factory=TerrainParams)
     start: StartParams = field(default_factory=StartParams)
     tracker: TrackerParams = field(default_factory=TrackerParams)
@@ -534,6 +548,11 @@ class Scenario(_Section, frozen=True, kw_only=True):
     def check(self) -> None:
         if self.physics_hz < self.control_hz:
             raise ValueError(f"physics_hz: {self.physics_hz} is out of range (must be >= control_hz = {self.control_hz})")
+        ratio = self.control_hz / self.radio_hz
+        if self.radio_hz > self.control_hz or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"radio_hz: {self.radio_hz} must divide control_hz = {self.control_hz} (the radio goes out at control instants)"
+            )
         n = self.agents
         try:
             _check_groups(self.wifi.partitions, n)

@@ -54,6 +54,6 @@ class Gnss:
         self.independent = ou_step(self.independent, dt, p.sigma, p.tau, self.rng)
         return self.error
 
-    def heading_noise(self) -> np.ndarray:
-        """Heading errors (n,) [rad] for one fix."""
-        return np.radians(self.p.heading_sigma_deg) * self.rng.standard_normal(self.independent.shape[0])
+    def heading_noise(self, m: int | None = None) -> np.ndarray:
+        """Heading errors [rad] for one fix of ``m`` receivers (default: all n)."""
+        return np.radians(self.p.heading_sigma_deg) * self.rng.standard_normal(self.independent.shape[0] if m is None else m)

@@ -87,15 +87,19 @@ def test_a_lost_liveliness_token_hovers_at_once():
 
 
 class Probe(InProcessLink):
-    """Keeps every sensor frame the world sent, per tick."""
+    """Keeps every sensor frame and radio delivery the world sent, by tick and agent."""
 
     def __init__(self, sc):
         super().__init__(sc)
-        self.frames = []
+        self.frames: dict[int, dict] = {}  # tick -> agent -> frame
+        self.heard: dict[int, dict] = {}  # tick -> agent -> sorted senders delivered
 
-    def send_sensors(self, frames, detections):
-        self.frames.append(frames)
-        super().send_sensors(frames, detections)
+    def send(self, frames, radio, detections):
+        for f in frames:
+            self.frames.setdefault(f.tick, {})[f.agent] = f
+        for rx in radio or ():
+            self.heard.setdefault(rx.tick, {})[rx.agent] = sorted(int(p["sender"]) for p in rx.packets)
+        super().send(frames, radio, detections)
 
 
 def fly(sc, until_s, at=None):
@@ -115,6 +119,7 @@ def fly(sc, until_s, at=None):
 
 def test_gnss_outage_and_jump_start_and_end_on_time():
     sc = small(
+        control_phases="aligned",  # every frame at the start of its tick, where the truth is read
         gnss={"sigma": 0.0, "common_sigma": 0.0, "heading_sigma_deg": 0.0},
         faults=[
             {"t": 3.0, "action": "gnss-outage", "agent": 1, "duration": 2.0},
@@ -127,7 +132,8 @@ def test_gnss_outage_and_jump_start_and_end_on_time():
         truth[core.tick_count] = core.swarm.state.position.copy()
 
     core, link, _ = fly(sc, 6.0, at)
-    for k, frames in enumerate(link.frames):
+    assert len(link.frames) == 30
+    for k, frames in link.frames.items():
         t = k * 0.2
         out = 3.0 - 1e-9 <= t < 5.0 - 1e-9
         assert frames[1].fix_valid is (not out), t
@@ -142,7 +148,10 @@ def test_gnss_outage_and_jump_start_and_end_on_time():
 
 
 def test_radio_faults_partition_heal_and_degrade():
+    # every agent on air at every instant, all at once: what each hears is easy to say
     sc = small(
+        radio_hz=5.0,
+        control_phases="aligned",
         wifi={"distance_loss_ref_m": 0.0},
         faults=[
             {"t": 4.0, "action": "partition", "groups": [[0, 1], [2, 3]]},
@@ -150,22 +159,13 @@ def test_radio_faults_partition_heal_and_degrade():
             {"t": 8.0, "action": "degrade", "agent": 3, "loss": 1.0, "duration": 2.0},
         ],
     )
-    heard = []
-
-    class Ears(Probe):
-        def send_radio(self, deliveries):
-            heard.append({rx.agent: sorted(int(p["sender"]) for p in rx.packets) for rx in deliveries})
-            super().send_radio(deliveries)
-
-    core = WorldCore(sc)
-    link = Ears(sc)
-    try:
-        while core.t < 11.0:
-            core.tick(link)
-    finally:
-        core.close()
-    for k, got in enumerate(heard):
-        t = k * 0.2
+    core, link, _ = fly(sc, 11.0)
+    assert len(link.heard) == 55
+    for k, got in link.heard.items():
+        if k == 0:
+            assert got[0] == []  # nothing on air yet
+            continue
+        t = (k - 1) * 0.2  # heard at tick k what went on air at the instant before (one round trip)
         if 4.0 - 1e-9 <= t < 6.0 - 1e-9:
             assert got[0] == [1] and got[2] == [3], t
         elif 8.0 - 1e-9 <= t < 10.0 - 1e-9:
@@ -265,3 +265,20 @@ def test_2d_mode_flies_one_common_altitude(law):
 def test_failsafe_control_values_are_what_files_show():
     assert [str(c) for c in Control] == ["agent", "hold", "land", "landed", "recover"]
     assert str(EventKind.FAILSAFE_HOVER) == "failsafe_hover"
+
+
+def test_at_1_hz_each_neighbour_is_heard_once_a_second_at_its_phase():
+    sc = small(agents=5, radio_hz=1.0, wifi={"distance_loss_ref_m": 0.0}, gnss={"sigma": 0.0})
+    core, link, _ = fly(sc, 20.0)
+    sched = core.schedule
+    assert len(set(sched.control_step.tolist())) > 1  # seeded phases, not all at once
+    for i in range(5):
+        ticks_heard = {j: [k for k, got in link.heard.items() if j in got.get(i, [])] for j in range(5) if j != i}
+        for j, ticks in ticks_heard.items():
+            assert len(ticks) in (19, 20), (i, j, ticks)  # once a second over 20 s
+            gaps = np.diff(ticks)
+            assert set(gaps.tolist()) == {5}, (i, j, gaps)  # every 5th control tick, at its phase
+    s = core.summary(1.0)
+    # held data ages between 0 and 1 s (a little more across phases): uniform, so p50 ≈ 0.5 s
+    assert 0.35 <= s.neighbour_age_p50_s <= 0.65 and 0.75 <= s.neighbour_age_p90_s <= 1.05, s
+    assert 0.35 <= s.neighbour_age_mean_s <= 0.65

@@ -168,6 +168,8 @@ _SENS_BODY = struct.Struct("<BB3d3ddd")  # phase, flags, position, velocity, hea
 
 #: SensorFrame.flags bit: the GNSS fix is valid (clear during a GNSS outage)
 FIX_VALID = 1
+#: SensorFrame.flags bit: this control instant is the agent's radio slot: it transmits its state
+RADIO_SLOT = 2
 
 
 @dataclass(frozen=True)
@@ -176,7 +178,7 @@ class SensorFrame:
 
     phase: :class:`Phase`; position [m] and velocity [m/s]: own GNSS fix, world frame;
     heading [rad]; height_above_ground [m]: downward rangefinder; flags: :data:`FIX_VALID`
-    (without it, position and velocity carry no information).
+    (without it, position and velocity carry no information), :data:`RADIO_SLOT` (transmit now).
     """
 
     agent: int
@@ -193,6 +195,10 @@ class SensorFrame:
     def fix_valid(self) -> bool:
         return bool(self.flags & FIX_VALID)
 
+    @property
+    def radio_slot(self) -> bool:
+        return bool(self.flags & RADIO_SLOT)
+
     def encode(self) -> bytes:
         return _header(Kind.SENSORS, self.agent, self.tick, self.t) + _SENS_BODY.pack(
             int(self.phase), int(self.flags), *self.position, *self.velocity, self.heading, self.height_above_ground
@@ -208,7 +214,7 @@ def decode_sensors(buf: bytes) -> SensorFrame:
     phase, flags, v = v[0], v[1], v[2:]
     if phase not in Phase._value2member_map_:
         raise DecodeError(f"unknown phase {phase}")
-    if flags & ~FIX_VALID:
+    if flags & ~(FIX_VALID | RADIO_SLOT):
         raise DecodeError(f"unknown flags {flags:#x}")
     _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
     _check_vec("velocity", v[3:6], MAX_ABS_VELOCITY)

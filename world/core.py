@@ -40,7 +40,8 @@ from zswarm.world.faults import FaultSchedule, FaultTargets
 from zswarm.world.flightstack import TrackerLimits
 from zswarm.world.phases import FlightPhases
 from zswarm.world.references import ReferenceGate
-from zswarm.world.runlog import RunLog, rounded
+from zswarm.world.runlog import AgeHistogram, RunLog, rounded
+from zswarm.world.schedule import ControlSchedule
 from zswarm.world.sensing import OwnSensors, UvdarSensing
 from zswarm.world.swarm import Swarm
 from zswarm.world.terrain import Terrain, generate_dunes, height_at
@@ -48,12 +49,13 @@ from zswarm.world.wind import Wind
 
 
 class AgentLink(Protocol):
-    """How the core reaches the agents in one tick (the node moves the bytes).
+    """How the core reaches the agents (the node moves the bytes).
 
-    lockstep: agents answer at tick boundaries; :meth:`radio_packets` and :meth:`references`
-    wait for every live agent. realtime: agents run on their own clocks; whatever arrived
-    is taken after every physics step (:meth:`arrivals`) and :meth:`pace` keeps sim time on
-    the wall clock.
+    At each agent's control instant the core sends its sensor frame (with what its radio
+    received, or its UVDAR tracks). lockstep: :meth:`replies` waits for those agents'
+    references (and radio packets, in their radio slot). realtime: the agents answer on
+    their own; whatever arrived is taken after every physics step (:meth:`arrivals`) and
+    :meth:`pace` keeps sim time on the wall clock.
     """
 
     lockstep: bool
@@ -62,20 +64,13 @@ class AgentLink(Protocol):
         """(n,) bool: whose liveliness token is visible now."""
         ...
 
-    def send_sensors(self, frames: list[SensorFrame], detections: list[Detections] | None) -> None:
-        """Every agent's own-sensor frame (and UVDAR tracks, with UVDAR sensing)."""
+    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+        """The frames of the agents at this instant, with their radio deliveries or UVDAR tracks."""
         ...
 
-    def radio_packets(self, tick: int) -> list[RadioPacket]:
-        """lockstep: every live agent's radio packet of this tick."""
-        ...
-
-    def send_radio(self, deliveries: list[RadioDelivery]) -> None:
-        """What the medium delivered, per receiving agent."""
-        ...
-
-    def references(self, tick: int) -> tuple[list[Reference], set[int]]:
-        """lockstep: the references of this tick, and the ids still silent at the timeout."""
+    def replies(self, tick: int, agents: list[int], radio_from: set[int]) -> tuple[list[Reference], list[RadioPacket], set[int]]:
+        """lockstep: the references of ``agents`` for ``tick`` and the radio packets of
+        ``radio_from``; the live ids still silent at the timeout."""
         ...
 
     def arrivals(self) -> tuple[list[Reference], list[RadioPacket]]:
@@ -160,6 +155,13 @@ class WorldCore:
         self._logged = 0  # events already written to metrics.csv
         self.silent_ticks = 0  # agent-ticks without a reference (lockstep)
         self.wall: dict[str, float] = defaultdict(float)  # wall time [s]: waiting_for_agents_s, physics_s
+        self._waited = 0.0
+        self.schedule = ControlSchedule(
+            n, self.substeps, int(round(sc.control_hz / sc.radio_hz)), self.seed, aligned=sc.control_phases == "aligned"
+        )
+        self._rx: list[list] = [[] for _ in range(n)]  # delivered, not yet handed to the agent
+        self._heard = np.full((n, n), -np.inf)  # fix time of the newest packet i holds from j [s]
+        self.ages = AgeHistogram()  # the age of every neighbour's data at every control instant
 
     # -- time ---------------------------------------------------------------------------
 
@@ -186,45 +188,69 @@ class WorldCore:
         events += self.faults.advance(t)
         events += self.failsafe.advance(t, self.phase, sw)
         self.events += events
-        link.send_sensors(
-            self.sensors.read(k, t, self.control_dt, sw, self._agent_phases()),
-            self.uvdar.detections(k, t, sw) if self.uvdar_on else None,
-        )
-        t_wait = time.perf_counter()
-        if link.lockstep:
-            if self.radio_on:  # stage 1: every fix on air, the medium delivers what is due
-                for pkt in sorted(link.radio_packets(k), key=lambda p: (p.sender, p.tick)):
-                    self.transmit(pkt)
-                link.send_radio(self.deliveries(everyone=True))
-            refs, silent = link.references(k)  # stage 2: every reference
-            self.silent_ticks += len(silent)
-            for ref in sorted(refs, key=lambda r: r.sender):
-                self.apply_reference(ref)
-        t_physics = time.perf_counter()
-        self.wall["waiting_for_agents_s"] += t_physics - t_wait
+        self.sensors.advance(k, self.control_dt)
+        t_tick = time.perf_counter()
         for step in range(self.substeps):
-            self._physics_step(step)
+            if self.uvdar_on and self.uvdar.frame_due(k * self.substeps + step):
+                self.uvdar.frame(sw)  # a camera frame (10 Hz)
+            due = self.schedule.due(step)
+            if due:
+                self._control_instant(due, link)  # these agents sense, hear and decide now
+            self._physics_step()
             if not link.lockstep:
                 self._take_arrivals(link)
         self.tick_count += 1
         row = self._record()
-        self.wall["physics_s"] += time.perf_counter() - t_physics
+        self.wall["physics_s"] += time.perf_counter() - t_tick - self._waited
+        self.wall["waiting_for_agents_s"] += self._waited
+        self._waited = 0.0
         return row
 
+    def _control_instant(self, due: list[int], link: AgentLink) -> None:
+        """The control instant of agents ``due``: frames out; lockstep waits for their answers."""
+        k, sw = self.tick_count, self.swarm
+        t_now = sw.t
+        slots = [self.radio_on and self.schedule.radio_slot(i, k) for i in due]
+        frames = self.sensors.read(
+            due, k, t_now, sw, [self.failsafe.phase_of(i, self.phase, bool(sw.crashed[i])) for i in due], slots
+        )
+        radio = self._radio_for(due, t_now) if self.radio_on else None
+        link.send(frames, radio, self.uvdar.detections(due, k, t_now, sw) if self.uvdar_on else None)
+        if not link.lockstep:
+            return
+        t0 = time.perf_counter()
+        refs, pkts, silent = link.replies(k, due, {f.agent for f in frames if f.radio_slot and f.fix_valid})
+        self._waited += time.perf_counter() - t0
+        self.silent_ticks += len(silent)
+        for pkt in sorted(pkts, key=lambda p: p.sender):
+            self.transmit(pkt)
+        for ref in sorted(refs, key=lambda r: r.sender):
+            self.apply_reference(ref)
+
+    def _radio_for(self, due: list[int], t_now: float) -> list[RadioDelivery]:
+        """What the radios of ``due`` received since their last instant (the medium delivers in sim time)."""
+        for receiver, recs in self.medium.deliver(t_now).items():
+            self._rx[receiver].extend(recs)
+        out = []
+        for i in due:
+            rx = np.array(self._rx[i], dtype=RX_DTYPE)
+            self._rx[i] = []
+            if len(rx):
+                np.maximum.at(self._heard[i], rx["sender"], rx["t"])
+            self.ages.add(t_now - np.delete(self._heard[i], i))
+            out.append(RadioDelivery(i, self.tick_count, t_now, rx))
+        return out
+
     def _take_arrivals(self, link: AgentLink) -> None:
-        """realtime, after a physics step: take what arrived, deliver what is due, keep pace."""
+        """realtime, after a physics step: take what arrived, keep pace with the wall clock."""
         refs, pkts = link.arrivals()
         for ref in refs:
             self.apply_reference(ref)
         for pkt in pkts:
             self.transmit(pkt)
-        link.send_radio(self.deliveries(everyone=False))
         link.pace(self.swarm.t)
 
-    def _agent_phases(self) -> list[Phase]:
-        return [self.failsafe.phase_of(i, self.phase, bool(self.swarm.crashed[i])) for i in range(self.n)]
-
-    def _physics_step(self, step: int) -> None:
+    def _physics_step(self) -> None:
         sw = self.swarm
         sw.wind = self.wind.step(sw.dt) + self.gust
         ground = height_at(self.terrain, sw.state.position[:, :2])
@@ -232,15 +258,13 @@ class WorldCore:
             who = " and ".join(f"agent {a}" for a in crash.agents)
             what = "each other" if crash.kind == "uav" else "the terrain"
             self.events.append(Event(crash.t, EventKind.CRASH, f"{who} hit {what}"))
-        if self.uvdar_on and self.uvdar.frame_due(step, self.substeps):
-            self.uvdar.frame(sw)  # the 10 Hz frames between ticks; the tick's own is in detections()
 
     # -- inputs -----------------------------------------------------------------------
 
     def apply_reference(self, ref: Reference) -> bool:
         """Take a flight-stack reference; True if the flight stack now flies to it."""
         i = ref.sender
-        self.failsafe.heard_from(i, self.t)  # the agent is there, whatever it asks
+        self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
         if self.phase != Phase.FLOCK or self.swarm.crashed[i] or not self.failsafe.flown_by_agent(i) or self.sensors.outage[i]:
             return False
         target = self.gate.target(ref, self.sensors.error[i])
@@ -253,15 +277,6 @@ class WorldCore:
         """Put an agent's radio packet on the medium at the current sim time."""
         rec = (pkt.sender, pkt.t, pkt.position, pkt.velocity, pkt.heading, pkt.height)
         self.medium.transmit(pkt.sender, rec, self.swarm.t, self.swarm.state.position)
-
-    def deliveries(self, everyone: bool = True) -> list[RadioDelivery]:
-        """What the medium delivers by now, per agent (only non-empty ones unless ``everyone``)."""
-        due = self.medium.deliver(self.swarm.t)
-        return [
-            RadioDelivery(i, self.tick_count, self.swarm.t, np.array(due.get(i, []), dtype=RX_DTYPE))
-            for i in range(self.n)
-            if everyone or i in due
-        ]
 
     # -- outputs ------------------------------------------------------------------------
 
@@ -350,6 +365,9 @@ class WorldCore:
             control_final={str(i): str(c) for i, c in enumerate(self.failsafe.control)},
             silent_agent_ticks=self.silent_ticks,
             **self.medium.stats(),
+            neighbour_age_mean_s=self.ages.mean(),
+            neighbour_age_p50_s=self.ages.percentile(50),
+            neighbour_age_p90_s=self.ages.percentile(90),
             uvdar_detections=self.uvdar.seen,
             uvdar_detections_by_agent=[int(k) for k in self.uvdar.seen_by],
             events=[EventRecord(**e.as_dict()) for e in self.events],

@@ -130,19 +130,18 @@ class ZenohLink:
         now = self.live.snapshot()
         return np.array([i in now for i in range(self.n)], dtype=bool)
 
-    def send_sensors(self, frames: list[SensorFrame], detections: list[Detections] | None) -> None:
-        for pub, frame in zip(self.sensor_pubs, frames):
-            pub.put(frame.encode())
-        for pub, det in zip(self.uv_pubs, detections or ()):
-            pub.put(det.encode())
+    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+        # the radio delivery (or UVDAR tracks) first: the agent answers once it has both
+        for rx in radio or ():
+            self.rx_pubs[rx.agent].put(rx.encode())
+        for det in detections or ():
+            self.uv_pubs[det.agent].put(det.encode())
+        for frame in frames:
+            self.sensor_pubs[frame.agent].put(frame.encode())
 
     def send_final(self, frames: list[SensorFrame]) -> None:
         for pub, frame in zip(self.sensor_pubs, frames):
             pub.put(frame.encode())
-
-    def send_radio(self, deliveries: list[RadioDelivery]) -> None:
-        for rx in deliveries:
-            self.rx_pubs[rx.agent].put(rx.encode())
 
     def _await_anybody(self, tick: int) -> None:
         # nobody alive (the router is down, say): wait, bounded, for someone to come back
@@ -154,42 +153,38 @@ class ZenohLink:
         while not self.live.snapshot() and time.monotonic() < deadline and not self.stop.is_set():
             time.sleep(0.02)
 
-    def radio_packets(self, tick: int) -> list[RadioPacket]:
-        self._await_anybody(tick)
-        pkts, silent = self._collect("tx", tick)
-        if silent:
-            log.warning("tick %d: no radio packet from agents %s", tick, sorted(silent))
-        return pkts  # type: ignore[return-value]
+    def replies(self, tick: int, agents: list[int], radio_from: set[int]) -> tuple[list[Reference], list[RadioPacket], set[int]]:
+        """Wait until every live agent of ``agents`` sent its reference for ``tick`` (and
+        those of ``radio_from`` their radio packet), or the tick timeout passes.
 
-    def references(self, tick: int) -> tuple[list[Reference], set[int]]:
-        self._await_anybody(tick)
-        refs, silent = self._collect("ref", tick)
-        if silent:
-            log.warning("tick %d: no reference from agents %s", tick, sorted(silent))
-        return refs, silent  # type: ignore[return-value]
-
-    def _collect(self, want: str, tick: int) -> tuple[list, set[int]]:
-        """Wait until every live agent sent a ``want`` message ("tx" or "ref") for ``tick``.
-
-        Returns (the messages of that tick, one per agent; the ids still silent at the timeout).
-        Stale messages of other ticks are dropped: in lockstep they carry nothing usable.
-        """
-        got: dict[int, object] = {}
+        Returns (references, radio packets, the live ids still silent). Messages of other
+        ticks are stale (the agent answered after its timeout) and dropped."""
+        if not self.live.snapshot():
+            self._await_anybody(tick)
+        refs: dict[int, Reference] = {}
+        pkts: dict[int, RadioPacket] = {}
+        want = set(agents)
         deadline = time.monotonic() + self.timeout
         while not self.stop.is_set():
-            waiting = self.live.snapshot() - set(got)
+            live = self.live.snapshot()
+            waiting = ((want & live) - set(refs)) | ((radio_from & live) - set(pkts))
             if not waiting:
                 break
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                return list(got.values()), waiting
+                log.warning("tick %d: no answer from agents %s", tick, sorted(waiting))
+                return list(refs.values()), list(pkts.values()), waiting
             try:
                 kind, msg = self.inbox.q.get(timeout=min(remaining, 0.1))
             except queue.Empty:
                 continue
-            if kind == want and msg.tick == tick:
-                got[msg.sender] = msg
-        return list(got.values()), set()
+            if msg.tick != tick:
+                continue
+            if kind == "ref" and msg.sender in want:
+                refs[msg.sender] = msg
+            elif kind == "tx" and msg.sender in radio_from:
+                pkts[msg.sender] = msg
+        return list(refs.values()), list(pkts.values()), set()
 
     def arrivals(self) -> tuple[list[Reference], list[RadioPacket]]:
         refs, pkts = [], []

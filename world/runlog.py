@@ -102,6 +102,33 @@ class RunLog:
         self._csv = self._traj = None
 
 
+class AgeHistogram:
+    """Ages [s] of the neighbour data agents hold, binned at 10 ms up to the 2 s they keep it."""
+
+    BIN_S, MAX_S = 0.01, 2.0
+
+    def __init__(self):
+        self.counts = np.zeros(int(round(self.MAX_S / self.BIN_S)) + 1, dtype=np.int64)
+        self.total = 0.0
+        self.n = 0
+
+    def add(self, ages: np.ndarray) -> None:
+        a = ages[(ages >= -1e-9) & (ages <= self.MAX_S + 1e-9)]
+        if a.size:
+            np.add.at(self.counts, np.minimum((np.maximum(a, 0.0) / self.BIN_S + 1e-6).astype(int), len(self.counts) - 1), 1)
+            self.total += float(a.sum())
+            self.n += a.size
+
+    def mean(self) -> float | None:
+        return round(self.total / self.n, 4) if self.n else None
+
+    def percentile(self, q: float) -> float | None:
+        if not self.n:
+            return None
+        k = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.n))
+        return round(k * self.BIN_S, 4)
+
+
 def _fmt(v):
     if isinstance(v, float):
         return "nan" if math.isnan(v) else f"{v:.6g}"

@@ -19,7 +19,7 @@ from zswarm.geometry import world_to_heading, wrap_angle, yaw_matrix
 from zswarm.scenario import GnssParams, RangefinderParams, UvdarParams
 from zswarm.sensors import rangefinder, uvdar
 from zswarm.sensors.gnss import Gnss
-from zswarm.wire.messages import DET_DTYPE, FIX_VALID, Detections, Phase, SensorFrame
+from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RADIO_SLOT, Detections, Phase, SensorFrame
 from zswarm.world.swarm import Swarm
 
 
@@ -35,29 +35,37 @@ class OwnSensors:
         self.outage = np.zeros(n, dtype=bool)  # fault: no valid fix
         self.jump = np.zeros((n, 3))  # fault: fix offset [m]
 
-    def read(self, tick: int, t: float, dt: float, swarm: Swarm, phases: list[Phase]) -> list[SensorFrame]:
-        """This tick's frame for every agent; the GNSS errors advance by ``dt`` [s] (not at tick 0)."""
-        st = swarm.state
+    def advance(self, tick: int, dt: float) -> None:
+        """The receivers' errors at control tick ``tick``: they refresh every ``dt`` [s] (5 Hz, robotsim)."""
         self.error = (self.gnss.step(dt) if tick > 0 else self.gnss.error) + self.jump
-        pos = st.position + self.error
-        heading = wrap_angle(st.heading + self.gnss.heading_noise())
-        true_range = swarm.scene.rangefinder(st.position, self.rf.max_range)
+
+    def read(
+        self, agents: list[int], tick: int, t: float, swarm: Swarm, phases: list[Phase], slots: list[bool]
+    ) -> list[SensorFrame]:
+        """The frames of ``agents`` at their control instant (sim time ``t`` [s]): the fix they
+        hold, a fresh heading and rangefinder reading; ``slots``: whose radio slot it is."""
+        idx = np.asarray(agents, dtype=int)
+        st = swarm.state
+        pos = st.position[idx] + self.error[idx]
+        heading = wrap_angle(st.heading[idx] + self.gnss.heading_noise(len(idx)))
+        true_range = swarm.scene.rangefinder(st.position[idx], self.rf.max_range)
         hag = rangefinder.measure(true_range, self.rf, self._rf_rng)
         frames = []
         zero = (0.0, 0.0, 0.0)
-        for i in range(self.n):
+        for k, i in enumerate(agents):
             ok = not self.outage[i]
+            flags = (FIX_VALID if ok else 0) | (RADIO_SLOT if slots[k] else 0)
             frames.append(
                 SensorFrame(
                     i,
                     tick,
                     t,
-                    phases[i],
-                    tuple(pos[i]) if ok else zero,
+                    phases[k],
+                    tuple(pos[k]) if ok else zero,
                     tuple(st.velocity[i]) if ok else zero,
-                    float(heading[i]),
-                    float(hag[i]),
-                    FIX_VALID if ok else 0,
+                    float(heading[k]),
+                    float(hag[k]),
+                    flags,
                 )
             )
         return frames
@@ -77,9 +85,9 @@ class UvdarSensing:
         self.seen = 0  # detections made (observer–neighbour pairs), for the summary
         self.seen_by = np.zeros(n, dtype=int)  # the same, per observer
 
-    def frame_due(self, k: int, substeps: int) -> bool:
-        """A camera frame after physics step ``k`` of a tick (the tick's own comes with :meth:`detections`)."""
-        return (k + 1) % self.period == 0 and k + 1 < substeps
+    def frame_due(self, global_step: int) -> bool:
+        """Is a camera frame due before physics step ``global_step`` (counted from the start)?"""
+        return global_step % self.period == 0
 
     def frame(self, swarm: Swarm) -> None:
         """One camera frame: who sees whom, measured in each observer's heading frame."""
@@ -107,12 +115,11 @@ class UvdarSensing:
             self.seen_by += np.bincount(obs, minlength=n)
         self.tracker.update(swarm.t, vis, offsets, covs)
 
-    def detections(self, tick: int, t: float, swarm: Swarm) -> list[Detections]:
-        """A camera frame now, then each agent's tracks in its heading frame."""
-        self.frame(swarm)
+    def detections(self, agents: list[int], tick: int, t: float, swarm: Swarm) -> list[Detections]:
+        """The tracks of ``agents`` now (as of the last camera frame), in each one's heading frame."""
         st = swarm.state
         out = []
-        for i in range(self.n):
+        for i in agents:
             ids, off, cov, age = self.tracker.tracks(i, swarm.t)
             rec = np.zeros(len(ids), dtype=DET_DTYPE)
             if len(ids):
