@@ -31,7 +31,10 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     pace: str
     duration_s: float
     seed: int
-    order_steady_state: float | None  # μ̄: mean order over the last 100 s of flocking
+    order_steady_state: float | None  # μ̄: mean order over the last 100 s of flocking (all of it if shorter)
+    order_window_s: float  # the flocking time μ̄ covers [s]: 100, or less when the run ended early
+    ended_by: str  # duration, arena (a UAV reached the border), or stopped
+    arena_exit_agents: list[int]  # who reached the arena's border
     order_final: float | None
     groups_final: int
     min_pair_distance_m: float | None
@@ -50,6 +53,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     silent_agent_ticks: int
     radio_sent: int
     radio_delivered: int
+    radio_in_flight: int
     radio_loss_measured: float | None
     radio_delay_p50_ms: float | None
     radio_delay_p99_ms: float | None

@@ -322,6 +322,22 @@ class StartParams(_Section, frozen=True, kw_only=True):
             )
 
 
+class ArenaParams(_Section, frozen=True, kw_only=True):
+    """The flight area: a UAV reaching its border ends the run (the paper's Sec. 6)."""
+
+    polygon_m: Annotated[
+        tuple[tuple[float, float], ...],
+        Meta(description="corners (x east, y north) [m] around the start; empty: no border"),
+    ] = ()
+
+    def check(self) -> None:
+        if self.polygon_m and len(self.polygon_m) < 3:
+            raise ValueError(f"polygon_m: a polygon needs at least 3 corners, got {len(self.polygon_m)}")
+        for c in self.polygon_m:
+            if len(c) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in c):
+                raise ValueError(f"polygon_m: corners are finite (x, y) pairs [m], got {c!r}")
+
+
 class TrackerParams(_Section, frozen=True, kw_only=True):
     """The flight stack's constrained tracker: the "slow" constraints the authors flew
     (tiagopn/flocking_behavior, tmux_real_experiments/custom_configs/constraint_manager.yaml)."""
@@ -508,8 +524,13 @@ class Scenario(_Section, frozen=True, kw_only=True):
     duration_s: Annotated[float, Meta(gt=0, description="flocking time after the hover [s] (paper: 160 s)")] = 160.0
     hover_s: Annotated[float, Meta(ge=0, description="hover after take-off, before flocking [s]")] = 10.0
     takeoff_altitude_m: Annotated[
-        float, Meta(ge=0.5, le=100, description="take-off altitude above the highest start point [m]")
-    ] = 5.0
+        float,
+        Meta(
+            ge=0.5,
+            le=100,
+            description="take-off altitude above the highest start point [m] (the authors' uav_manager.yaml: 2.5 m)",
+        ),
+    ] = 2.5
     takeoff_timeout_s: Annotated[float, Meta(ge=1, description="hover starts after this even if not all UAVs settled [s]")] = 30.0
     control_hz: Annotated[float, Meta(ge=0.1, le=100, description="control rate of the agents [Hz] (the authors': 5 Hz)")] = 5.0
     physics_hz: Annotated[float, Meta(le=2000, description="physics and flight-stack rate [Hz], at least control_hz")] = 100.0
@@ -528,6 +549,7 @@ class Scenario(_Section, frozen=True, kw_only=True):
         ),
     ] = "seeded"
     terrain: TerrainParams = field(default_factory=TerrainParams)
+    arena: ArenaParams = field(default_factory=ArenaParams)
     start: StartParams = field(default_factory=StartParams)
     tracker: TrackerParams = field(default_factory=TrackerParams)
     gnss: GnssParams = field(default_factory=GnssParams)

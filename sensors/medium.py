@@ -104,12 +104,13 @@ class Medium:
         return out
 
     def stats(self) -> dict:
-        """radio_sent, radio_delivered, radio_loss_measured, radio_delay_p50_ms, radio_delay_p99_ms."""
+        """radio_sent, radio_delivered, radio_in_flight, radio_loss_measured, radio_delay_p50_ms, radio_delay_p99_ms."""
         lost = self.sent - self.delivered - len(self._queue)
         d = np.array(self.delays) * 1000.0
         return {
             "radio_sent": self.sent,
             "radio_delivered": self.delivered,
+            "radio_in_flight": len(self._queue),  # sent, not yet due when the run ended
             "radio_loss_measured": round(lost / self.sent, 6) if self.sent else None,
             "radio_delay_p50_ms": round(float(np.percentile(d, 50)), 3) if d.size else None,
             "radio_delay_p99_ms": round(float(np.percentile(d, 99)), 3) if d.size else None,

@@ -24,6 +24,8 @@ def test_lockstep_run_with_30_percent_loss_and_200_ms_delay(run_dir):
         200,
         "--wifi-distance-loss",
         0,
+        "--set",
+        "radio_hz=5",  # every instant on air: enough packets for the statistics
         "--out",
         run_dir,
         "-q",

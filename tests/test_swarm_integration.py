@@ -59,7 +59,8 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert s["silent_agent_ticks"] == 0 and s["rejected_messages"] == 0
     # the default link: robotsim's distance loss (d / 80 m)², a few per cent at these ranges
     assert s["radio_sent"] > 0 and 0 < s["radio_loss_measured"] < 0.05
-    assert s["radio_delivered"] == round(s["radio_sent"] * (1 - s["radio_loss_measured"]))
+    lost = s["radio_sent"] - s["radio_delivered"] - s["radio_in_flight"]
+    assert lost == round(s["radio_sent"] * s["radio_loss_measured"])
     assert s["radio_delay_p50_ms"] == 0 and s["radio_delay_p99_ms"] == 0
     # each UAV was its own OS process, and each left a log
     pids = s["processes"]

@@ -34,13 +34,14 @@ from zswarm.scenario import Scenario
 from zswarm.sensors.medium import Medium
 from zswarm.wire.messages import RX_DTYPE, Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.airframe import Airframe
+from zswarm.world.arena import Arena
 from zswarm.world.events import Event, EventKind
 from zswarm.world.failsafe import Control, Supervisor
 from zswarm.world.faults import FaultSchedule, FaultTargets
 from zswarm.world.flightstack import TrackerLimits
 from zswarm.world.phases import FlightPhases
 from zswarm.world.references import ReferenceGate
-from zswarm.world.runlog import AgeHistogram, RunLog, rounded
+from zswarm.world.runlog import STEADY_WINDOW_S, AgeHistogram, RunLog, rounded
 from zswarm.world.schedule import ControlSchedule
 from zswarm.world.sensing import OwnSensors, UvdarSensing
 from zswarm.world.swarm import Swarm
@@ -162,6 +163,8 @@ class WorldCore:
         self._rx: list[list] = [[] for _ in range(n)]  # delivered, not yet handed to the agent
         self._heard = np.full((n, n), -np.inf)  # fix time of the newest packet i holds from j [s]
         self.ages = AgeHistogram()  # the age of every neighbour's data at every control instant
+        self.arena = Arena(sc.arena.polygon_m)
+        self.arena_exit: list[int] = []
 
     # -- time ---------------------------------------------------------------------------
 
@@ -200,11 +203,26 @@ class WorldCore:
             if not link.lockstep:
                 self._take_arrivals(link)
         self.tick_count += 1
+        self._check_arena()
         row = self._record()
         self.wall["physics_s"] += time.perf_counter() - t_tick - self._waited
         self.wall["waiting_for_agents_s"] += self._waited
         self._waited = 0.0
         return row
+
+    def _check_arena(self) -> None:
+        """A flying UAV at or beyond the arena's border ends the run (while flocking)."""
+        if not self.arena.enabled or self.phase != Phase.FLOCK or self.phases.ended is not None:
+            return
+        sw = self.swarm
+        out = ~self.arena.inside(sw.state.position[:, :2]) & ~sw.crashed & ~sw.landed
+        if np.any(out):
+            who = [int(i) for i in np.nonzero(out)[0]]
+            self.arena_exit = who
+            self.phases.end("arena", self.t)
+            self.events.append(
+                Event(self.t, EventKind.ARENA_BORDER, " and ".join(f"agent {i}" for i in who) + " reached the border")
+            )
 
     def _control_instant(self, due: list[int], link: AgentLink) -> None:
         """The control instant of agents ``due``: frames out; lockstep waits for their answers."""
@@ -348,6 +366,9 @@ class WorldCore:
             duration_s=sc.duration_s,
             seed=self.seed,
             order_steady_state=rounded(acc.steady_state_order(self.t)),
+            order_window_s=round(min(STEADY_WINDOW_S, self.phases.flight_time(self.t)), 3),
+            ended_by=self.phases.ended[0] if self.phases.ended else ("duration" if self.done else "stopped"),
+            arena_exit_agents=self.arena_exit,
             order_final=rounded(last.get("order", float("nan"))),
             groups_final=int(last.get("groups", 0)),
             min_pair_distance_m=rounded(acc.min_pair),

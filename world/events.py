@@ -23,6 +23,7 @@ class EventKind(enum.StrEnum):
     FAULT = "fault"
     FAULT_END = "fault_end"
     CRASH = "crash"
+    ARENA_BORDER = "arena_border"  # a UAV reached the flight area's border: the run ends
 
 
 @dataclass(frozen=True)

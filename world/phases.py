@@ -26,6 +26,7 @@ class FlightPhases:
         self.phase = Phase.TAKEOFF
         self.t_takeoff_end: float | None = None  # sim time [s]
         self.t_flock_start: float | None = None
+        self.ended: tuple[str, float] | None = None  # (why, sim time [s]) when the run ended early
 
     def advance(self, t: float, position: np.ndarray, velocity: np.ndarray, live: np.ndarray) -> list[Event]:
         """Step the phase at sim time ``t`` [s] given the true state of the live UAVs."""
@@ -47,5 +48,10 @@ class FlightPhases:
         """Seconds of flocking by sim time ``t`` [s]."""
         return 0.0 if self.t_flock_start is None else t - self.t_flock_start
 
+    def end(self, why: str, t: float) -> None:
+        """End the run early (a UAV reached the arena's border, say)."""
+        if self.ended is None:
+            self.ended = (why, t)
+
     def done(self, t: float) -> bool:
-        return self.phase == Phase.FLOCK and self.flight_time(t) >= self.duration_s - 1e-9
+        return self.ended is not None or (self.phase == Phase.FLOCK and self.flight_time(t) >= self.duration_s - 1e-9)

@@ -1,0 +1,27 @@
+"""The flight area: a convex or concave polygon in local metres; a UAV that reaches its
+border ends the run, as in the paper's field experiments (Sec. 6: "the whole experiment
+finishes if any individual reaches any of the area borders").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Arena:
+    def __init__(self, polygon_m):
+        self.poly = np.asarray(polygon_m, dtype=float).reshape(-1, 2)  # (k, 2) [m], world x (east), y (north)
+
+    @property
+    def enabled(self) -> bool:
+        return len(self.poly) >= 3
+
+    def inside(self, xy: np.ndarray) -> np.ndarray:
+        """(n,) bool: is each point (n, 2) [m] strictly inside the polygon (even–odd rule)?"""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        x, y = xy[:, 0:1], xy[:, 1:2]
+        a, b = self.poly, np.roll(self.poly, -1, axis=0)
+        crosses = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        return (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1
