@@ -29,7 +29,8 @@ import zenoh
 
 from zswarm import records
 from zswarm.agent.flocking import FlockingParams, highest_neighbour, init_state, proximal_vector, reference_step
-from zswarm.agent.perception import MAX_AGE_S, NeighbourTable, to_body_frame
+from zswarm.agent.perception import NeighbourTable, to_body_frame
+from zswarm.agent.uvdar_filter import UvdarFilter
 from zswarm.scenario import Scenario, ScenarioError, from_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
@@ -58,13 +59,14 @@ WORLD_STARTUP_S = 180.0
 class Brain:
     """The agent's pure core: what it hears in, radio packet and reference out."""
 
-    def __init__(self, agent_id: int, params: FlockingParams, mode: str):
+    def __init__(self, agent_id: int, params: FlockingParams, mode: str, uvdar_filter: str = "kalman"):
         self.id = agent_id
         self.params = params
         self.mode = mode
         self.table = NeighbourTable(agent_id)
         self.state = None  # the law's state, from the first flocking tick on
-        self.tracks: np.ndarray | None = None  # UVDAR sensing: the latest detections; None with GNSS + radio
+        self.uvdar: UvdarFilter | None = None  # UVDAR sensing: the onboard filter; None with GNSS + radio
+        self._uvdar_kalman = uvdar_filter == "kalman"
         self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
@@ -74,9 +76,11 @@ class Brain:
     def hear(self, packets) -> None:
         self.table.update(packets)
 
-    def see(self, tracks) -> None:
-        """UVDAR tracks (``DET_DTYPE``): relative positions already in our heading frame."""
-        self.tracks = tracks
+    def see(self, dets) -> None:
+        """UVDAR measurements (``DET_DTYPE``) into the onboard filter."""
+        if self.uvdar is None:
+            self.uvdar = UvdarFilter(self._uvdar_kalman)
+        self.uvdar.update(dets)
 
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""
@@ -93,8 +97,8 @@ class Brain:
         pos = np.asarray(f.position)
         if self.state is None:
             self.state = init_state(pos, f.heading)
-        if self.tracks is not None:
-            rel = self.tracks["position"][f.t - self.tracks["t"] <= MAX_AGE_S]
+        if self.uvdar is not None:
+            rel = to_body_frame(pos, f.heading, self.uvdar.positions(f.t)[1])
         else:
             _, positions, heights, _ = self.table.fresh(f.t)
             rel = to_body_frame(pos, f.heading, positions)
@@ -128,7 +132,7 @@ class _World:
 def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, record_path: Path | None = None) -> int:
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
-    brain = Brain(agent_id, sc.flocking, sc.resolved_mode)
+    brain = Brain(agent_id, sc.flocking, sc.resolved_mode, sc.uvdar.filter)
     need_radio = sc.sensing == "gnss"
     sent = 0
     inbox: queue.Queue = queue.Queue()

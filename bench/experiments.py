@@ -43,8 +43,12 @@ SWEEP = [
     ("desert-gnss", "wifi.delay_ms", [0.0, 300.0]),
     ("desert-gnss", "flocking.heading_law", ["paper", "flown"]),
     ("desert-gnss", "flocking.vertical", ["height", "altitude"]),
-    ("desert-uvdar", "uvdar.range_noise_scale", [1.0, 0.0, 2.0]),
-    ("desert-uvdar", "uvdar.cameras_deg", [[90.0, -90.0], [0.0, 120.0, -120.0]]),
+    ("desert-uvdar", "uvdar.range_model", ["visible_leds", "diagonal"]),
+    ("desert-uvdar", "uvdar.range_noise_scale", [1.0, 0.5, 0.0]),
+    ("desert-uvdar", "uvdar.cameras_deg", [[70.0, -70.0, 180.0], [90.0, -90.0]]),
+    ("desert-uvdar", "uvdar.filter", ["kalman", "none"]),
+    ("desert-uvdar", "uvdar.id_swap_rate", [0.01, 0.0, 0.05]),
+    ("desert-uvdar", "uvdar.latency_s", [0.1, 0.0]),
     ("desert-uvdar", "flocking.altitude_law_2d", ["flown", "paper"]),
 ]
 
@@ -131,9 +135,23 @@ def one_inprocess(scenario: str, seed: int, setting: str, value) -> dict:
     return msgspec.to_builtins(run_inprocess(resolve(tables))[1])
 
 
+def _config(sc: str, key: str, v, seed: int) -> bytes:
+    """The resolved scenario of one sweep run: rows whose value is the scenario's own share runs."""
+    from zswarm.scenario import load_file, resolve, set_path, to_json
+
+    tables = set_path(load_file(SCEN / f"{sc}.toml"), key, v)
+    tables["seed"] = seed
+    return to_json(resolve(tables))
+
+
 def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]]]:
     rows = [(sc, key, values) for sc, key, values in SWEEP if sc == which]
-    jobs = [(sc, key, v, s) for sc, key, values in rows for v in values for s in range(1, seeds + 1)]
+    wanted = [(sc, key, v, s) for sc, key, values in rows for v in values for s in range(1, seeds + 1)]
+    first: dict[bytes, tuple] = {}
+    for job in wanted:
+        first.setdefault(_config(*job), job)
+    jobs = list(first.values())
+    results: dict[tuple, dict | None] = {}
     done: dict[tuple, list] = {}
 
     def go(job):
@@ -146,16 +164,23 @@ def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]
         return job, json.loads(res.stdout.strip().splitlines()[-1])
 
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
-        for (sc, key, v, s), summary in ex.map(go, jobs):
-            if summary is not None:
-                done.setdefault((sc, key, json.dumps(v)), []).append(summary)
-            print(f"  {sc} {key}={v} seed {s}: μ̄ {summary and summary['order_steady_state']}", flush=True)
+        for job, summary in ex.map(go, jobs):
+            results[job] = summary
+            print(f"  {job[0]} {job[1]}={job[2]} seed {job[3]}: μ̄ {summary and summary['order_steady_state']}", flush=True)
+    for job in wanted:
+        summary = results[first[_config(*job)]]
+        if summary is not None:
+            done.setdefault((job[0], job[1], json.dumps(job[2])), []).append(summary)
     return [(sc, key, v, done.get((sc, key, json.dumps(v)), [])) for sc, key, values in rows for v in values]
 
 
 def _commit() -> str:
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip()
+    commit = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
+    ).stdout.strip()
     return commit + ("+uncommitted" if dirty else "")
 
 
@@ -167,8 +192,10 @@ def provenance(cmd: str, commits: set[str]) -> str:
         cpu = platform.processor() or platform.machine()
     import os
 
-    return (f"commit {', '.join(f'`{c}`' for c in sorted(commits))}, {datetime.date.today().isoformat()}; "
-            f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; {versions}. Command: `{cmd}`.")
+    return (
+        f"commit {', '.join(f'`{c}`' for c in sorted(commits))}, {datetime.date.today().isoformat()}; "
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; {versions}. Command: `{cmd}`."
+    )
 
 
 PARTS = ("gnss", "uvdar", "realtime", "sweep-gnss", "sweep-uvdar")
@@ -179,8 +206,12 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=10, help="seeds of the two experiments (default 10)")
     ap.add_argument("--sweep-seeds", type=int, default=5, help="seeds per sensitivity row (default 5)")
     ap.add_argument("--parts", default=",".join(PARTS), help=f"which to run, of {','.join(PARTS)} (default: all)")
-    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "zswarm-experiments",
-                    help="run folders and each part's results (kept: parts run earlier are reused in the tables)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(tempfile.gettempdir()) / "zswarm-experiments",
+        help="run folders and each part's results (kept: parts run earlier are reused in the tables)",
+    )
     ap.add_argument("--no-readme", action="store_true", help="do not rewrite the README's results")
     args = ap.parse_args()
     parts = [p for p in args.parts.split(",") if p]
@@ -213,8 +244,11 @@ def main() -> int:
             save(part, [[sc, key, v, rows] for sc, key, v, rows in run_sweep(args.sweep_seeds, which)])
     cached = {p: json.loads((out / f"{p}.json").read_text()) for p in PARTS if (out / f"{p}.json").exists()}
     commits = {c["commit"] for c in cached.values()}
-    cmd = "python bench/experiments.py" + (f" --seeds {args.seeds}" if args.seeds != 10 else "") + (
-        f" --sweep-seeds {args.sweep_seeds}" if args.sweep_seeds != 5 else "")
+    cmd = (
+        "python bench/experiments.py"
+        + (f" --seeds {args.seeds}" if args.seeds != 10 else "")
+        + (f" --sweep-seeds {args.sweep_seeds}" if args.sweep_seeds != 5 else "")
+    )
     lines = [f"Every number here: {provenance(cmd, commits)}", ""]
     gnss = cached.get("gnss", {}).get("data", [])
     uvdar = cached.get("uvdar", {}).get("data", [])
@@ -228,20 +262,31 @@ def main() -> int:
     if uvdar:
         lines.append(_row("UVDAR only, 2D, lockstep", uvdar, PAPER["uvdar"]))
     if gnss and rt:
-        pairs = [(a["order_steady_state"], b["order_steady_state"]) for a in gnss for b in rt if a["seed"] == b["seed"]
-                 and a["order_steady_state"] is not None and b["order_steady_state"] is not None]
+        pairs = [
+            (a["order_steady_state"], b["order_steady_state"])
+            for a in gnss
+            for b in rt
+            if a["seed"] == b["seed"] and a["order_steady_state"] is not None and b["order_steady_state"] is not None
+        ]
         if pairs:
             d = np.array([b - a for a, b in pairs])
             verdict = "within" if abs(d.mean()) <= 0.03 else "NOT within"
-            lines += ["", f"Real time minus lockstep, same seeds: mean Δμ̄ {d.mean():+.4f} (per seed {d.min():+.4f} … {d.max():+.4f}): "
-                      f"{verdict} the 0.03 the two paces should agree to. Real-time factor "
-                      f"{np.mean([r['real_time_factor'] for r in rt]):.2f}."]
+            lines += [
+                "",
+                f"Real time minus lockstep, same seeds: mean Δμ̄ {d.mean():+.4f} (per seed {d.min():+.4f} … {d.max():+.4f}): "
+                f"{verdict} the 0.03 the two paces should agree to. Real-time factor "
+                f"{np.mean([r['real_time_factor'] for r in rt]):.2f}.",
+            ]
     sweep = cached.get("sweep-gnss", {}).get("data", []) + cached.get("sweep-uvdar", {}).get("data", [])
     if sweep:
         ns = max(len(rows) for *_, rows in sweep)
-        lines += ["", f"### Sensitivity ({ns} seeds each, seeds 1–{ns}; one setting changed, the first row of each its scenario's own; in process)", "",
-                  "| scenario | setting | value | μ̄ mean ± std | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
-                  "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"### Sensitivity ({ns} seeds each, seeds 1–{ns}; one setting changed, the first row of each its scenario's own; in process)",
+            "",
+            "| scenario | setting | value | μ̄ mean ± std | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|",
+        ]
         for sc, key, v, rows in sweep:
             if not rows:
                 lines.append(f"| {sc} | `{key}` | {v} | failed | | | | | |")
@@ -251,8 +296,10 @@ def main() -> int:
             age = [r.get("neighbour_age_p50_s") for r in rows]
             age_s = "" if all(a is None for a in age) else f"{np.mean([a for a in age if a is not None]):.2f}"
             ended = sum(r.get("ended_by") == "arena" for r in rows)
-            lines.append(f"| {sc} | `{key}` | {v} | {_stat([r['order_steady_state'] for r in rows])} | {g.mean():.1f}, {g.max():.0f} | "
-                         f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {age_s} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)} |")
+            lines.append(
+                f"| {sc} | `{key}` | {v} | {_stat([r['order_steady_state'] for r in rows])} | {g.mean():.1f}, {g.max():.0f} | "
+                f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {age_s} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)} |"
+            )
     lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
     text = "\n".join(lines) + "\n"
     (ROOT / "bench" / "EXPERIMENTS.md").write_text("# Experiments\n\n" + text)
@@ -262,7 +309,7 @@ def main() -> int:
         s = readme.read_text()
         a, b = "<!-- experiments:begin -->", "<!-- experiments:end -->"
         if a in s and b in s:
-            readme.write_text(s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b):])
+            readme.write_text(s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b) :])
     return 0
 
 

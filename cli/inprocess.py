@@ -29,7 +29,7 @@ class InProcessLink:
     def __init__(self, sc: Scenario):
         self.n = sc.agents
         self.radio = sc.sensing == "gnss"
-        self.brains = [Brain(i, sc.flocking, sc.resolved_mode) for i in range(self.n)]
+        self.brains = [Brain(i, sc.flocking, sc.resolved_mode, sc.uvdar.filter) for i in range(self.n)]
         self.dead: set[int] = set()  # no liveliness token
         self.mute: set[int] = set()  # alive, but sends nothing
         self._frames: dict[int, SensorFrame] = {}

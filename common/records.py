@@ -61,6 +61,8 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     neighbour_age_p50_s: float | None
     neighbour_age_p90_s: float | None
     uvdar_detections: int
+    uvdar_id_swaps: int  # measurements that reached an agent with another neighbour's ID
+    uvdar_reported: int  # measurements with a decoded ID that reached an agent
     uvdar_detections_by_agent: list[int]
     events: list[EventRecord]
     rejected_messages: int

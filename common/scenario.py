@@ -280,6 +280,32 @@ class UvdarParams(_Section, frozen=True, kw_only=True):
     track_timeout_s: Annotated[float, Meta(ge=0, description="a track unseen this long is dropped [s]")] = 3.0
     rate_hz: Annotated[float, Meta(gt=0, le=1000, description="output rate [Hz]")] = 10.0
     d_guess: Annotated[float, Meta(gt=0, description="range assumed for bearing-only detections [m]")] = 6.0
+    range_model: Annotated[
+        Literal["visible_leds", "diagonal"],
+        Meta(
+            description="visible_leds: range from the visible adjacent-arm LED pair, foreshortened, noise on both blobs; diagonal: the fixed led_baseline"
+        ),
+    ] = "visible_leds"
+    led_pair_m: Annotated[
+        float, Meta(gt=0, description="adjacent-arm LED separation [m] (uvdar_core config/models/quadrotor.txt: 2 × 0.173 m)")
+    ] = 0.346
+    latency_s: Annotated[
+        float,
+        Meta(
+            ge=0,
+            le=2,
+            description="image processing latency: a measurement reaches the agent this long after its frame [s] (assumed)",
+        ),
+    ] = 0.1
+    id_swap_rate: Annotated[
+        float, Meta(ge=0, le=1, description="chance that a measurement carries another visible neighbour's ID (assumed)")
+    ] = 0.01
+    filter: Annotated[
+        Literal["kalman", "none"],
+        Meta(
+            description="kalman: the agent runs uvdar_core's identified Kalman filter (filter.cpp) on the measurements; none: latest measurement"
+        ),
+    ] = "kalman"
 
     def check(self) -> None:
         for c in self.cameras_deg:

@@ -39,10 +39,34 @@ def bearing_sigma(params: UvdarParams) -> float:
     return params.pixel_noise / params.focal_px_per_rad
 
 
-def range_sigma(params: UvdarParams, d):
-    """Range noise σ [m] at distance d [m]: σ_px·d² / (f·b), times ``range_noise_scale``."""
+def range_sigma(params: UvdarParams, d, baseline=None):
+    """Range noise σ [m] at distance d [m]: σ_sep·d² / (f·b), times ``range_noise_scale``.
+
+    ``baseline``: the apparent LED separation b [m] (default: the fixed ``led_baseline``).
+    With the visible-LED model the separation is measured between two blob centroids,
+    each with σ_px of noise: σ_sep = √2·σ_px."""
     d = np.asarray(d, dtype=float)
-    return params.range_noise_scale * params.pixel_noise * d * d / (params.focal_px_per_rad * params.led_baseline)
+    if baseline is None or params.range_model == "diagonal":
+        b, s = params.led_baseline, params.pixel_noise
+    else:
+        b, s = np.maximum(np.asarray(baseline, dtype=float), 1e-6), np.sqrt(2.0) * params.pixel_noise
+    return params.range_noise_scale * s * d * d / (params.focal_px_per_rad * b)
+
+
+#: The LEDs face outward in four directions (uvdar_core config/models/quadrotor.txt: two
+#: per arm, facing along the body axes); each facing is shared by two adjacent arms.
+LED_FACINGS = np.radians([0.0, 90.0, 180.0, -90.0])
+
+
+def led_separation(view_az, params: UvdarParams) -> np.ndarray:
+    """Apparent separation [m] of the best visible LED pair when the observer sits at
+    azimuth ``view_az`` [rad] in the target's body frame: a pair facing f is visible while
+    the observer is inside its emission cone, and its 0.346 m baseline (perpendicular to f)
+    is foreshortened by |cos(view_az − f)|. 0 when no pair is visible."""
+    a = np.asarray(view_az, dtype=float)[..., None] - LED_FACINGS
+    off = np.abs(wrap_angle(a))
+    sep = np.where(off <= np.radians(params.led_cone_deg) / 2, params.led_pair_m * np.abs(np.cos(off)), 0.0)
+    return sep.max(axis=-1)
 
 
 def visible(
@@ -76,9 +100,11 @@ def visible(
     return ok
 
 
-def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator):
+def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator, baseline=None):
     """Noisy relative positions and covariances for true relative positions (m, 3) [m].
 
+    ``baseline``: apparent LED separation per measurement [m] (:func:`led_separation`),
+    used with ``range_model = "visible_leds"``; default: the fixed ``led_baseline``.
     Returns (positions (m, 3) [m], covariances (m, 3, 3) [m²], bearing_only (m,) bool).
     """
     rel = np.asarray(rel_body, dtype=float).reshape(-1, 3)
@@ -87,9 +113,11 @@ def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator)
     az = np.arctan2(rel[:, 1], rel[:, 0])
     el = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
     sb = bearing_sigma(params)
-    sep_px = params.focal_px_per_rad * params.led_baseline / np.maximum(d, 1e-6)
+    visible_model = baseline is not None and params.range_model == "visible_leds"
+    b = np.asarray(baseline, dtype=float) if visible_model else np.full(m, params.led_baseline)
+    sep_px = params.focal_px_per_rad * b / np.maximum(d, 1e-6)
     bearing_only = sep_px < params.min_separation_px
-    sr = range_sigma(params, d)
+    sr = range_sigma(params, d, b if visible_model else None)
     az_m = az + sb * rng.standard_normal(m)
     el_m = el + sb * rng.standard_normal(m)
     d_m = np.where(bearing_only, params.d_guess, np.maximum(0.05, d + sr * rng.standard_normal(m)))

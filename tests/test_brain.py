@@ -57,16 +57,28 @@ def test_a_neighbour_heard_on_the_radio_attracts_and_goes_stale():
     assert b3.decide(frame(6, 1.2)).position[0] == pytest.approx(P.b_s)
 
 
-def test_uvdar_tracks_are_used_in_the_heading_frame_and_age_out():
-    b = Brain(0, P, "2d")
+def _det(i, t, pos, origin=(0.0, 0.0, 5.0), heading=0.0, sigma=0.1):
     d = np.zeros(1, dtype=DET_DTYPE)
-    d["id"], d["t"], d["position"] = 1, 1.0, (0.0, 3.0, 0.0)  # 3 m to the left: too close, push right
-    b.see(d)
-    ref = b.decide(frame(6, 1.2, heading=0.0))
-    assert b.state is not None and b.state.heading_d < 0  # turned away (to the right)
-    b.see(d)
-    again = Brain(0, P, "2d")
-    again.see(d)
-    old = again.decide(frame(20, 3.3, heading=0.0))  # 2.3 s old: ignored
-    assert again.state.heading_d == pytest.approx(0.0) and old.position[0] == pytest.approx(P.b_s)
+    d["id"], d["t"], d["position"], d["origin"], d["origin_heading"] = i, t, pos, origin, heading
+    d["cov"] = np.eye(3) * sigma**2
+    return d
+
+
+def test_uvdar_measurements_are_filtered_placed_and_age_out():
+    b = Brain(0, P, "2d")
+    # 3 m to the left, seen ten times (10 Hz) before the filter validates the track
+    for k in range(9):
+        b.see(_det(1, 0.1 * k, (0.0, 3.0, 0.0)))
+    assert b.decide(frame(5, 0.95, heading=0.0)).position[0] == pytest.approx(P.b_s)  # not validated yet
+    b.see(_det(1, 0.9, (0.0, 3.0, 0.0)))
+    ref = b.decide(frame(6, 1.0, heading=0.0))
+    assert b.state is not None and b.state.heading_d < 0  # too close on the left: turned away (right)
     assert ref.position[2] == pytest.approx(5.0)  # 2d: the altitude is held
+    # measured with the observer facing north: placed with its own origin and heading
+    c = Brain(0, P, "2d", uvdar_filter="none")
+    c.see(_det(1, 1.0, (3.0, 0.0, 0.0), origin=(10.0, 0.0, 5.0), heading=np.pi / 2))  # 3 m ahead of a north-facing UAV
+    assert c.uvdar is not None
+    ids, pos = c.uvdar.positions(1.0)
+    assert list(ids) == [1] and pos[0] == pytest.approx([10.0, 3.0, 5.0])
+    # a track unseen for 3 s is dropped
+    assert len(c.uvdar.positions(4.5)[0]) == 0

@@ -259,3 +259,45 @@ def test_uvdar_decode_delay_and_track_timeout():
     assert list(ids) == [1] and age[0] == pytest.approx(1.7)  # held while unseen
     tr.update(3.4, hidden, off, cov)
     assert len(tr.tracks(0, 3.4)[0]) == 0  # dropped after 3 s
+
+
+def test_uvdar_visible_led_pair_is_foreshortened():
+    p = uvdar.UvdarParams()
+    sep = uvdar.led_separation(np.radians([0.0, 45.0, 60.0, 180.0, -90.0]), p)
+    assert sep == pytest.approx([0.346, 0.346 * np.cos(np.radians(45)), 0.346 * np.cos(np.radians(30)), 0.346, 0.346])
+
+
+@pytest.mark.parametrize("d, view_deg", [(3.0, 0.0), (6.0, 45.0), (10.0, 20.0)])
+def test_uvdar_range_error_matches_the_visible_led_geometry(d, view_deg):
+    p = uvdar.UvdarParams()
+    rng = np.random.default_rng(3)
+    b = uvdar.led_separation(np.radians(view_deg), p)
+    rel = np.tile([[0.0, d, 0.0]], (4000, 1))
+    meas, cov, bo = uvdar.measure(rel, p, rng, np.full(4000, b))
+    expected = np.sqrt(2.0) * p.pixel_noise * d * d / (p.focal_px_per_rad * b)
+    assert not bo.any()
+    assert np.std(np.linalg.norm(meas, axis=1)) == pytest.approx(expected, rel=0.08)
+    assert np.sqrt(cov[0, 1, 1]) == pytest.approx(expected, rel=0.02)  # along the (noisy) bearing
+    # noisier than the old fixed 0.49 m diagonal with one blob's noise
+    assert expected > uvdar.range_sigma(p, d) * 1.9
+
+
+def test_uvdar_filter_smooths_validates_and_decays():
+    from zswarm.agent.uvdar_filter import UvdarFilter
+    from zswarm.wire.messages import DET_DTYPE
+
+    rng = np.random.default_rng(4)
+    f = UvdarFilter()
+    truth = np.array([6.0, 1.0, 0.0])
+    errs = []
+    for k in range(30):
+        d = np.zeros(1, dtype=DET_DTYPE)
+        d["id"], d["t"], d["position"], d["cov"] = 2, 0.1 * k, truth + rng.normal(0, 0.5, 3), np.eye(3) * 0.25
+        d["origin_heading"] = 0.0
+        f.update(d)
+        ids, pos = f.positions(0.1 * k)
+        assert (len(ids) == 1) is (k >= 9)  # validated after 10 measurements
+        if len(ids):
+            errs.append(np.linalg.norm(pos[0] - truth))
+    assert np.mean(errs) < 0.5 * np.sqrt(3)  # better than one measurement's error
+    assert len(f.positions(2.9 + 3.05)[0]) == 0  # dropped 3 s after the last one

@@ -282,3 +282,34 @@ def test_at_1_hz_each_neighbour_is_heard_once_a_second_at_its_phase():
     # held data ages between 0 and 1 s (a little more across phases): uniform, so p50 ≈ 0.5 s
     assert 0.35 <= s.neighbour_age_p50_s <= 0.65 and 0.75 <= s.neighbour_age_p90_s <= 1.05, s
     assert 0.35 <= s.neighbour_age_mean_s <= 0.65
+
+
+def test_uvdar_swapped_ids_come_at_the_configured_rate_and_after_the_latency():
+    sc = small(sensing="uvdar", agents=5, duration_s=15.0, uvdar={"id_swap_rate": 0.1, "latency_s": 0.2})
+    core, link, _ = fly(sc, 20.0)
+    s = core.summary(1.0)
+    rate = s.uvdar_id_swaps / s.uvdar_reported
+    sigma = (0.1 * 0.9 / s.uvdar_reported) ** 0.5
+    assert s.uvdar_reported > 2000 and abs(rate - 0.1) < 4 * sigma + 0.01  # others may not be visible to swap with
+
+
+def test_uvdar_measurements_reach_the_agent_after_the_processing_latency():
+    sc = small(sensing="uvdar", agents=3, duration_s=5.0, uvdar={"latency_s": 0.25})
+    ages = []
+
+    class Eyes(Probe):
+        def send(self, frames, radio, detections):
+            for d in detections or ():
+                if len(d.tracks):
+                    ages.extend(d.t - d.tracks["t"])
+            super().send(frames, radio, detections)
+
+    core = WorldCore(sc)
+    link = Eyes(sc)
+    try:
+        while core.t < 12.0:
+            core.tick(link)
+    finally:
+        core.close()
+    ages = np.array(ages)
+    assert ages.size > 100 and ages.min() >= 0.25 - 1e-6 and ages.max() < 0.25 + 0.2 + 0.11

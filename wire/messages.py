@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 MAGIC = b"ZS"
 
 _HEADER = struct.Struct("<2sBBiId")
@@ -292,8 +292,10 @@ def decode_delivery(buf: bytes) -> RadioDelivery:
 
 # --- UVDAR detections: the neighbours one agent's cameras see -------------------------
 
-#: One UVDAR track: neighbour id, time of its last measurement [s], position in the
-#: observer's heading frame [m], covariance [m²], bearing-only flag.
+#: One UVDAR measurement: neighbour id (as decoded: it may be wrong), its time [s],
+#: position in the observer's heading frame at that time [m], covariance [m²],
+#: bearing-only flag, and the observer's own position [m] and heading [rad] (its
+#: odometry) at that time, so that the agent's filter can place it.
 DET_DTYPE = np.dtype(
     [
         ("id", "<i4"),
@@ -301,6 +303,8 @@ DET_DTYPE = np.dtype(
         ("position", "<f8", (3,)),
         ("cov", "<f8", (3, 3)),
         ("bearing_only", "u1"),
+        ("origin", "<f8", (3,)),
+        ("origin_heading", "<f8"),
     ]
 )
 
@@ -323,6 +327,8 @@ def decode_detections(buf: bytes) -> Detections:
     if len(d):
         _check_vec("detection position", d["position"], MAX_ABS_POSITION_M)
         _check_vec("detection covariance", d["cov"], 1.0e6)
+        _check_vec("detection origin", d["origin"], MAX_ABS_POSITION_M)
+        _check_vec("detection origin heading", d["origin_heading"], 1.0e3)
         if not np.all(np.isfinite(d["t"])) or np.any(d["id"] < 0):
             raise DecodeError("detection time not finite or id negative")
     return Detections(agent, tick, t, d)

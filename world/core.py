@@ -195,7 +195,7 @@ class WorldCore:
         t_tick = time.perf_counter()
         for step in range(self.substeps):
             if self.uvdar_on and self.uvdar.frame_due(k * self.substeps + step):
-                self.uvdar.frame(sw)  # a camera frame (10 Hz)
+                self.uvdar.frame(sw, self.sensors.error)  # a camera frame (10 Hz)
             due = self.schedule.due(step)
             if due:
                 self._control_instant(due, link)  # these agents sense, hear and decide now
@@ -390,6 +390,8 @@ class WorldCore:
             neighbour_age_p50_s=self.ages.percentile(50),
             neighbour_age_p90_s=self.ages.percentile(90),
             uvdar_detections=self.uvdar.seen,
+            uvdar_id_swaps=self.uvdar.swapped,
+            uvdar_reported=self.uvdar.reported,
             uvdar_detections_by_agent=[int(k) for k in self.uvdar.seen_by],
             events=[EventRecord(**e.as_dict()) for e in self.events],
             rejected_messages=sum(rejected.values()),

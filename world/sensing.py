@@ -72,25 +72,34 @@ class OwnSensors:
 
 
 class UvdarSensing:
-    """UVDAR for ``n`` UAVs: frames at ``params.rate_hz``, tracks held per observer."""
+    """UVDAR for ``n`` UAVs: camera frames at ``params.rate_hz``; each observer's
+    identified measurements wait (``latency_s``) and go to its agent at its instant; the
+    agent filters them (the real filter ran onboard)."""
 
     def __init__(self, n: int, params: UvdarParams, seed: int, substeps: int, control_dt: float):
         self.n = n
         self.p = params
-        self.tracker = uvdar.UvdarTracker(n, params)
+        self.tracker = uvdar.UvdarTracker(n, params)  # blink-ID decoding, and the last measurement per pair
         self._rng = np.random.default_rng([seed, 0x0FDA])
+        self._swap_rng = np.random.default_rng([seed, 0x5AA9])
         #: a camera frame every this many physics steps
         self.period = max(1, int(round(substeps / (params.rate_hz * control_dt))))
         self.camera_ok = np.ones((n, len(params.cameras_deg)), dtype=bool)
-        self.seen = 0  # detections made (observer–neighbour pairs), for the summary
+        self.seen = 0  # measurements made (observer–neighbour pairs), for the summary
         self.seen_by = np.zeros(n, dtype=int)  # the same, per observer
+        self.swapped = 0  # measurements that carried a wrong ID
+        self.reported = 0  # measurements with a decoded ID, handed on
+        self._pending: list[list[np.ndarray]] = [[] for _ in range(n)]  # measured, not yet handed over
 
     def frame_due(self, global_step: int) -> bool:
         """Is a camera frame due before physics step ``global_step`` (counted from the start)?"""
         return global_step % self.period == 0
 
-    def frame(self, swarm: Swarm) -> None:
-        """One camera frame: who sees whom, measured in each observer's heading frame."""
+    def frame(self, swarm: Swarm, fix_error: np.ndarray | None = None) -> None:
+        """One camera frame: who sees whom, measured in each observer's heading frame.
+
+        ``fix_error`` (n, 3) [m]: the observers' own position error (their odometry), which
+        travels with each measurement as its origin."""
         n = self.n
         st = swarm.state
         live = ~swarm.crashed
@@ -104,9 +113,13 @@ class UvdarSensing:
         offsets = np.zeros((n, n, 3))
         covs = np.zeros((n, n, 3, 3))
         obs, nb = np.nonzero(vis)
+        meas = cov = bearing_only = None
         if obs.size:
-            rel_body = world_to_heading(pos[nb] - pos[obs], hdg[obs])
-            meas, cov, _ = uvdar.measure(rel_body, self.p, self._rng)
+            rel_world = pos[nb] - pos[obs]
+            rel_body = world_to_heading(rel_world, hdg[obs])
+            # where the observer sits in the target's body frame sets which LEDs it sees
+            view_az = np.arctan2(-rel_world[:, 1], -rel_world[:, 0]) - hdg[nb]
+            meas, cov, bearing_only = uvdar.measure(rel_body, self.p, self._rng, uvdar.led_separation(view_az, self.p))
             # store in world axes: a track held while unseen then moves with its observer
             R = yaw_matrix(hdg[obs])
             offsets[obs, nb] = np.einsum("mij,mj->mi", R, meas)
@@ -114,25 +127,40 @@ class UvdarSensing:
             self.seen += obs.size
             self.seen_by += np.bincount(obs, minlength=n)
         self.tracker.update(swarm.t, vis, offsets, covs)
+        if not obs.size:
+            return
+        assert meas is not None and cov is not None and bearing_only is not None
+        # what the observers report: decoded neighbours only, some with a wrong identity
+        decoded = self.tracker.decoded[obs, nb]
+        ids = nb.copy()
+        swap = (self._swap_rng.random(obs.size) < self.p.id_swap_rate) & decoded
+        for k in np.nonzero(swap)[0]:
+            others = np.nonzero(vis[obs[k]])[0]
+            others = others[others != nb[k]]
+            if others.size:
+                ids[k] = others[self._swap_rng.integers(others.size)]
+                self.swapped += 1
+        self.reported += int(decoded.sum())
+        err = np.zeros((n, 3)) if fix_error is None else fix_error
+        for k in np.nonzero(decoded)[0]:
+            rec = np.zeros(1, dtype=DET_DTYPE)
+            rec["id"], rec["t"], rec["position"], rec["cov"] = ids[k], swarm.t, meas[k], cov[k]
+            rec["bearing_only"] = bearing_only[k]
+            rec["origin"], rec["origin_heading"] = pos[obs[k]] + err[obs[k]], hdg[obs[k]]
+            self._pending[obs[k]].append(rec)
 
     def detections(self, agents: list[int], tick: int, t: float, swarm: Swarm) -> list[Detections]:
-        """The tracks of ``agents`` now (as of the last camera frame), in each one's heading frame."""
-        st = swarm.state
+        """The measurements of ``agents`` that have come through processing by ``t`` [s]."""
         out = []
         for i in agents:
-            ids, off, cov, age = self.tracker.tracks(i, swarm.t)
-            rec = np.zeros(len(ids), dtype=DET_DTYPE)
-            if len(ids):
-                Rt = np.ascontiguousarray(yaw_matrix(st.heading[i]).T)  # world -> heading frame
-                rec["id"] = ids
-                rec["t"] = swarm.t - age
-                rec["position"] = off @ Rt.T
-                rec["cov"] = np.einsum("ij,mjk,lk->mil", Rt, cov, Rt)
-            out.append(Detections(i, tick, t, rec))
+            ready = [r for r in self._pending[i] if r["t"][0] <= t - self.p.latency_s + 1e-9]
+            self._pending[i] = [r for r in self._pending[i] if r["t"][0] > t - self.p.latency_s + 1e-9]
+            recs = np.concatenate(ready) if ready else np.zeros(0, dtype=DET_DTYPE)
+            out.append(Detections(i, tick, t, recs))
         return out
 
     def rays(self, swarm: Swarm) -> np.ndarray:
-        """(m, 2, 3) [m]: from each observer to where it believes each tracked neighbour is."""
+        """(m, 2, 3) [m]: from each observer to where it last measured each tracked neighbour."""
         pos = swarm.state.position
         rays = []
         for i in range(self.n):
