@@ -198,7 +198,7 @@ def provenance(cmd: str, commits: set[str]) -> str:
     )
 
 
-PARTS = ("gnss", "uvdar", "realtime", "sweep-gnss", "sweep-uvdar")
+PARTS = ("main", "gnss", "uvdar", "realtime", "sweep-gnss", "sweep-uvdar")
 
 
 def main() -> int:
@@ -228,7 +228,14 @@ def main() -> int:
 
     for part in parts:
         print(f"== {part}", flush=True)
-        if part in ("gnss", "uvdar"):
+        if part == "main":
+            folder = out / "main-job"
+            if folder.exists():
+                subprocess.run(["rm", "-rf", str(folder)])
+            res = _zswarm("run", "-n", "9", "--seed", "1", "-q", "--out", str(folder))
+            text = res.stdout.strip().replace(str(folder), "runs/…-n9-s1")
+            save(part, {"text": text, "rc": res.returncode})
+        elif part in ("gnss", "uvdar"):
             scen = "desert-gnss" if part == "gnss" else "desert-uvdar"
             folder = out / f"{part}-lockstep"
             if folder.exists():
@@ -309,7 +316,14 @@ def main() -> int:
         s = readme.read_text()
         a, b = "<!-- experiments:begin -->", "<!-- experiments:end -->"
         if a in s and b in s:
-            readme.write_text(s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b) :])
+            s = s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b) :]
+        main_job = cached.get("main")
+        a, b = "<!-- main-job:begin -->", "<!-- main-job:end -->"
+        if main_job and a in s and b in s:
+            where = provenance("zswarm run -n 9 --seed 1 -q", {main_job["commit"]}).split("; ", 1)[1].split(". Command")[0]
+            block = f"`zswarm run -n 9 --seed 1 -q` at commit `{main_job['commit']}` ({where}):\n\n```\n{main_job['data']['text']}\n```\n"
+            s = s[: s.index(a) + len(a)] + "\n" + block + s[s.index(b) :]
+        readme.write_text(s)
     return 0
 
 
