@@ -37,7 +37,7 @@ PAPER = {"gnss": 0.9952, "uvdar": 0.8619}
 
 #: (scenario, setting, values): the first value of each row is the scenario's own
 SWEEP = [
-    ("desert-gnss", "radio_hz", [1.0, 2.0, 5.0]),
+    ("desert-gnss", "radio_hz", [1.0, 2.5, 5.0]),
     ("desert-gnss", "gnss.sigma", [0.3, 0.1, 0.0]),
     ("desert-gnss", "wifi.loss", [0.0, 0.3]),
     ("desert-gnss", "wifi.delay_ms", [0.0, 300.0]),
