@@ -151,7 +151,7 @@ def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]
     for job in wanted:
         first.setdefault(_config(*job), job)
     jobs = list(first.values())
-    results: dict[tuple, dict | None] = {}
+    results: dict[str, dict | None] = {}  # json of the job (values may be lists)
     done: dict[tuple, list] = {}
 
     def go(job):
@@ -165,10 +165,10 @@ def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]
 
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for job, summary in ex.map(go, jobs):
-            results[job] = summary
+            results[json.dumps(job)] = summary
             print(f"  {job[0]} {job[1]}={job[2]} seed {job[3]}: μ̄ {summary and summary['order_steady_state']}", flush=True)
     for job in wanted:
-        summary = results[first[_config(*job)]]
+        summary = results[json.dumps(first[_config(*job)])]
         if summary is not None:
             done.setdefault((job[0], job[1], json.dumps(job[2])), []).append(summary)
     return [(sc, key, v, done.get((sc, key, json.dumps(v)), [])) for sc, key, values in rows for v in values]
