@@ -286,17 +286,16 @@ def main() -> int:
             ]
     sweep = cached.get("sweep-gnss", {}).get("data", []) + cached.get("sweep-uvdar", {}).get("data", [])
     if sweep:
-        ns = max(len(rows) for *_, rows in sweep)
         lines += [
             "",
-            f"### Sensitivity ({ns} seeds each, seeds 1–{ns}; one setting changed, the first row of each its scenario's own; in process)",
+            "### Sensitivity (one setting changed per row, the first row of each setting its scenario's own; seeds 1–K; in process)",
             "",
-            "| scenario | setting | value | μ̄ mean ± std | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
-            "|---|---|---|---:|---:|---:|---:|---:|---:|",
+            "| scenario | setting | value | seeds | μ̄ mean ± std | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for sc, key, v, rows in sweep:
             if not rows:
-                lines.append(f"| {sc} | `{key}` | {v} | failed | | | | | |")
+                lines.append(f"| {sc} | `{key}` | {v} | 0 | failed | | | | | |")
                 continue
             g = np.array([r["groups_final"] for r in rows], dtype=float)
             pair = np.array([np.nan if r["min_pair_distance_m"] is None else r["min_pair_distance_m"] for r in rows])
@@ -304,7 +303,7 @@ def main() -> int:
             age_s = "" if all(a is None for a in age) else f"{np.mean([a for a in age if a is not None]):.2f}"
             ended = sum(r.get("ended_by") == "arena" for r in rows)
             lines.append(
-                f"| {sc} | `{key}` | {v} | {_stat([r['order_steady_state'] for r in rows])} | {g.mean():.1f}, {g.max():.0f} | "
+                f"| {sc} | `{key}` | {v} | {len(rows)} | {_stat([r['order_steady_state'] for r in rows])} | {g.mean():.1f}, {g.max():.0f} | "
                 f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {age_s} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)} |"
             )
     lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
