@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import secrets
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -13,7 +14,7 @@ import click
 import msgspec
 
 from zswarm.cli.flags import Sources, _csv_floats, _groups, tree_options
-from zswarm.cli.processes import die_with_parent, free_port
+from zswarm.cli.processes import die_with_parent, free_port, signal_group
 from zswarm.scenario import ScenarioError
 
 
@@ -152,7 +153,9 @@ def run(
         try:
             viewer[0].wait()
         except KeyboardInterrupt:
-            viewer[0].terminate()
+            pass
+        finally:
+            _stop_group(viewer[0])
     sys.exit(rc)
 
 
@@ -235,22 +238,36 @@ def view(run_dir, web, port):
         click.echo(
             f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)",
         )
-    # the viewer dies with us, however we die (SIGTERM, SIGKILL, Ctrl-C)
+    # the viewer dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal).
+    # `python -m rerun` starts the viewer binary as its own child: it runs in a process
+    # group of its own, and the whole group goes, or the binary outlives us
     proc = subprocess.Popen(
-        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=die_with_parent
+        cmd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=die_with_parent,
     )
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         sys.exit(proc.wait())
     except KeyboardInterrupt:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop_group(proc)
         sys.exit(130)
     finally:
+        _stop_group(proc)
         signal.signal(signal.SIGTERM, previous)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the child's process group, SIGKILL what is left after 10 s."""
+    signal_group(proc, signal.SIGTERM)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+    signal_group(proc, signal.SIGKILL)
 
 
 @cli.command()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import read_summary, zswarm
+from conftest import processes_mentioning, read_summary, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -123,6 +123,8 @@ kill $VIEWER 2>/dev/null || true
 """
     res = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
+    # the viewer binary (a child of `python -m rerun`) went with `zswarm view`
+    assert wait_for(lambda: not processes_mentioning("--bind 127.0.0.1 --web-viewer-port 9290"), 15), "rerun viewer left running"
     from PIL import Image
 
     img = Image.open(shot)
