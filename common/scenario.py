@@ -869,17 +869,3 @@ def field_info(dotted: str) -> tuple[Any, str, Any]:
             default = f.default if f.default is not msgspec.NODEFAULT else None
             return default, desc, t
     raise KeyError(dotted)
-
-
-def leaf_paths(cls: type = Scenario, prefix: str = "") -> list[str]:
-    """Every settable leaf, dotted (``wifi.burst.p_enter``), for ``--set`` and its help."""
-    out = []
-    for f in msgspec.inspect.type_info(cls).fields:  # type: ignore[attr-defined]
-        t = f.type
-        while isinstance(t, msgspec.inspect.Metadata):
-            t = t.type
-        if isinstance(t, msgspec.inspect.StructType):
-            out += leaf_paths(t.cls, f"{prefix}{f.name}.")
-        else:
-            out.append(f"{prefix}{f.name}")
-    return out

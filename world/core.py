@@ -143,7 +143,7 @@ class WorldCore:
         self.wind = Wind(sc.wind, self.seed)
         self.gust = np.zeros(3)  # fault: extra wind [m/s]
         self.faults = FaultSchedule(
-            sc.faults, FaultTargets(self.medium, self.sensors.outage, self.sensors.jump, self.uvdar.camera_ok, self.gust)
+            sc.world_faults(), FaultTargets(self.medium, self.sensors.outage, self.sensors.jump, self.uvdar.camera_ok, self.gust)
         )
         self.failsafe = Supervisor(n, sc.failsafe, self.takeoff_z, self.terrain)
         self.gate = ReferenceGate(self.terrain.extent_m, self.takeoff_z + sc.failsafe.ceiling_above_takeoff_m)

@@ -38,7 +38,8 @@ class FaultSchedule:
     """The world's faults in time order; :meth:`advance` starts and ends them."""
 
     def __init__(self, faults, targets: FaultTargets):
-        self._pending = sorted((f for f in faults if f.by == "world"), key=lambda f: f.t)
+        """``faults``: the world's faults (``Scenario.world_faults()``)."""
+        self._pending = sorted(faults, key=lambda f: f.t)
         self._active: list[tuple[float, object]] = []  # (ends at [s], fault)
         self.on = targets
 
