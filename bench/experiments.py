@@ -49,6 +49,9 @@ SWEEP = [
     ("desert-uvdar", "uvdar.filter", ["kalman", "none"]),
     ("desert-uvdar", "uvdar.id_swap_rate", [0.01, 0.0, 0.05]),
     ("desert-uvdar", "uvdar.latency_s", [0.1, 0.0]),
+    ("desert-uvdar", "uvdar.bias_range_rel", [0.05, 0.0, 0.1]),
+    ("desert-uvdar", "uvdar.bias_bearing_deg", [0.5, 0.0]),
+    ("desert-uvdar", "uvdar.false_rate_hz", [0.05, 0.0, 0.5]),
     ("desert-uvdar", "flocking.altitude_law_2d", ["flown", "paper"]),
 ]
 

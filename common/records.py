@@ -63,6 +63,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     uvdar_detections: int
     uvdar_id_swaps: int  # measurements that reached an agent with another neighbour's ID
     uvdar_reported: int  # measurements with a decoded ID that reached an agent
+    uvdar_phantoms: int  # phantom detections (no UAV behind them) that reached an agent
     uvdar_detections_by_agent: list[int]
     events: list[EventRecord]
     rejected_messages: int

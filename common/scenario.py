@@ -300,6 +300,30 @@ class UvdarParams(_Section, frozen=True, kw_only=True):
     id_swap_rate: Annotated[
         float, Meta(ge=0, le=1, description="chance that a measurement carries another visible neighbour's ID (assumed)")
     ] = 0.01
+    bias_range_rel: Annotated[
+        float,
+        Meta(
+            ge=0,
+            le=0.5,
+            description="σ of a persistent relative range bias, one per observer, neighbour and visible LED pair (assumed)",
+        ),
+    ] = 0.05
+    bias_bearing_deg: Annotated[
+        float,
+        Meta(
+            ge=0,
+            le=10,
+            description="σ of a persistent bearing bias (azimuth and elevation), drawn like bias_range_rel [deg] (assumed)",
+        ),
+    ] = 0.5
+    false_rate_hz: Annotated[
+        float,
+        Meta(
+            ge=0,
+            le=10,
+            description="phantom detections per observer: a blob (sun glint, reflection) decoded as a random neighbour's ID [1/s] (assumed)",
+        ),
+    ] = 0.05
     filter: Annotated[
         Literal["kalman", "none"],
         Meta(

@@ -20,6 +20,12 @@ When the LEDs' apparent separation falls below ``min_separation_px`` they blur i
 bearing only, the range is a guess (d_guess) and the covariance is stretched along the
 bearing.
 
+**Persistent errors** (assumed; no published figures found): a relative range bias and a
+bearing bias per observer, neighbour and visible LED pair, drawn once, so the error holds
+while the geometry holds and changes when another pair of LEDs comes into view; and
+**phantoms**, blobs (glints, reflections) decoded as some neighbour's ID at
+``false_rate_hz`` per observer.
+
 Everything is in the observer's heading frame (x forward along its heading, z up);
 numpy in, numpy out, seeded.
 """
@@ -31,7 +37,17 @@ import numpy as np
 from zswarm.geometry import wrap_angle
 from zswarm.scenario import UvdarParams
 
-__all__ = ["UvdarParams", "bearing_sigma", "range_sigma", "visible", "measure", "UvdarTracker"]
+__all__ = [
+    "UvdarParams",
+    "bearing_sigma",
+    "range_sigma",
+    "visible",
+    "visible_pair",
+    "led_separation",
+    "measure",
+    "phantoms",
+    "UvdarTracker",
+]
 
 
 def bearing_sigma(params: UvdarParams) -> float:
@@ -58,15 +74,35 @@ def range_sigma(params: UvdarParams, d, baseline=None):
 LED_FACINGS = np.radians([0.0, 90.0, 180.0, -90.0])
 
 
-def led_separation(view_az, params: UvdarParams) -> np.ndarray:
-    """Apparent separation [m] of the best visible LED pair when the observer sits at
-    azimuth ``view_az`` [rad] in the target's body frame: a pair facing f is visible while
-    the observer is inside its emission cone, and its 0.346 m baseline (perpendicular to f)
-    is foreshortened by |cos(view_az − f)|. 0 when no pair is visible."""
+def visible_pair(view_az, params: UvdarParams) -> tuple[np.ndarray, np.ndarray]:
+    """The best visible LED pair when the observer sits at azimuth ``view_az`` [rad] in the
+    target's body frame: (apparent separation [m], index into :data:`LED_FACINGS`). A pair
+    facing f is visible while the observer is inside its emission cone, and its 0.346 m
+    baseline (perpendicular to f) is foreshortened by |cos(view_az − f)|. Separation 0
+    when no pair is visible."""
     a = np.asarray(view_az, dtype=float)[..., None] - LED_FACINGS
     off = np.abs(wrap_angle(a))
     sep = np.where(off <= np.radians(params.led_cone_deg) / 2, params.led_pair_m * np.abs(np.cos(off)), 0.0)
-    return sep.max(axis=-1)
+    best = sep.argmax(axis=-1)
+    return np.take_along_axis(sep, best[..., None], axis=-1)[..., 0], best
+
+
+def led_separation(view_az, params: UvdarParams) -> np.ndarray:
+    """Apparent separation [m] of the best visible LED pair (:func:`visible_pair`)."""
+    return visible_pair(view_az, params)[0]
+
+
+def phantoms(cameras: np.ndarray, params: UvdarParams, rng: np.random.Generator) -> np.ndarray:
+    """True-looking relative positions (m, 3) [m] of phantom blobs, one per entry of
+    ``cameras`` (index into ``params.cameras_deg``): a direction uniform in that camera's
+    field of view, a distance uniform in [1 m, max_range]."""
+    m = len(cameras)
+    cam = np.radians(np.asarray(params.cameras_deg, dtype=float))[np.asarray(cameras, dtype=int)]
+    half_h = min(np.radians(params.hfov_deg), 2 * np.pi) / 2
+    az = cam + rng.uniform(-half_h, half_h, m)
+    el = rng.uniform(-1.0, 1.0, m) * np.radians(params.vfov_deg) / 2
+    d = rng.uniform(1.0, max(1.0, params.max_range), m)
+    return d[:, None] * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
 
 
 def visible(
@@ -100,12 +136,15 @@ def visible(
     return ok
 
 
-def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator, baseline=None):
+def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator, baseline=None, bias=None):
     """Noisy relative positions and covariances for true relative positions (m, 3) [m].
 
     ``baseline``: apparent LED separation per measurement [m] (:func:`led_separation`),
     used with ``range_model = "visible_leds"``; default: the fixed ``led_baseline``.
-    Returns (positions (m, 3) [m], covariances (m, 3, 3) [m²], bearing_only (m,) bool).
+    ``bias``: (m, 3) persistent errors (relative range [–], azimuth [rad], elevation [rad])
+    added before the noise; the reported covariance does not know them, as the real
+    pipeline does not. Returns (positions (m, 3) [m], covariances (m, 3, 3) [m²],
+    bearing_only (m,) bool).
     """
     rel = np.asarray(rel_body, dtype=float).reshape(-1, 3)
     m = rel.shape[0]
@@ -118,9 +157,10 @@ def measure(rel_body: np.ndarray, params: UvdarParams, rng: np.random.Generator,
     sep_px = params.focal_px_per_rad * b / np.maximum(d, 1e-6)
     bearing_only = sep_px < params.min_separation_px
     sr = range_sigma(params, d, b if visible_model else None)
-    az_m = az + sb * rng.standard_normal(m)
-    el_m = el + sb * rng.standard_normal(m)
-    d_m = np.where(bearing_only, params.d_guess, np.maximum(0.05, d + sr * rng.standard_normal(m)))
+    bias = np.zeros((m, 3)) if bias is None else np.asarray(bias, dtype=float).reshape(m, 3)
+    az_m = az + bias[:, 1] + sb * rng.standard_normal(m)
+    el_m = el + bias[:, 2] + sb * rng.standard_normal(m)
+    d_m = np.where(bearing_only, params.d_guess, np.maximum(0.05, d * (1 + bias[:, 0]) + sr * rng.standard_normal(m)))
     sr_rep = np.where(bearing_only, params.max_range, sr)
     u = np.stack([np.cos(el_m) * np.cos(az_m), np.cos(el_m) * np.sin(az_m), np.sin(el_m)], axis=1)
     pos = u * d_m[:, None]

@@ -301,3 +301,35 @@ def test_uvdar_filter_smooths_validates_and_decays():
             errs.append(np.linalg.norm(pos[0] - truth))
     assert np.mean(errs) < 0.5 * np.sqrt(3)  # better than one measurement's error
     assert len(f.positions(2.9 + 3.05)[0]) == 0  # dropped 3 s after the last one
+
+
+def test_uvdar_bias_scales_the_range_and_turns_the_bearing():
+    p = uvdar.UvdarParams(range_noise_scale=0.0, pixel_noise=0.0)
+    rel = np.array([[6.0, 0.0, 0.0], [0.0, 4.0, 1.0]])
+    bias = np.array([[0.1, np.radians(2.0), 0.0], [-0.05, 0.0, np.radians(-1.0)]])
+    b = np.full(2, p.led_pair_m)
+    meas, _, _ = uvdar.measure(rel, p, np.random.default_rng(0), b, bias)
+    assert np.linalg.norm(meas, axis=1) == pytest.approx(np.linalg.norm(rel, axis=1) * (1 + bias[:, 0]))
+    assert np.arctan2(meas[0, 1], meas[0, 0]) == pytest.approx(np.radians(2.0))
+    el = np.arctan2(meas[1, 2], np.hypot(meas[1, 0], meas[1, 1]))
+    assert el == pytest.approx(np.arctan2(1.0, 4.0) - np.radians(1.0))
+
+
+def test_uvdar_visible_pair_index_follows_the_view():
+    p = uvdar.UvdarParams()
+    _, pair = uvdar.visible_pair(np.radians([5.0, 85.0, 179.0, -100.0]), p)
+    assert pair.tolist() == [0, 1, 2, 3]
+
+
+def test_uvdar_phantoms_lie_in_the_camera_field_of_view():
+    p = uvdar.UvdarParams(cameras_deg=(70.0, -70.0, 180.0), hfov_deg=120.0)
+    rng = np.random.default_rng(5)
+    cams = rng.integers(3, size=3000)
+    rel = uvdar.phantoms(cams, p, rng)
+    d = np.linalg.norm(rel, axis=1)
+    az = np.arctan2(rel[:, 1], rel[:, 0])
+    off = np.abs(np.angle(np.exp(1j * (az - np.radians(np.array(p.cameras_deg))[cams]))))
+    el = np.arcsin(rel[:, 2] / d)
+    assert d.min() >= 1.0 and d.max() <= p.max_range
+    assert off.max() <= np.radians(60.0) + 1e-9 and np.abs(el).max() <= np.radians(p.vfov_deg) / 2 + 1e-9
+    assert off.max() > np.radians(55.0)  # the whole field of view, not a part

@@ -293,6 +293,59 @@ def test_uvdar_swapped_ids_come_at_the_configured_rate_and_after_the_latency():
     assert s.uvdar_reported > 2000 and abs(rate - 0.1) < 4 * sigma + 0.01  # others may not be visible to swap with
 
 
+def test_uvdar_phantoms_come_at_the_configured_rate():
+    sc = small(sensing="uvdar", agents=4, duration_s=10.0, uvdar={"false_rate_hz": 2.0})
+    core, _, _ = fly(sc, 12.0)
+    s = core.summary(1.0)
+    expected = 2.0 * 4 * core.t  # per live observer with a working camera, every second
+    assert abs(s.uvdar_phantoms - expected) < 4 * expected**0.5, (s.uvdar_phantoms, expected)
+    sc0 = small(sensing="uvdar", agents=4, duration_s=10.0, uvdar={"false_rate_hz": 0.0})
+    core0, _, _ = fly(sc0, 4.0)
+    assert core0.summary(1.0).uvdar_phantoms == 0
+
+
+def test_uvdar_range_bias_persists_while_the_geometry_holds():
+    """Hovering UAVs, no range noise: each pair's relative range error is one constant
+    (its persistent bias), frame after frame; without bias it is zero."""
+
+    def range_errors(bias):
+        sc = small(
+            sensing="uvdar",
+            agents=3,
+            duration_s=30.0,
+            hover_s=30.0,
+            uvdar={"latency_s": 0.0, "range_noise_scale": 0.0, "bias_range_rel": bias, "false_rate_hz": 0.0, "id_swap_rate": 0.0},
+        )
+        errs: dict[tuple[int, int], list[float]] = {}
+        core = WorldCore(sc)
+
+        class Eyes(Probe):
+            def send(self, frames, radio, detections):
+                pos = core.swarm.state.position
+                for det in detections or ():
+                    for r in det.tracks:
+                        if not r["bearing_only"]:
+                            true = np.linalg.norm(pos[int(r["id"])] - pos[det.agent])
+                            errs.setdefault((det.agent, int(r["id"])), []).append(np.linalg.norm(r["position"]) / true - 1)
+                super().send(frames, radio, detections)
+
+        link = Eyes(sc)
+        try:
+            while core.t < 10.0:
+                core.tick(link)
+        finally:
+            core.close()
+        return {k: np.array(v) for k, v in errs.items() if len(v) > 20}
+
+    biased = range_errors(0.2)
+    assert len(biased) >= 2
+    for e in biased.values():
+        assert np.std(e) < 0.005 and abs(np.mean(e)) > 0.005  # one persistent error per pair
+    assert len({round(float(np.median(e)), 3) for e in biased.values()}) == len(biased)  # drawn per pair
+    for e in range_errors(0.0).values():
+        assert np.median(np.abs(e)) < 0.01
+
+
 def test_uvdar_measurements_reach_the_agent_after_the_processing_latency():
     sc = small(sensing="uvdar", agents=3, duration_s=5.0, uvdar={"latency_s": 0.25})
     ages = []

@@ -392,6 +392,7 @@ class WorldCore:
             uvdar_detections=self.uvdar.seen,
             uvdar_id_swaps=self.uvdar.swapped,
             uvdar_reported=self.uvdar.reported,
+            uvdar_phantoms=self.uvdar.phantoms,
             uvdar_detections_by_agent=[int(k) for k in self.uvdar.seen_by],
             events=[EventRecord(**e.as_dict()) for e in self.events],
             rejected_messages=sum(rejected.values()),

@@ -82,6 +82,13 @@ class UvdarSensing:
         self.tracker = uvdar.UvdarTracker(n, params)  # blink-ID decoding, and the last measurement per pair
         self._rng = np.random.default_rng([seed, 0x0FDA])
         self._swap_rng = np.random.default_rng([seed, 0x5AA9])
+        self._phantom_rng = np.random.default_rng([seed, 0xFA15])
+        # persistent errors: one draw per (observer, neighbour, visible LED pair) of
+        # (relative range, azimuth, elevation), scaled by their σ
+        bias_rng = np.random.default_rng([seed, 0xB1A5])
+        scale = np.array([params.bias_range_rel, *[np.radians(params.bias_bearing_deg)] * 2])
+        self.bias = bias_rng.standard_normal((n, n, len(uvdar.LED_FACINGS), 3)) * scale
+        self.phantoms = 0  # phantom detections handed on
         #: a camera frame every this many physics steps
         self.period = max(1, int(round(substeps / (params.rate_hz * control_dt))))
         self.camera_ok = np.ones((n, len(params.cameras_deg)), dtype=bool)
@@ -119,7 +126,8 @@ class UvdarSensing:
             rel_body = world_to_heading(rel_world, hdg[obs])
             # where the observer sits in the target's body frame sets which LEDs it sees
             view_az = np.arctan2(-rel_world[:, 1], -rel_world[:, 0]) - hdg[nb]
-            meas, cov, bearing_only = uvdar.measure(rel_body, self.p, self._rng, uvdar.led_separation(view_az, self.p))
+            sep, pair = uvdar.visible_pair(view_az, self.p)
+            meas, cov, bearing_only = uvdar.measure(rel_body, self.p, self._rng, sep, self.bias[obs, nb, pair])
             # store in world axes: a track held while unseen then moves with its observer
             R = yaw_matrix(hdg[obs])
             offsets[obs, nb] = np.einsum("mij,mj->mi", R, meas)
@@ -127,6 +135,8 @@ class UvdarSensing:
             self.seen += obs.size
             self.seen_by += np.bincount(obs, minlength=n)
         self.tracker.update(swarm.t, vis, offsets, covs)
+        err = np.zeros((n, 3)) if fix_error is None else fix_error
+        self._add_phantoms(swarm, live, err)
         if not obs.size:
             return
         assert meas is not None and cov is not None and bearing_only is not None
@@ -141,13 +151,32 @@ class UvdarSensing:
                 ids[k] = others[self._swap_rng.integers(others.size)]
                 self.swapped += 1
         self.reported += int(decoded.sum())
-        err = np.zeros((n, 3)) if fix_error is None else fix_error
         for k in np.nonzero(decoded)[0]:
-            rec = np.zeros(1, dtype=DET_DTYPE)
-            rec["id"], rec["t"], rec["position"], rec["cov"] = ids[k], swarm.t, meas[k], cov[k]
-            rec["bearing_only"] = bearing_only[k]
-            rec["origin"], rec["origin_heading"] = pos[obs[k]] + err[obs[k]], hdg[obs[k]]
-            self._pending[obs[k]].append(rec)
+            self._hand_on(int(obs[k]), int(ids[k]), swarm, meas[k], cov[k], bearing_only[k], err)
+
+    def _hand_on(self, i: int, nb_id: int, swarm: Swarm, meas, cov, bearing_only, err: np.ndarray) -> None:
+        """Queue one identified measurement for observer i's agent (it waits ``latency_s``)."""
+        rec = np.zeros(1, dtype=DET_DTYPE)
+        rec["id"], rec["t"], rec["position"], rec["cov"] = nb_id, swarm.t, meas, cov
+        rec["bearing_only"] = bearing_only
+        rec["origin"], rec["origin_heading"] = swarm.state.position[i] + err[i], swarm.state.heading[i]
+        self._pending[i].append(rec)
+
+    def _add_phantoms(self, swarm: Swarm, live: np.ndarray, err: np.ndarray) -> None:
+        """Phantom blobs: each live observer with a working camera sees one with chance
+        ``false_rate_hz`` per second, carrying a random other UAV's ID."""
+        if self.p.false_rate_hz <= 0 or self.n < 2:
+            return
+        chance = self.p.false_rate_hz / self.p.rate_hz
+        hit = (self._phantom_rng.random(self.n) < chance) & live & self.camera_ok.any(axis=1)
+        for i in map(int, np.nonzero(hit)[0]):
+            working = np.nonzero(self.camera_ok[i])[0]
+            cam = working[self._phantom_rng.integers(working.size)]
+            rel = uvdar.phantoms(np.array([cam]), self.p, self._phantom_rng)
+            meas, cov, bearing_only = uvdar.measure(rel, self.p, self._phantom_rng)
+            others = np.delete(np.arange(self.n), i)
+            self._hand_on(i, int(others[self._phantom_rng.integers(others.size)]), swarm, meas[0], cov[0], bearing_only[0], err)
+            self.phantoms += 1
 
     def detections(self, agents: list[int], tick: int, t: float, swarm: Swarm) -> list[Detections]:
         """The measurements of ``agents`` that have come through processing by ``t`` [s]."""
