@@ -15,7 +15,6 @@ only in whether the world waits for the answer.
 from __future__ import annotations
 
 import logging
-import queue
 import resource
 import signal
 import sys
@@ -129,32 +128,81 @@ class _World:
             self.lost_at = time.monotonic()
 
 
+class _Answerer:
+    """What the agent does with each message, run in the Zenoh callback that delivers it
+    (no queue, no hand-off to another thread: the answer goes out from there).
+
+    It answers an instant once its own frame and its radio delivery (or UVDAR tracks) for
+    that tick are in; in its radio slot its state goes on air first."""
+
+    def __init__(self, brain: Brain, need_radio: bool, ref_pub, tx_pub, done: threading.Event):
+        self.brain, self.need_radio = brain, need_radio
+        self.ref_pub, self.tx_pub, self.done = ref_pub, tx_pub, done
+        self.lock = threading.Lock()  # the three subscribers may call from different threads
+        self.latest: SensorFrame | None = None  # the newest own-sensor frame
+        self.heard_tick = -1  # the newest tick whose radio delivery (or UVDAR tracks) arrived
+        self.answered_tick = -1
+        self.sent = 0
+
+    def handle(self, kind: str, msg: Any) -> None:
+        with self.lock:
+            if self.done.is_set():
+                return
+            if kind == "sensors":
+                if msg.phase == Phase.DONE:
+                    log.info("run complete at t=%.1f s", msg.t)
+                    self.done.set()
+                    return
+                self.latest = msg
+            elif kind == "radio" and self.need_radio:
+                self.brain.hear(msg.packets)
+                self.heard_tick = max(self.heard_tick, msg.tick)
+            elif kind == "uvdar" and not self.need_radio:
+                self.brain.see(msg.tracks)
+                self.heard_tick = max(self.heard_tick, msg.tick)
+            f = self.latest
+            if f is None or f.tick <= self.answered_tick or self.heard_tick < f.tick:
+                return
+            if self.need_radio and f.radio_slot and f.fix_valid:
+                self.tx_pub.put(self.brain.transmit(f).encode())  # our slot: our state on air
+            self.ref_pub.put(self.brain.decide(f).encode())
+            self.sent += 1
+            self.answered_tick = f.tick
+
+
 def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, record_path: Path | None = None) -> int:
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
     brain = Brain(agent_id, sc.flocking, sc.resolved_mode, sc.uvdar.filter)
-    need_radio = sc.sensing == "gnss"
-    sent = 0
-    inbox: queue.Queue = queue.Queue()
     rejects = Rejects(log)
     world = _World()
-
-    def intake(kind: str, decode):
-        def on_sample(sample: zenoh.Sample) -> None:
-            try:
-                msg = decode(sample.payload.to_bytes())
-                if msg.agent != agent_id:
-                    raise DecodeError("addressed to another agent")
-                inbox.put((kind, msg))
-            except Exception as e:  # never raise into a zenoh callback
-                rejects.add(kind, str(e))
-
-        return on_sample
+    done = threading.Event()
+    failed = threading.Event()  # the brain raised: exit 1
 
     with open_client(connect) as session:
         block = zenoh.CongestionControl.BLOCK
         ref_pub = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
         tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
+        answer = _Answerer(brain, sc.sensing == "gnss", ref_pub, tx_pub, done)
+
+        def intake(kind: str, decode):
+            def on_sample(sample: zenoh.Sample) -> None:
+                try:
+                    msg = decode(sample.payload.to_bytes())
+                    if msg.agent != agent_id:
+                        raise DecodeError("addressed to another agent")
+                except Exception as e:  # never raise into a zenoh callback
+                    rejects.add(kind, str(e))
+                    return
+                try:
+                    answer.handle(kind, msg)
+                except Exception:
+                    log.exception("agent %d failed on a %s message", agent_id, kind)
+                    failed.set()
+                    done.set()
+
+            return on_sample
+
         subs = [
             session.declare_subscriber(keys.sensors(run, agent_id), intake("sensors", decode_sensors)),
             session.declare_subscriber(keys.radio_rx(run, agent_id), intake("radio", decode_delivery)),
@@ -165,13 +213,11 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
         log.info("agent %d up (%s, %s)", agent_id, sc.pace, sc.resolved_mode)
         t_start = time.monotonic()
-        latest: SensorFrame | None = None  # the newest own-sensor frame
-        heard_tick = -1  # the newest tick whose radio delivery arrived
-        answered_tick = -1
         router_lost_at: float | None = None
         rc = 0
         try:
-            while not stop.is_set():
+            # the callbacks fly the UAV; this loop only watches the world and the router
+            while not stop.is_set() and not done.wait(0.2):
                 if not world.seen.is_set() and time.monotonic() - t_start > WORLD_STARTUP_S:
                     log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
                     rc = 3
@@ -191,37 +237,15 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
                         break
                     else:
                         router_lost_at = None
-                wait = 0.2
-                msg: Any = None
-                try:
-                    kind, msg = inbox.get(timeout=wait)
-                except queue.Empty:
-                    kind = None
-                if kind == "sensors":
-                    if msg.phase == Phase.DONE:
-                        log.info("run complete at t=%.1f s", msg.t)
-                        break
-                    latest = msg
-                elif kind == "radio" and need_radio:
-                    brain.hear(msg.packets)
-                    heard_tick = max(heard_tick, msg.tick)
-                elif kind == "uvdar" and not need_radio:
-                    brain.see(msg.tracks)
-                    heard_tick = max(heard_tick, msg.tick)
-                if latest is None:
-                    continue
-                # answer an instant once its own frame and its radio delivery (or UVDAR) are in
-                if latest.tick > answered_tick and heard_tick >= latest.tick:
-                    if need_radio and latest.radio_slot and latest.fix_valid:
-                        tx_pub.put(brain.transmit(latest).encode())  # our slot: our state on air
-                    ref_pub.put(brain.decide(latest).encode())
-                    sent += 1
-                    answered_tick = latest.tick
+            if failed.is_set():
+                rc = 1
         finally:
+            done.set()  # callbacks still in flight do nothing more
             token.undeclare()
             for s in subs:
                 s.undeclare()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    pss_mb, uss_mb = records.memory_mb()
     log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
     if record_path is not None:
         records.write(
@@ -232,7 +256,10 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
                 rejected=rejects.total,
                 rejected_by_kind=dict(rejects.counts),
                 max_rss_mb=round(rss_mb, 1),
-                references_sent=sent,
+                references_sent=answer.sent,
+                cpu_s=records.cpu_seconds(),
+                pss_mb=pss_mb,
+                uss_mb=uss_mb,
             ),
         )
     return rc

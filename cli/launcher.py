@@ -4,7 +4,14 @@ show progress, wait, and print the summary.
 Every child gets its own process group and log file, and a parent-death signal, so no
 child outlives the launcher: Ctrl-C, SIGTERM, a crash of the world or of the launcher
 itself all end every child. The launcher opens no Zenoh session of its own (it never
-forks with one open); it follows the run through the world's ``metrics.csv``.
+forks with one open): a small ``zswarm watch`` child reports the liveliness tokens it
+sees (:mod:`zswarm.cli.readiness`), and the launcher follows the flight through the
+world's ``metrics.csv``.
+
+Start-up is measured, not waited for blindly: the world first (it declares its token
+once its terrain and bodies are built), then the agents, at most a few per core starting
+at any moment, each counted up when its token is seen; ``startup_s`` in the summary is
+launch → every agent up.
 """
 
 from __future__ import annotations
@@ -23,10 +30,13 @@ import msgspec
 
 from zswarm import records
 from zswarm.cli.processes import die_with_parent, free_port, signal_group
+from zswarm.cli.readiness import STARTING_PER_CORE, Readiness
 from zswarm.scenario import Freeze, Kill, Respawn, RouterRestart, Scenario, to_json
 from zswarm.world.metrics import METRIC_COLUMNS
 
 STOP_GRACE_S = 5.0
+#: How long the world may take to build its terrain and bodies before the run fails [s].
+WORLD_BUILD_TIMEOUT_S = 600.0
 
 
 @dataclass
@@ -63,23 +73,37 @@ class Launcher:
 
     # -- processes ------------------------------------------------------------------
 
-    def spawn(self, name: str, *args: str) -> Child:
+    def spawn(self, name: str, *args: str, pipe: bool = False, module: str = "zswarm.cli.main") -> Child:
+        """Start ``python -m MODULE ARGS`` (default: ``zswarm ARGS``) as child ``name``,
+        output to ``logs/NAME.log`` (``pipe``: stdout and stdin are pipes to us, stderr
+        goes to the log)."""
         log_path = self.logs / f"{name}.log"
         fh = open(log_path, "ab", buffering=0)
-        cmd = [sys.executable, "-m", "zswarm.cli.main", *args]
-        proc = subprocess.Popen(
+        cmd = [sys.executable, "-m", module, *args]
+        # an interrupt between the fork and our bookkeeping would leave a child nobody
+        # stops: hold SIGINT/SIGTERM until the child is on the list
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            proc = self._popen(cmd, fh, pipe)
+            fh.close()
+            child = Child(name, proc, log_path)
+            self.children.append(child)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        return child
+
+    @staticmethod
+    def _popen(cmd: list[str], fh, pipe: bool) -> subprocess.Popen:
+        return subprocess.Popen(
             cmd,
-            stdin=subprocess.DEVNULL,
-            stdout=fh,
-            stderr=subprocess.STDOUT,
+            stdin=subprocess.PIPE if pipe else subprocess.DEVNULL,
+            stdout=subprocess.PIPE if pipe else fh,
+            stderr=fh if pipe else subprocess.STDOUT,
+            text=pipe,
             start_new_session=True,  # own process group: a terminal's Ctrl-C reaches only us
             preexec_fn=die_with_parent,
             env=_child_env(),
         )
-        fh.close()
-        child = Child(name, proc, log_path)
-        self.children.append(child)
-        return child
 
     def _wait_port(self, port: int, timeout: float, router: Child) -> bool:
         deadline = time.monotonic() + timeout
@@ -123,6 +147,7 @@ class Launcher:
         if not self._wait_port(port, 15.0, self.router):
             click.echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1
+        self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
         world_record = self.logs / "world.record.json"
         world = self.spawn(
             "world",
@@ -136,16 +161,22 @@ class Launcher:
             "--record",
             str(world_record),
         )
-        self.agents = {i: self._spawn_agent(i) for i in range(sc.agents)}
+        self.agents = {}
+        self.startup_s: float | None = None
+        if self._await_world(world):
+            self._start_agents(world, t0)
         agents = list(self.agents.values())
-        self._say(
-            f"run {sc.run_id}: router + world + {len(agents)} agents started "
-            f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
-        )
+        if agents:
+            self._say(
+                f"run {sc.run_id}: router + world + {len(agents)} agents started "
+                f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
+            )
         progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
         self.faults = _LauncherFaults(self, sc.launcher_faults(), endpoint, port)
         try:
             while world.proc.poll() is None:
+                if self.startup_s is None and len(self.ready.up("agent")) >= sc.agents:
+                    self.startup_s = time.monotonic() - t0
                 if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
                     self.router.exit_reported = True
                     click.echo(
@@ -166,6 +197,7 @@ class Launcher:
         finally:
             progress.close()
             self.faults.release()
+            self.ready.close()
         rc = world.proc.returncode
         if rc != 0:
             what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
@@ -204,8 +236,43 @@ class Launcher:
             agent_exit_codes={a.name: a.proc.returncode for a in self.agents.values()},
             rejected_by_process=by_process,
             agent_max_rss_mb={name: r.max_rss_mb for name, r in agent_records.items() if r is not None},
+            agent_cpu_s={name: r.cpu_s for name, r in agent_records.items() if r is not None and r.cpu_s is not None},
+            agent_pss_mb={name: r.pss_mb for name, r in agent_records.items() if r is not None and r.pss_mb is not None},
+            agent_uss_mb={name: r.uss_mb for name, r in agent_records.items() if r is not None and r.uss_mb is not None},
             launcher_wall_time_s=round(time.monotonic() - t0, 3),
+            startup_s=None if self.startup_s is None else round(self.startup_s, 3),
         )
+
+    def _await_world(self, world: Child) -> bool:
+        """Wait until the world's token is up (its terrain and bodies are built); False if it died."""
+        deadline = time.monotonic() + WORLD_BUILD_TIMEOUT_S
+        while not self.ready.is_up("world", 0):
+            if world.proc.poll() is not None:
+                return False
+            if time.monotonic() > deadline:
+                click.echo(f"error: the world was not up after {WORLD_BUILD_TIMEOUT_S:.0f} s; see {world.log_path}", err=True)
+                signal_group(world.proc, signal.SIGTERM)
+                return False
+            time.sleep(0.02)
+        return True
+
+    def _start_agents(self, world: Child, t0: float) -> None:
+        """Launch every agent, keeping at most a few per core starting (launched, token not
+        yet seen) at any moment, so that hundreds of processes on a few cores all get up."""
+        window = STARTING_PER_CORE * (os.cpu_count() or 1)
+        todo = list(range(self.sc.agents))
+        shown = time.monotonic()
+        while todo and world.proc.poll() is None:
+            up = self.ready.up("agent")
+            starting = [i for i, a in self.agents.items() if i not in up and a.proc.poll() is None]
+            while todo and len(starting) < window:
+                i = todo.pop(0)
+                self.agents[i] = self._spawn_agent(i)
+                starting.append(i)
+            if time.monotonic() - shown > 2.0:
+                shown = time.monotonic()
+                self._say(f"  starting agents: {len(up)} of {self.sc.agents} up after {shown - t0:.0f} s")
+            time.sleep(0.02)
 
     def _record_path(self, i: int) -> Path:
         return self.logs / f"agent-{i}.record.json"
@@ -214,7 +281,6 @@ class Launcher:
         self._record_path(i).unlink(missing_ok=True)  # a respawned agent writes its own
         return self.spawn(
             f"agent-{i}",
-            "agent",
             "--id",
             str(i),
             "--scenario",
@@ -223,6 +289,7 @@ class Launcher:
             self.sc.endpoint,
             "--record",
             str(self._record_path(i)),
+            module="zswarm.agent",  # the light entry point: no click, no scenario-tree CLI
         )
 
     def _say(self, msg: str) -> None:

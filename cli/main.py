@@ -291,6 +291,16 @@ def router(listen):
     sys.exit(router_main(listen))
 
 
+@cli.command(hidden=True)
+@click.option("--connect", required=True, help="router endpoint, e.g. tcp/127.0.0.1:7447")
+@click.option("--run", "run_id", required=True, help="run id")
+def watch(connect, run_id):
+    """Print a run's liveliness changes, one line each (+ agent 3, - world 0); the launcher reads them."""
+    from zswarm.cli.readiness import watch as watch_main
+
+    sys.exit(watch_main(connect, run_id))
+
+
 @cli.command()
 @click.option(
     "--scenario",

@@ -19,7 +19,10 @@ def free_port() -> int:
 
 
 def die_with_parent() -> None:
-    """``preexec_fn``: the child gets SIGTERM when its parent dies, however it dies."""
+    """``preexec_fn``: the child gets SIGTERM when its parent dies, however it dies; and
+    SIGINT/SIGTERM are not blocked in it (the launcher holds them while it forks, and a
+    child inherits the mask)."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:

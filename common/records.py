@@ -71,12 +71,22 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     wall_breakdown_s: dict[str, float]
     world_max_rss_mb: float
     complete: bool
+    # measured by the world process on its wall clock (world/latency.py); absent in process
+    late_ticks: int | None = None  # control instants whose reference came after reference_deadline_s, or never
+    control_instants: int | None = None
+    reference_latency_p50_ms: float | None = None  # sensor frame published → reference received
+    reference_latency_p99_ms: float | None = None
+    world_cpu_s: float | None = None  # user + system CPU of the world process [s]
     # added by the launcher
     processes: dict[str, int | list[int]] | None = None
     agent_exit_codes: dict[str, int | None] | None = None
     rejected_by_process: dict[str, int] | None = None
     agent_max_rss_mb: dict[str, float] | None = None
     launcher_wall_time_s: float | None = None
+    startup_s: float | None = None  # launch → every agent's liveliness token seen
+    agent_cpu_s: dict[str, float] | None = None  # user + system CPU per agent process [s]
+    agent_pss_mb: dict[str, float] | None = None  # proportional set size per agent at exit [MB]
+    agent_uss_mb: dict[str, float] | None = None  # private memory per agent at exit [MB]
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
@@ -88,6 +98,9 @@ class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
     rejected_by_kind: dict[str, int]
     max_rss_mb: float
     references_sent: int
+    cpu_s: float | None = None  # user + system CPU time of the process [s]
+    pss_mb: float | None = None  # proportional set size at exit: shared pages (libraries) split among their users [MB]
+    uss_mb: float | None = None  # unique (private) set size at exit: what this process alone costs [MB]
 
 
 def write(path: Path, record: Struct) -> None:
@@ -108,3 +121,30 @@ def read_agent(path: Path) -> AgentRecord | None:
         return msgspec.json.decode(Path(path).read_bytes(), type=AgentRecord)
     except (OSError, msgspec.DecodeError, msgspec.ValidationError):
         return None
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process so far [s]."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return round(ru.ru_utime + ru.ru_stime, 3)
+
+
+def memory_mb() -> tuple[float | None, float | None]:
+    """(PSS, USS) of this process now [MB], from /proc/self/smaps_rollup (None elsewhere).
+
+    RSS counts every shared library page in full in every process; PSS splits shared
+    pages among the processes mapping them, USS counts only private ones: N agents cost
+    the machine about N × PSS."""
+    try:
+        fields = {}
+        for line in open("/proc/self/smaps_rollup"):
+            parts = line.split()
+            if len(parts) >= 2 and parts[1].isdigit():
+                fields[parts[0].rstrip(":")] = int(parts[1])
+    except OSError:
+        return None, None
+    pss = fields.get("Pss")
+    uss = fields.get("Private_Clean", 0) + fields.get("Private_Dirty", 0)
+    return (None if pss is None else round(pss / 1024, 1)), round(uss / 1024, 1)

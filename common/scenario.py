@@ -18,6 +18,7 @@ Pure Python + msgspec: no numpy, so every process (the agent's included) can imp
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import re
 import tomllib
@@ -598,6 +599,14 @@ class Scenario(_Section, frozen=True, kw_only=True):
             description="seeded: each agent's control and radio instants at its own seeded phase, as on real UAVs; aligned: all at once"
         ),
     ] = "seeded"
+    reference_deadline_s: Annotated[
+        float,
+        Meta(
+            gt=0,
+            le=10,
+            description="a control instant whose reference reaches the world later than this after its sensor frame, or never, is a late tick [s] (default: one 5 Hz control period)",
+        ),
+    ] = 0.2
     terrain: TerrainParams = field(default_factory=TerrainParams)
     arena: ArenaParams = field(default_factory=ArenaParams)
     start: StartParams = field(default_factory=StartParams)
@@ -715,6 +724,13 @@ def _apply_aliases(tables: dict) -> dict:
     return out
 
 
+@functools.cache
+def _fields(cls: type) -> dict[str, Any]:
+    """msgspec's field info of a struct by name (inspecting a struct walks its whole
+    tree: done once per class, not once per question — it was 0.3 s of every start-up)."""
+    return {f.name: f for f in msgspec.inspect.type_info(cls).fields}  # type: ignore[attr-defined]
+
+
 def _struct_at(path: list) -> Any:
     """The struct type at a path of keys (indices skipped), or None."""
     cls: Any = Scenario
@@ -723,8 +739,8 @@ def _struct_at(path: list) -> Any:
             continue
         if cls is None or not hasattr(cls, "__struct_fields__"):
             return None
-        hints = {f.name: f.type for f in msgspec.inspect.type_info(cls).fields}  # type: ignore[attr-defined]
-        t = hints.get(k)
+        f = _fields(cls).get(k)
+        t = None if f is None else f.type
         while isinstance(t, msgspec.inspect.Metadata):
             t = t.type
         cls = t.cls if isinstance(t, msgspec.inspect.StructType) else None
@@ -737,7 +753,7 @@ def _check_unknown(tables: dict, cls: type = Scenario, path: str = "") -> None:
         return
     names = list(cls.__struct_fields__)
     aliases = ALIASES.get(path.rstrip("."), {})
-    info = {f.name: f.type for f in msgspec.inspect.type_info(cls).fields}  # type: ignore[attr-defined]
+    info = {name: f.type for name, f in _fields(cls).items()}
     for key, value in tables.items():
         if key not in names:
             close = difflib.get_close_matches(str(key), names + list(aliases), n=1)
@@ -808,7 +824,7 @@ def _explain(err: msgspec.ValidationError, tables: dict) -> ScenarioError:
 
 
 def _choices(cls, name: str):
-    for f in msgspec.inspect.type_info(cls).fields:  # type: ignore[attr-defined]
+    for f in _fields(cls).values():
         if f.name == name:
             t = f.type
             ts = t.types if isinstance(t, msgspec.inspect.UnionType) else (t,)
@@ -882,7 +898,7 @@ def field_info(dotted: str) -> tuple[Any, str, Any]:
     cls = _struct_at(sections) if sections else Scenario
     if cls is None:
         raise KeyError(dotted)
-    for f in msgspec.inspect.type_info(cls).fields:  # type: ignore[attr-defined]
+    for f in _fields(cls).values():
         if f.name == name:
             t = f.type
             desc = ""

@@ -114,3 +114,49 @@ def test_mixer_gives_up_yaw_before_thrust_and_roll():
     # a feasible wrench is reproduced exactly
     ok = np.array([[hover, 0.1, -0.1, 0.05]])
     assert af.mix(ok) @ af.allocation().T == pytest.approx(ok)
+
+
+def test_rotor_forces_summed_at_the_centre_of_mass_fly_as_four_rotor_forces():
+    """One force and one torque at the centre of mass (what the scene applies) against the
+    four rotor forces at the rotor positions plus the yaw torque, on a twin scene: the same
+    flight to rounding."""
+    import pybullet as pb
+
+    from zswarm.world.bullet import Scene
+
+    ter = generate_dunes(2, extent_m=40.0)
+    starts = np.array([[0.0, 0.0, 5.0], [6.0, 0.0, 5.0]])
+    a, b = Swarm(ter, starts, np.zeros(2)), Swarm(ter, starts, np.zeros(2))
+
+    def per_rotor(self: Scene, pos, R, thrusts, air_velocity, powered) -> None:
+        af = self.af
+        rotor_body = np.zeros((4, 3))
+        rotor_body[:, :2] = af.rotor_xy
+        rotor_world = pos[:, None, :] + np.einsum("nij,rj->nri", R, rotor_body)
+        force = R[:, :, 2][:, None, :] * thrusts[:, :, None]
+        yaw = R[:, :, 2] * (-(np.asarray(af.spin, dtype=float) * thrusts).sum(axis=1) * af.torque_ratio)[:, None]
+        for i, body in enumerate(self.ids):
+            if powered[i]:
+                for r in range(4):
+                    pb.applyExternalForce(
+                        body, -1, force[i, r].tolist(), rotor_world[i, r].tolist(), pb.WORLD_FRAME, physicsClientId=self.cid
+                    )
+                pb.applyExternalTorque(body, -1, yaw[i].tolist(), pb.WORLD_FRAME, physicsClientId=self.cid)
+            pb.applyExternalForce(
+                body, -1, (-af.drag * air_velocity[i]).tolist(), pos[i].tolist(), pb.WORLD_FRAME, physicsClientId=self.cid
+            )
+
+    b.scene.apply = per_rotor.__get__(b.scene)  # type: ignore[method-assign]
+    try:
+        for sw in (a, b):
+            sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
+            sw.set_goals(slice(None), starts + [[4.0, 2.0, 1.0], [-3.0, 1.0, -1.0]], np.array([1.0, -0.5]))
+        for _ in range(300):  # 3 s: a climb, a turn and a yaw
+            a.step()
+            b.step()
+        assert np.abs(a.state.position - b.state.position).max() < 1e-6
+        assert np.abs(a.state.heading - b.state.heading).max() < 1e-6
+        assert np.linalg.norm(a.state.position[0] - starts[0]) > 2.0  # it flew somewhere
+    finally:
+        a.close()
+        b.close()

@@ -40,6 +40,14 @@ WALL_CLOCK_KEYS = {
     "wall_breakdown_s",
     "world_max_rss_mb",
     "agent_max_rss_mb",
+    "late_ticks",
+    "reference_latency_p50_ms",
+    "reference_latency_p99_ms",
+    "world_cpu_s",
+    "agent_cpu_s",
+    "agent_pss_mb",
+    "agent_uss_mb",
+    "startup_s",
 }
 METRIC_COLUMNS = ["t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive"]
 
@@ -64,9 +72,16 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert s["radio_delay_p50_ms"] == 0 and s["radio_delay_p99_ms"] == 0
     # each UAV was its own OS process, and each left a log
     pids = s["processes"]
-    assert set(pids) == {"router", "world", "agent-0", "agent-1", "agent-2", "agent-3"}
-    assert len(set(pids.values())) == 6
+    assert set(pids) == {"router", "watch", "world", "agent-0", "agent-1", "agent-2", "agent-3"}
+    assert len(set(pids.values())) == 7
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(4)}
+    # measured on the world's wall clock: every control instant answered, in time
+    assert s["control_instants"] == 4 * s["ticks"]
+    assert s["late_ticks"] == 0
+    assert 0 < s["reference_latency_p50_ms"] <= s["reference_latency_p99_ms"] < 2000
+    assert 0 < s["startup_s"] < s["launcher_wall_time_s"]
+    assert set(s["agent_pss_mb"]) == set(s["agent_cpu_s"]) == {f"agent-{i}" for i in range(4)}
+    assert all(0 < s["agent_uss_mb"][a] <= s["agent_pss_mb"][a] <= s["agent_max_rss_mb"][a] for a in s["agent_pss_mb"])
     for name in pids:
         assert (run_dir / "logs" / f"{name}.log").stat().st_size > 0
     # metrics.csv: one row per control tick, the documented columns first
@@ -187,7 +202,7 @@ def test_sigterm_to_the_launcher_stops_every_child(run_dir):
         _wait_for_flight(run_dir, proc)
         # the launcher, the world and 3 agents name the run folder (the router does not)
         assert len(processes_mentioning(str(run_dir))) == 1 + 1 + 3
-        assert len(_survivors(run_dir)) == 1 + 1 + 3 + 1
+        assert len(_survivors(run_dir)) == 1 + 1 + 3 + 1 + 1  # and the router and the watcher, by endpoint
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=30)
     finally:

@@ -27,6 +27,10 @@ def router_config(listen: str) -> zenoh.Config:
     """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``) only."""
     conf = _base_config("router")
     conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    # hundreds of clients on a few busy cores: Zenoh's defaults (100 handshakes pending,
+    # each given 10 s) refuse or time out the late ones while the first are still importing
+    conf.insert_json5("transport/unicast/accept_pending", "2000")
+    conf.insert_json5("transport/unicast/accept_timeout", "60000")
     return conf
 
 

@@ -41,10 +41,12 @@ class Airframe:
     #: rotor spin direction: +1 CCW (reaction torque −z), −1 CW
     spin: tuple[int, int, int, int] = (1, -1, 1, -1)
     rotor_xy: np.ndarray = field(init=False, repr=False, compare=False)
+    _inv_allocation: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         s = self.arm / np.sqrt(2.0)
         object.__setattr__(self, "rotor_xy", np.array([[s, s], [-s, s], [-s, -s], [s, -s]], dtype=float))
+        object.__setattr__(self, "_inv_allocation", np.linalg.inv(self.allocation()))  # once, not per step
 
     @property
     def thrust_min(self) -> float:
@@ -70,20 +72,21 @@ class Airframe:
         the yaw moment is added as fits between the rotor limits. Without this a large yaw
         demand saturates the motors and takes roll/pitch authority away.
         """
-        inv = np.linalg.inv(self.allocation())
+        inv = self._inv_allocation
         base = wrench[:, :3] @ inv[:, :3].T
         yaw = wrench[:, 3:4] * inv[:, 3][None, :]
         lo, hi = self.thrust_min, self.thrust_max
         with np.errstate(divide="ignore", invalid="ignore"):
             room = np.where(yaw > 0, (hi - base) / yaw, np.where(yaw < 0, (lo - base) / yaw, np.inf))
-        k = np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0)
-        return np.clip(base + k * yaw, lo, hi)
+        # np.minimum/np.maximum: np.clip costs ~5 µs of overhead a call, many calls a step
+        k = np.minimum(np.maximum(room.min(axis=1, keepdims=True), 0.0), 1.0)
+        return np.minimum(np.maximum(base + k * yaw, lo), hi)
 
 
 def motor_step(rpm: np.ndarray, rpm_cmd: np.ndarray, dt: float, af: Airframe) -> np.ndarray:
     """Advance first-order motor lag by ``dt`` [s] (exact for a constant command). [rpm]"""
     k = 1.0 - np.exp(-dt / af.motor_tau)
-    return rpm + k * (np.clip(rpm_cmd, af.rpm_min, af.rpm_max) - rpm)
+    return rpm + k * (np.minimum(np.maximum(rpm_cmd, af.rpm_min), af.rpm_max) - rpm)
 
 
 def thrust_to_rpm(f: np.ndarray, af: Airframe) -> np.ndarray:

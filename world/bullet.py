@@ -1,9 +1,9 @@
 """The PyBullet scene: the terrain body and one rigid body per quadrotor.
 
-PyBullet runs in DIRECT mode (no GUI). Rotor thrusts are applied per rotor at the rotor's
-world position, the yaw reaction torque and the linear drag at the centre of mass.
-State reads and force writes are one call per body (Bullet has no batch API for them);
-everything between them is numpy over all UAVs.
+PyBullet runs in DIRECT mode (no GUI). The rotors' thrusts and reaction torques, summed
+into one force and one torque at the centre of mass, and the linear drag are applied each
+step. State reads and force writes are one call per body (Bullet has no batch API for
+them); everything between them is numpy over all UAVs.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ class Scene:
             )
             self.ids.append(body)
         self._index = {b: i for i, b in enumerate(self.ids)}
+        self._allocation_T = airframe.allocation().T  # rotor thrusts (·, 4) @ this = (T, Mx, My, Mz)
 
     @property
     def n(self) -> int:
@@ -63,34 +64,35 @@ class Scene:
 
     def state(self):
         """(positions (N,3) [m], quaternions (N,4) xyzw, velocities (N,3) [m/s], world rates (N,3) [rad/s])."""
-        pos = np.empty((self.n, 3))
-        quat = np.empty((self.n, 4))
-        vel = np.empty((self.n, 3))
-        omega = np.empty((self.n, 3))
-        for i, b in enumerate(self.ids):
-            pp, qq = p.getBasePositionAndOrientation(b, physicsClientId=self.cid)
-            vv, ww = p.getBaseVelocity(b, physicsClientId=self.cid)
-            pos[i], quat[i], vel[i], omega[i] = pp, qq, vv, ww
+        cid, ids = self.cid, self.ids
+        pose = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in ids]
+        twist = [p.getBaseVelocity(b, physicsClientId=cid) for b in ids]
+        # one conversion per array, not four small assignments per body
+        pos = np.array([x for x, _ in pose], dtype=float).reshape(-1, 3)
+        quat = np.array([q for _, q in pose], dtype=float).reshape(-1, 4)
+        vel = np.array([v for v, _ in twist], dtype=float).reshape(-1, 3)
+        omega = np.array([w for _, w in twist], dtype=float).reshape(-1, 3)
         return pos, quat, vel, omega
 
     def apply(self, pos, R, thrusts, air_velocity, powered) -> None:
-        """Apply rotor thrusts (N,4) [N], yaw torque and drag for one step; unpowered UAVs get drag only."""
+        """Apply rotor thrusts (N,4) [N], yaw torque and drag for one step; unpowered UAVs get drag only.
+
+        Four rotor forces along the body z axis at the rotor positions and the rotors'
+        reaction torque are exactly one force and one torque at the centre of mass (a
+        rigid body): F = R·(0, 0, ΣT) + drag, τ = R·(Σ y·T, −Σ x·T, −Σ spin·k·T) — the
+        airframe's allocation matrix. Two Bullet calls per UAV instead of six."""
         af = self.af
-        rotor_body = np.zeros((4, 3))
-        rotor_body[:, :2] = af.rotor_xy
-        rotor_world = pos[:, None, :] + np.einsum("nij,rj->nri", R, rotor_body)
-        force_world = R[:, :, 2][:, None, :] * thrusts[:, :, None]
-        spin = np.asarray(af.spin, dtype=float)
-        yaw_world = R[:, :, 2] * (-(spin * thrusts).sum(axis=1) * af.torque_ratio)[:, None]
-        drag = -af.drag * air_velocity
+        wrench = np.asarray(thrusts, dtype=float) @ self._allocation_T  # (N, 4): T, Mx, My, Mz
+        on = np.asarray(powered, dtype=bool)
+        force = -af.drag * np.asarray(air_velocity, dtype=float)
+        force[on] += R[on, :, 2] * wrench[on, :1]
+        torque = (R @ wrench[:, 1:, None])[:, :, 0] * on[:, None]
+        force_l, torque_l, pos_l = force.tolist(), torque.tolist(), pos.tolist()
+        cid, world = self.cid, p.WORLD_FRAME
         for i, b in enumerate(self.ids):
-            if powered[i]:
-                for r in range(4):
-                    p.applyExternalForce(
-                        b, -1, force_world[i, r].tolist(), rotor_world[i, r].tolist(), p.WORLD_FRAME, physicsClientId=self.cid
-                    )
-                p.applyExternalTorque(b, -1, yaw_world[i].tolist(), p.WORLD_FRAME, physicsClientId=self.cid)
-            p.applyExternalForce(b, -1, drag[i].tolist(), pos[i].tolist(), p.WORLD_FRAME, physicsClientId=self.cid)
+            p.applyExternalForce(b, -1, force_l[i], pos_l[i], world, physicsClientId=cid)
+            if on[i]:
+                p.applyExternalTorque(b, -1, torque_l[i], world, physicsClientId=cid)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.cid)

@@ -271,7 +271,8 @@ class WorldCore:
     def _physics_step(self) -> None:
         sw = self.swarm
         sw.wind = self.wind.step(sw.dt) + self.gust
-        ground = height_at(self.terrain, sw.state.position[:, :2])
+        # the ground only matters to UAVs that have not left it yet (airborne stays set)
+        ground = None if sw.airborne.all() else height_at(self.terrain, sw.state.position[:, :2])
         for crash in sw.step(ground):
             who = " and ".join(f"agent {a}" for a in crash.agents)
             what = "each other" if crash.kind == "uav" else "the terrain"

@@ -39,12 +39,12 @@ class TrackerLimits:
 
 def _limited_motion(e, v, speed, accel, dt):
     """Velocity step toward error vectors ``e`` (N, k) within a speed and acceleration norm."""
-    dist = np.linalg.norm(e, axis=1, keepdims=True)
+    dist = np.sqrt((e * e).sum(axis=1, keepdims=True))  # np.linalg.norm's overhead is most of the cost here
     direction = np.divide(e, dist, out=np.zeros_like(e), where=dist > 1e-9)
     target_speed = np.minimum(speed, np.sqrt(2.0 * accel * dist))
     target_speed = np.minimum(target_speed, dist / dt)  # land exactly on the goal, no chatter
     dv = direction * target_speed - v
-    n = np.linalg.norm(dv, axis=1, keepdims=True)
+    n = np.sqrt((dv * dv).sum(axis=1, keepdims=True))
     cap = accel * dt
     return np.where(n > cap, dv * (cap / np.maximum(n, 1e-12)), dv)
 
@@ -95,7 +95,8 @@ class ConstrainedTracker:
         self.p = self.p + self.v * dt
         dh = wrap_angle(self.goal_heading - self.heading)
         if lim.heading_accel is None:
-            self.heading = wrap_angle(self.heading + np.clip(dh, -lim.heading_rate * dt, lim.heading_rate * dt))
+            step = lim.heading_rate * dt
+            self.heading = wrap_angle(self.heading + np.minimum(np.maximum(dh, -step), step))
         else:  # rate and acceleration limited, as the position (MRS limits both)
             r = self.heading_rate[:, None]
             self.heading_rate = (r + _limited_motion(dh[:, None], r, lim.heading_rate, lim.heading_accel, dt))[:, 0]
@@ -178,19 +179,20 @@ def se3_control(
     scale = np.where(horiz > max_h, max_h / np.maximum(horiz, 1e-12), 1.0)
     f_des[:, :2] *= scale[:, None]
     b3 = R[:, :, 2]
-    thrust = np.einsum("ij,ij->i", f_des, b3)
+    thrust = (f_des * b3).sum(axis=1)
     b3_d = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
     b1_c = np.stack([np.cos(ref_heading), np.sin(ref_heading), np.zeros_like(ref_heading)], axis=1)
     b2_d = _cross(b3_d, b1_c)
     b2_d /= np.linalg.norm(b2_d, axis=1, keepdims=True)
     b1_d = _cross(b2_d, b3_d)
     R_d = np.stack([b1_d, b2_d, b3_d], axis=2)
-    E = np.einsum("nji,njk->nik", R_d, R) - np.einsum("nji,njk->nik", R, R_d)
+    Rt = R.transpose(0, 2, 1)  # batched matmul: several times faster than einsum for (N, 3, 3)
+    E = R_d.transpose(0, 2, 1) @ R - Rt @ R_d
     e_r = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
     if omega_d is None:
         e_w = omega_body
     else:
-        e_w = omega_body - np.einsum("nji,njk,nk->ni", R, R_d, omega_d)
+        e_w = omega_body - (Rt @ (R_d @ omega_d[:, :, None]))[:, :, 0]
     kr = np.array([gains.kr, gains.kr, gains.kr_yaw])
     kw = np.array([gains.kw, gains.kw, gains.kw_yaw])
     moment = -kr * J * e_r - kw * J * e_w + _cross(omega_body, omega_body * J)
@@ -215,13 +217,13 @@ class SE3Controller:
 
     def __call__(self, pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading) -> np.ndarray:
         # bounded: ±0.5 m·s is ±10 % of the weight at ki_z = 2
-        self.z_integral = np.clip(self.z_integral + (ref_p[:, 2] - pos[:, 2]) * self.dt, -0.5, 0.5)
+        self.z_integral = np.minimum(np.maximum(self.z_integral + (ref_p[:, 2] - pos[:, 2]) * self.dt, -0.5), 0.5)
         wrench, R_d = se3_control(
             pos, vel, R, omega_body, ref_p, ref_v, ref_a, ref_heading, self.af, self.gains, self.omega_d, self.z_integral
         )
         if self._R_d_prev is not None:
-            dR = np.einsum("nji,njk->nik", R_d, R_d - self._R_d_prev) / self.dt
+            dR = (R_d.transpose(0, 2, 1) @ (R_d - self._R_d_prev)) / self.dt
             w = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
-            self.omega_d = np.clip(w, -3.0, 3.0)  # a step in the reference is not a rate
+            self.omega_d = np.minimum(np.maximum(w, -3.0), 3.0)  # a step in the reference is not a rate
         self._R_d_prev = R_d
         return wrench

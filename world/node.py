@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import zenoh
 
@@ -40,6 +41,7 @@ from zswarm.wire.messages import (
 from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import open_client
 from zswarm.world.core import WorldCore
+from zswarm.world.latency import ReplyClock
 
 log = logging.getLogger("zswarm.world")
 
@@ -59,7 +61,7 @@ class _Inbox:
             ref = decode_reference(sample.payload.to_bytes())
             if keys.agent_id_of(sample.key_expr) != ref.sender:
                 raise DecodeError("sender does not match key")
-            self.q.put(("ref", ref))
+            self.q.put(("ref", ref, time.monotonic()))
         except DecodeError as e:
             self.reject("reference", str(e))
         except Exception as e:  # never raise into a zenoh callback
@@ -70,7 +72,7 @@ class _Inbox:
             pkt = decode_radio(sample.payload.to_bytes())
             if keys.agent_id_of(sample.key_expr) != pkt.sender:
                 raise DecodeError("sender does not match key")
-            self.q.put(("tx", pkt))
+            self.q.put(("tx", pkt, 0.0))
         except DecodeError as e:
             self.reject("radio", str(e))
         except Exception as e:
@@ -108,6 +110,7 @@ class ZenohLink:
         n: int,
         lockstep: bool,
         tick_timeout: float,
+        deadline_s: float,
         inbox: _Inbox,
         live: _Liveliness,
         stop: threading.Event,
@@ -122,6 +125,7 @@ class ZenohLink:
         self.rx_pubs = [session.declare_publisher(keys.radio_rx(run, i), congestion_control=block) for i in range(n)]
         self.uv_pubs = [session.declare_publisher(keys.uvdar(run, i), congestion_control=block) for i in range(n)]
         self._tick = -1  # the tick whose "anybody there?" wait is done
+        self.clock = ReplyClock(deadline_s)
 
     def start(self) -> None:
         self.t0 = time.monotonic()
@@ -138,6 +142,11 @@ class ZenohLink:
             self.uv_pubs[det.agent].put(det.encode())
         for frame in frames:
             self.sensor_pubs[frame.agent].put(frame.encode())
+            self.clock.sent(frame.agent, frame.tick, time.monotonic())
+
+    def _take(self, kind: str, msg, t_arrived: float) -> None:
+        if kind == "ref":
+            self.clock.received(msg.sender, msg.tick, t_arrived)
 
     def send_final(self, frames: list[SensorFrame]) -> None:
         for pub, frame in zip(self.sensor_pubs, frames):
@@ -175,9 +184,10 @@ class ZenohLink:
                 log.warning("tick %d: no answer from agents %s", tick, sorted(waiting))
                 return list(refs.values()), list(pkts.values()), waiting
             try:
-                kind, msg = self.inbox.q.get(timeout=min(remaining, 0.1))
+                kind, msg, t_arrived = self.inbox.q.get(timeout=min(remaining, 0.1))
             except queue.Empty:
                 continue
+            self._take(kind, msg, t_arrived)
             if msg.tick != tick:
                 continue
             if kind == "ref" and msg.sender in want:
@@ -190,10 +200,12 @@ class ZenohLink:
         refs, pkts = [], []
         while True:
             try:
-                kind, msg = self.inbox.q.get_nowait()
+                kind, msg, t_arrived = self.inbox.q.get_nowait()
             except queue.Empty:
                 break
+            self._take(kind, msg, t_arrived)
             (refs if kind == "ref" else pkts).append(msg)
+        self.clock.expire(time.monotonic())
         return refs, pkts
 
     def pace(self, sim_t: float) -> None:
@@ -225,7 +237,7 @@ def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, 
     wall = 0.0
     with open_client(connect) as session:
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
-        link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, inbox, live, stop)
+        link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
         subs = [
             session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
             session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
@@ -271,6 +283,7 @@ def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, 
                 wall_breakdown=lockstep,
                 max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             )
+            summary = msgspec.structs.replace(summary, **link.clock.stats(time.monotonic()), world_cpu_s=records.cpu_seconds())
             records.write(record_path or out_dir / "summary.json", summary)
             core.close()
             if recorder is not None:

@@ -91,7 +91,7 @@ class Swarm:
     def step(self, ground_height: np.ndarray | None = None) -> list[Crash]:
         """One physics step. ``ground_height`` (N,) [m] marks UAVs > 0.5 m above it airborne."""
         s = self.state
-        omega_body = np.einsum("nji,nj->ni", s.R, self._omega_world)
+        omega_body = (s.R.transpose(0, 2, 1) @ self._omega_world[:, :, None])[:, :, 0]
         self.tracker.step(self.dt)
         tr = self.tracker
         wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)

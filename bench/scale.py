@@ -1,0 +1,342 @@
+"""Scale: hundreds of UAVs as hundreds of processes, side by side with PyFlyt, in one run.
+
+    python bench/scale.py                       # the full sweep (about an hour on 2 cores)
+    python bench/scale.py --ns 9 --reps 1 --duration 2 --paces lockstep --no-pyflyt --no-write   # CI smoke
+
+For each pace (lockstep, realtime), N and repetition, ``zswarm run -n N`` on the default
+scenario (``--duration`` s of flocking after a 2 s hover, no recording) through the real
+process graph; the medians over the repetitions go in the table. Beside them, in the same
+invocation:
+
+* **in process**: the same resolved scenario with the world core and every agent's
+  brain in one process (``cli/inprocess.py``: the same world, flight stack and law, no
+  agents, no Zenoh) — what process isolation is measured against;
+* **PyFlyt** (jjshoots/PyFlyt 0.29, ``Aviary`` with N ``quadx`` drones, flight mode 7,
+  position setpoints, no rendering) over the same simulated window. PyFlyt pins
+  numpy < 2, so it runs in its own interpreter: ``--pyflyt-python`` (default
+  ``bench/.pyflyt/bin/python``; create it with
+  ``python -m venv bench/.pyflyt && bench/.pyflyt/bin/pip install PyFlyt==0.29.0``).
+  Without it that column is skipped, and the output says so.
+
+Real-time factor = simulated seconds / wall seconds of the flight loop (the world loop;
+PyFlyt's step loop); "whole run" adds start-up and shutdown (launch → exit). Writes
+``bench/RESULTS.md`` between its ``scale`` markers and ``bench/scale.png``; every run's
+summary is kept under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.metadata as md
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+HOVER_S = 2.0
+
+PYFLYT_SNIPPET = r"""
+import json, sys, time
+import numpy as np
+from PyFlyt.core import Aviary
+n, window = int(sys.argv[1]), float(sys.argv[2])
+side = int(np.ceil(np.sqrt(n)))
+xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 4.0
+start = np.column_stack([xy, np.full(n, 2.0)]).astype(float)
+t0 = time.perf_counter()
+env = Aviary(start_pos=start, start_orn=np.zeros((n, 3)), drone_type="quadx", render=False, seed=1)
+env.set_mode(7)
+env.set_all_setpoints(np.column_stack([xy + 5.0, np.zeros(n), np.full(n, 3.0)]))
+built = time.perf_counter() - t0
+steps = int(round(window / env.step_period))  # one step() is one control period (1/120 s for QuadX)
+t1 = time.perf_counter()
+for _ in range(steps):
+    env.step()
+loop = time.perf_counter() - t1
+sim = float(env.elapsed_time)
+env.disconnect()
+print(json.dumps({"n": n, "sim_s": sim, "loop_s": loop, "build_s": built, "steps": steps}))
+"""
+
+INPROCESS_SNIPPET = r"""
+import json, sys, time
+from pathlib import Path
+from zswarm.scenario import from_json
+from zswarm.cli.inprocess import run_inprocess
+import msgspec
+sc = msgspec.structs.replace(from_json(Path(sys.argv[1]).read_bytes()), record=False)
+t0 = time.perf_counter()
+core, s = run_inprocess(sc)
+print(json.dumps({"sim_s": s.sim_time_s, "loop_s": s.wall_time_s, "whole_s": time.perf_counter() - t0,
+                  "order": s.order_steady_state}))
+"""
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path) -> dict:
+    """One ``zswarm run``; returns its summary plus the bench's own wall clock."""
+    args = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", str(seed), "--pace", pace]
+    args += ["--duration", str(duration), "--hover", str(HOVER_S), "--no-record", "-q", "--out", str(out)]
+    args += ["--set", "lockstep.startup_timeout_s=900"]
+    t0 = time.monotonic()
+    res = subprocess.run(args, capture_output=True, text=True)
+    whole = time.monotonic() - t0
+    if not (out / "summary.json").exists():
+        return {"failed": (res.stderr or res.stdout).strip().splitlines()[-1:] or ["no summary"], "whole_s": whole}
+    s = json.loads((out / "summary.json").read_text())
+    s["whole_s"] = whole
+    s["rc"] = res.returncode
+    return s
+
+
+def inprocess(scenario_json: Path) -> dict:
+    res = subprocess.run([sys.executable, "-c", INPROCESS_SNIPPET, str(scenario_json)], capture_output=True, text=True)
+    if res.returncode != 0:
+        return {"failed": res.stderr.strip().splitlines()[-1:]}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def pyflyt(python: str, n: int, window: float) -> dict:
+    res = subprocess.run([python, "-c", PYFLYT_SNIPPET, str(n), str(window)], capture_output=True, text=True)
+    if res.returncode != 0:
+        return {"failed": res.stderr.strip().splitlines()[-1:]}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def row_of(runs: list[dict]) -> dict:
+    """Medians over repetitions of what the table shows."""
+    ok = [r for r in runs if "failed" not in r]
+    out: dict = {"runs": len(runs), "ok": len(ok), "failed": [r["failed"] for r in runs if "failed" in r]}
+    if not ok:
+        return out
+    rss = [sorted((r.get("agent_max_rss_mb") or {}).values()) for r in ok]
+    cpu = [sorted((r.get("agent_cpu_s") or {}).values()) for r in ok]
+    pss = [sorted((r.get("agent_pss_mb") or {}).values()) for r in ok]
+    uss = [sorted((r.get("agent_uss_mb") or {}).values()) for r in ok]
+    out.update(
+        sim_s=_median([r["sim_time_s"] for r in ok]),
+        loop_s=_median([r["wall_time_s"] for r in ok]),
+        whole_s=_median([r["whole_s"] for r in ok]),
+        rtf=_median([r["sim_time_s"] / r["wall_time_s"] if r["wall_time_s"] else None for r in ok]),
+        rtf_whole=_median([r["sim_time_s"] / r["whole_s"] for r in ok]),
+        late=_median([r.get("late_ticks") for r in ok]),
+        late_frac=_median([r["late_ticks"] / r["control_instants"] if r.get("control_instants") else None for r in ok]),
+        startup_s=_median([r.get("startup_s") for r in ok]),
+        rss_med=_median([statistics.median(x) for x in rss if x]),
+        rss_max=max((x[-1] for x in rss if x), default=None),
+        pss_med=_median([statistics.median(x) for x in pss if x]),
+        uss_med=_median([statistics.median(x) for x in uss if x]),
+        world_rss=_median([r.get("world_max_rss_mb") for r in ok]),
+        world_cpu=_median([r.get("world_cpu_s") for r in ok]),
+        agent_cpu=_median([statistics.median(x) for x in cpu if x]),
+        p50=_median([r.get("reference_latency_p50_ms") for r in ok]),
+        p99=_median([r.get("reference_latency_p99_ms") for r in ok]),
+        waiting=_median([(r.get("wall_breakdown_s") or {}).get("waiting_for_agents_s") for r in ok]),
+        physics=_median([(r.get("wall_breakdown_s") or {}).get("physics_s") for r in ok]),
+        order=_median([r["order_steady_state"] for r in ok]),
+        complete=sum(1 for r in ok if r.get("complete")),
+    )
+    return out
+
+
+def fmt(v, nd=1, pct=False):
+    if v is None:
+        return ""
+    if pct:
+        return f"{100 * v:.2f} %"
+    return f"{v:.{nd}f}"
+
+
+def table(results: dict, pyflyt_rows: dict, pyflyt_note: str) -> list[str]:
+    lines = [
+        "| pace | N | runs ok | flight wall s | real-time factor (flight) | whole run s (RTF) | late ticks | start-up s |"
+        " agent RSS MB median / max | agent PSS / USS MB | world RSS MB | CPU s world / agent median | latency p50 / p99 ms |"
+        " in process: RTF | isolation cost |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key in sorted(results, key=lambda k: (k.split(":")[0], int(k.split(":")[1]))):
+        pace, n = key.split(":")
+        r = results[key]
+        row, ip = r["row"], r.get("inprocess") or {}
+        if not row.get("ok"):
+            lines.append(f"| {pace} | {n} | 0 of {row['runs']} | failed: {row['failed'][0]} |" + " |" * 11)
+            continue
+        ip_rtf = ip["sim_s"] / ip["loop_s"] if ip.get("loop_s") else None
+        cost = row["loop_s"] / ip["loop_s"] - 1 if ip.get("loop_s") and pace == "lockstep" else None
+        lines.append(
+            f"| {pace} | {n} | {row['ok']} of {row['runs']} | {fmt(row['loop_s'])} | {fmt(row['rtf'], 2)} | "
+            f"{fmt(row['whole_s'])} ({fmt(row['rtf_whole'], 2)}) | {fmt(row['late'], 0)} ({fmt(row['late_frac'], pct=True)}) | "
+            f"{fmt(row['startup_s'])} | {fmt(row['rss_med'])} / {fmt(row['rss_max'])} | {fmt(row['pss_med'])} / {fmt(row['uss_med'])} | "
+            f"{fmt(row['world_rss'], 0)} | "
+            f"{fmt(row['world_cpu'])} / {fmt(row['agent_cpu'], 2)} | {fmt(row['p50'], 2)} / {fmt(row['p99'], 2)} | "
+            f"{fmt(ip_rtf, 2) if pace == 'lockstep' else ''} | {fmt(cost, pct=True) if cost is not None else ''} |"
+        )
+    lines += ["", "PyFlyt (same window, same invocation): " + pyflyt_note, ""]
+    if pyflyt_rows:
+        lines += ["| PyFlyt drones | sim s | step-loop wall s | real-time factor | build s |", "|---:|---:|---:|---:|---:|"]
+        for n, p in sorted(pyflyt_rows.items(), key=lambda kv: int(kv[0])):
+            if "failed" in p:
+                lines.append(f"| {n} | failed: {p['failed']} | | | |")
+            else:
+                lines.append(
+                    f"| {n} | {p['sim_s']:.1f} | {p['loop_s']:.1f} | {p['sim_s'] / p['loop_s']:.3f} | {p['build_s']:.1f} |"
+                )
+        lines.append("")
+        lockstep = {int(k.split(":")[1]): v["row"] for k, v in results.items() if k.startswith("lockstep:")}
+        for n_z, n_p in ((9, 10), (100, 100)):
+            p = pyflyt_rows.get(str(n_p))
+            z = lockstep.get(n_z)
+            if p and "failed" not in p and z and z.get("rtf"):
+                ratio = z["rtf"] / (p["sim_s"] / p["loop_s"])
+                lines.append(f"- zswarm N = {n_z} lockstep vs PyFlyt N = {n_p}: **{ratio:.1f}×** PyFlyt's real-time factor.")
+    return lines
+
+
+def plot(results: dict, pyflyt_rows: dict, path: Path) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for pace, style in (("lockstep", "o-"), ("realtime", "s--")):
+        pts = sorted(
+            (int(k.split(":")[1]), v["row"]["rtf"]) for k, v in results.items() if k.startswith(pace) and v["row"].get("rtf")
+        )
+        if pts:
+            ax.plot(*zip(*pts), style, label=f"zswarm, {pace} (processes)")
+    ip = sorted(
+        (int(k.split(":")[1]), v["inprocess"]["sim_s"] / v["inprocess"]["loop_s"])
+        for k, v in results.items()
+        if k.startswith("lockstep") and (v.get("inprocess") or {}).get("loop_s")
+    )
+    if ip:
+        ax.plot(*zip(*ip), "^:", label="zswarm, law in process")
+    pf = sorted((int(n), p["sim_s"] / p["loop_s"]) for n, p in pyflyt_rows.items() if "failed" not in p)
+    if pf:
+        ax.plot(*zip(*pf), "kx-", label="PyFlyt 0.29 Aviary")
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("UAVs")
+    ax.set_ylabel("real-time factor (flight loop)")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def provenance() -> str:
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True)
+    if dirty.stdout.strip():
+        commit += " (with uncommitted changes)"
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    vers = ", ".join(f"{p} {md.version(p)}" for p in ("eclipse-zenoh", "pybullet", "numpy"))
+    return (
+        f"commit `{commit}`, {datetime.date.today()}; {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; {vers}"
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ns", default="9,25,50,100,200,300", help="swarm sizes (default 9,25,50,100,200,300)")
+    ap.add_argument("--paces", default="lockstep,realtime", help="paces (default lockstep,realtime)")
+    ap.add_argument("--reps", type=int, default=3, help="repetitions per size and pace (default 3; medians)")
+    ap.add_argument("--duration", type=float, default=20.0, help="flocking seconds after the 2 s hover (default 20)")
+    ap.add_argument("--pyflyt-ns", default="10,100", help="PyFlyt sizes (default 10,100)")
+    ap.add_argument("--pyflyt-python", default=str(ROOT / "bench" / ".pyflyt" / "bin" / "python"))
+    ap.add_argument("--no-pyflyt", action="store_true", help="skip PyFlyt")
+    ap.add_argument("--no-inprocess", action="store_true", help="skip the in-process reference")
+    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "zswarm-scale", help="run folders and results")
+    ap.add_argument("--no-write", action="store_true", help="print the table; do not touch bench/RESULTS.md")
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    t_start = time.monotonic()
+    results: dict = {}
+    for pace in a.paces.split(","):
+        for n in (int(x) for x in a.ns.split(",")):
+            runs = []
+            for rep in range(1, a.reps + 1):
+                folder = a.out / f"{pace}-n{n}-rep{rep}"
+                s = zswarm_run(n, pace, rep, a.duration, folder)
+                runs.append(s)
+                print(
+                    f"{pace} N={n} rep {rep}: "
+                    + (
+                        f"failed ({s['failed']})"
+                        if "failed" in s
+                        else f"flight {s['wall_time_s']:.1f} s, whole {s['whole_s']:.1f} s, late {s.get('late_ticks')}, "
+                        f"start-up {s.get('startup_s')} s"
+                    ),
+                    flush=True,
+                )
+            entry: dict = {"row": row_of(runs)}
+            if pace == "lockstep" and not a.no_inprocess and (a.out / f"{pace}-n{n}-rep1" / "scenario.json").exists():
+                entry["inprocess"] = inprocess(a.out / f"{pace}-n{n}-rep1" / "scenario.json")
+                print(f"  in process N={n}: {entry['inprocess']}", flush=True)
+            results[f"{pace}:{n}"] = entry
+    pyflyt_rows: dict = {}
+    window = a.duration + HOVER_S + 5.0  # about what a zswarm run simulates (take-off included)
+    if a.no_pyflyt:
+        note = "skipped (--no-pyflyt)."
+    elif not Path(a.pyflyt_python).exists():
+        note = f"skipped: no PyFlyt interpreter at {a.pyflyt_python} (see the docstring of bench/scale.py)."
+    else:
+        note = f"{window:.0f} s simulated per size, `{Path(a.pyflyt_python).name} -c` with PyFlyt 0.29.0."
+        for n in (int(x) for x in a.pyflyt_ns.split(",")):
+            pyflyt_rows[str(n)] = pyflyt(a.pyflyt_python, n, window)
+            print(f"PyFlyt N={n}: {pyflyt_rows[str(n)]}", flush=True)
+    (a.out / "results.json").write_text(json.dumps({"results": results, "pyflyt": pyflyt_rows}, indent=1))
+    cmd = "python bench/scale.py " + " ".join(sys.argv[1:])
+    lines = [
+        f"Measured with `{cmd.strip()}`: {provenance()}. "
+        f"Default scenario (GNSS + Wi-Fi, 3D), {a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, no recording; "
+        f"medians of {a.reps} repetitions (seeds 1–{a.reps}). This invocation took {(time.monotonic() - t_start) / 60:.0f} minutes.",
+        "",
+        *table(results, pyflyt_rows, note),
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if a.no_write:
+        return 0 if all(v["row"].get("ok") for v in results.values()) else 1
+    png = ROOT / "bench" / "scale.png"
+    if plot(results, pyflyt_rows, png):
+        text += "\n\n![real-time factor against N](scale.png)\n"
+    res_md = ROOT / "bench" / "RESULTS.md"
+    doc = res_md.read_text() if res_md.exists() else "# Benchmark results\n"
+    begin, end = "<!-- scale:begin -->", "<!-- scale:end -->"
+    block = f"{begin}\n{text}\n{end}"
+    if begin in doc and end in doc:
+        doc = doc[: doc.index(begin)] + block + doc[doc.index(end) + len(end) :]
+    else:
+        doc = doc.rstrip() + "\n\n## Scale\n\n" + block + "\n"
+    res_md.write_text(doc)
+    print(f"wrote {res_md} and {png}")
+    return 0 if all(v["row"].get("ok") for v in results.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

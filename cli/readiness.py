@@ -1,0 +1,98 @@
+"""Who is up: liveliness tokens, measured — not waited for blindly.
+
+:func:`watch` runs in its own small process (``zswarm watch``), so that the launcher
+never holds a Zenoh session while it forks children. It prints one line per change of
+a run's liveliness tokens, ``+ agent 3`` or ``- world 0``, and exits when its stdin
+closes (the launcher went away) or on SIGTERM. :class:`Readiness` is the launcher's
+side: it reads those lines in a thread and answers "who is up now?".
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+#: Launch at most this many agents that are not yet up, per core: enough to keep the
+#: cores busy with imports and handshakes, few enough that none starves for minutes.
+STARTING_PER_CORE = 4
+
+
+def watch(connect: str, run: str) -> int:
+    """Print ``+ role i`` / ``- role i`` for every liveliness change of run ``run``."""
+    import zenoh
+
+    from zswarm.wire import keys
+    from zswarm.wire.session import open_client
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    out_lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        parts = str(sample.key_expr).split("/")
+        sign = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
+        with out_lock:
+            try:
+                print(f"{sign} {parts[-2]} {parts[-1]}", flush=True)
+            except (BrokenPipeError, ValueError):
+                stop.set()
+
+    def stdin_closed() -> None:
+        sys.stdin.read()  # returns at EOF
+        stop.set()
+
+    threading.Thread(target=stdin_closed, daemon=True).start()
+    with open_client(connect) as session:
+        sub = session.liveliness().declare_subscriber(keys.alive(run, "*", "*"), on_sample, history=True)
+        print(f"zswarm watch: following the liveliness tokens of run {run} at {connect}", file=sys.stderr, flush=True)
+        while not stop.wait(0.2):
+            pass
+        sub.undeclare()
+    return 0
+
+
+class Readiness:
+    """The launcher's view of a ``zswarm watch`` child: who is up, and since when."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self._lock = threading.Lock()
+        self._up: dict[tuple[str, int], float] = {}  # (role, id) -> monotonic time it came up
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            parts = line.split()
+            if len(parts) != 3 or not parts[2].isdigit():
+                continue
+            key = (parts[1], int(parts[2]))
+            with self._lock:
+                if parts[0] == "+":
+                    self._up.setdefault(key, time.monotonic())
+                else:
+                    self._up.pop(key, None)
+
+    def up(self, role: str) -> set[int]:
+        with self._lock:
+            return {i for r, i in self._up if r == role}
+
+    def is_up(self, role: str, i: int) -> bool:
+        with self._lock:
+            return (role, i) in self._up
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
+        try:
+            self.proc.wait(timeout=3)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
