@@ -1,0 +1,28 @@
+"""The scale benchmark keeps working: its smoke version (N = 9, a few seconds, no PyFlyt)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_scale_bench_smoke(tmp_path):
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "scale.py"), "--ns", "9", "--reps", "1", "--duration", "2"]
+        + ["--paces", "lockstep", "--no-pyflyt", "--no-write", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-2000:] + res.stdout[-2000:]
+    assert "| lockstep | 9 | 1 of 1 |" in res.stdout
+    assert "PyFlyt (same window, same invocation): skipped (--no-pyflyt)." in res.stdout
+    row = json.loads((tmp_path / "results.json").read_text())["results"]["lockstep:9"]
+    assert row["row"]["late"] == 0 and row["row"]["rtf"] > 0 and row["row"]["startup_s"] > 0
+    assert row["inprocess"]["sim_s"] == pytest.approx(row["row"]["sim_s"])  # the same flight, in process
