@@ -138,7 +138,7 @@ class _Answerer:
     def __init__(self, brain: Brain, need_radio: bool, ref_pub, tx_pub, done: threading.Event):
         self.brain, self.need_radio = brain, need_radio
         self.ref_pub, self.tx_pub, self.done = ref_pub, tx_pub, done
-        self.lock = threading.Lock()  # the three subscribers may call from different threads
+        self.lock = threading.Lock()  # the callback thread and the main loop's end
         self.latest: SensorFrame | None = None  # the newest own-sensor frame
         self.heard_tick = -1  # the newest tick whose radio delivery (or UVDAR tracks) arrived
         self.answered_tick = -1
@@ -185,28 +185,35 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
         tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
         answer = _Answerer(brain, sc.sensing == "gnss", ref_pub, tx_pub, done)
 
-        def intake(kind: str, decode):
-            def on_sample(sample: zenoh.Sample) -> None:
-                try:
-                    msg = decode(sample.payload.to_bytes())
-                    if msg.agent != agent_id:
-                        raise DecodeError("addressed to another agent")
-                except Exception as e:  # never raise into a zenoh callback
-                    rejects.add(kind, str(e))
-                    return
-                try:
-                    answer.handle(kind, msg)
-                except Exception:
-                    log.exception("agent %d failed on a %s message", agent_id, kind)
-                    failed.set()
-                    done.set()
+        # what the world sends this agent, by the last part(s) of the key
+        inputs = {
+            keys.sensors(run, agent_id): ("sensors", decode_sensors),
+            keys.radio_rx(run, agent_id): ("radio", decode_delivery),
+            keys.uvdar(run, agent_id): ("uvdar", decode_detections),
+        }
 
-            return on_sample
+        def on_sample(sample: zenoh.Sample) -> None:
+            kind, decode = inputs.get(str(sample.key_expr), ("unknown", None))
+            try:
+                if decode is None:
+                    raise DecodeError(f"not an input key: {sample.key_expr}")
+                msg = decode(sample.payload.to_bytes())
+                if msg.agent != agent_id:
+                    raise DecodeError("addressed to another agent")
+            except Exception as e:  # never raise into a zenoh callback
+                rejects.add(kind, str(e))
+                return
+            try:
+                answer.handle(kind, msg)
+            except Exception:
+                log.exception("agent %d failed on a %s message", agent_id, kind)
+                failed.set()
+                done.set()
 
         subs = [
-            session.declare_subscriber(keys.sensors(run, agent_id), intake("sensors", decode_sensors)),
-            session.declare_subscriber(keys.radio_rx(run, agent_id), intake("radio", decode_delivery)),
-            session.declare_subscriber(keys.uvdar(run, agent_id), intake("uvdar", decode_detections)),
+            # one subscriber (one callback thread) for all three inputs, in the order they
+            # arrive; our own reference (same key space) does not come back to us
+            session.declare_subscriber(keys.agent_inputs(run, agent_id), on_sample, allowed_origin=zenoh.Locality.REMOTE),
             session.liveliness().declare_subscriber(keys.alive(run, "world", 0), world.on_sample, history=True),
         ]
         # the token comes last: once the world sees it, everything above is in place

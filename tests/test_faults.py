@@ -207,8 +207,8 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
                 for b in payloads:
                     pub.put(b)
                 pub.undeclare()
-                if owner:
-                    expected[owner] += len(payloads)
+                for who in [owner] if isinstance(owner, str) else owner or ():
+                    expected[who] += len(payloads)
 
             def sensors(k, x):
                 return SensorFrame(k, 1, 1.0, Phase.FLOCK, (x, 2.0, 5.0), (0.0, 0.0, 0.0), 0.0, 5.0).encode()
@@ -234,12 +234,13 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
                 put(keys.sensors(run, i), _hostile_payloads(rng, sensors, i, j), f"agent-{i}")
                 put(keys.radio_rx(run, i), _hostile_payloads(rng, delivery, i, j), f"agent-{i}")
                 put(keys.uvdar(run, i), _hostile_payloads(rng, detections, i, j), f"agent-{i}")
-                put(keys.reference(run, i), _hostile_payloads(rng, reference, i, j), "world")
+                # agent i's one subscriber covers its key space: it rejects these too
+                put(keys.reference(run, i), _hostile_payloads(rng, reference, i, j), ["world", f"agent-{i}"])
                 put(keys.radio_tx(run, i), _hostile_payloads(rng, packet, i, j), "world")
                 # another run's keys reach nobody of this run
                 put(keys.sensors("someotherrun", i), _hostile_payloads(rng, sensors, i, j), None)
             # a reference that decodes but would fly a UAV out of the world
-            put(keys.reference(run, 0), [Reference(0, 1, 1.0, (9.0e4, 0.0, 5.0), 0.0).encode()] * 5, "world")
+            put(keys.reference(run, 0), [Reference(0, 1, 1.0, (9.0e4, 0.0, 5.0), 0.0).encode()] * 5, ["world", "agent-0"])
             # liveliness tokens for agents that do not exist
             tokens = [session.liveliness().declare_token(keys.alive(run, "agent", k)) for k in ("99", "x")]
             time.sleep(1.0)

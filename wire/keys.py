@@ -34,6 +34,11 @@ def uvdar(run: str, i: int | str) -> str:
     return f"zswarm/{run}/agent/{i}/uvdar"
 
 
+def agent_inputs(run: str, i: int | str) -> str:
+    """Every key the world publishes to agent i (and agent i's own reference key)."""
+    return f"zswarm/{run}/agent/{i}/**"
+
+
 def reference(run: str, i: int | str) -> str:
     return f"zswarm/{run}/agent/{i}/reference"
 
