@@ -1,39 +1,98 @@
-"""``python -m zswarm.agent``: one UAV's agent process, as ``zswarm agent`` (same options).
+"""``python -m zswarm.agent`` (and ``zswarm agent``, the same options): one UAV's agent process.
 
-The launcher starts agents this way: without click and the scenario-tree CLI, an agent
-process imports ≈ 0.1 s less and holds ≈ 5 MB less (bench/RESULTS.md), which is what
-hundreds of them on a few cores need.
+An agent stands alone: every option has an environment variable (``ZSWARM_AGENT_ID``,
+``ZSWARM_RUN``, ``ZSWARM_CONNECT``, ``ZSWARM_LISTEN``), the id may come from a host name
+ending in an ordinal (``agent-7`` → 7, as a Kubernetes StatefulSet names its pods), and
+without ``--scenario`` it fetches the resolved scenario from the world of its run over
+Zenoh. The launcher starts agents this way: without click and the scenario-tree CLI an
+agent process imports ≈ 0.1 s less and holds ≈ 5 MB less.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import socket
 import sys
 from pathlib import Path
+
+from zswarm.wire.session import ENV_AGENT_ID, ENV_CONNECT, ENV_LISTEN, ENV_RUN, agent_id_from_hostname, endpoint_list
+
+EXIT_BAD_INPUT = 2
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line and exit 2, as every zswarm command
-        sys.stderr.write(f"zswarm agent: error: {message}\n")
-        sys.exit(2)
+        sys.stderr.write(f"zswarm: error: {message}\n")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = _Parser(
+        prog="zswarm agent",
+        description="Run one UAV's agent process: sensors in, flocking reference out.",
+        epilog="Every option also comes from its environment variable; the id from a host name ending in -<n>.",
+    )
+    ap.add_argument("--id", dest="agent_id", default=None, help=f"this UAV's id, 0..N-1 (env {ENV_AGENT_ID}; host name ordinal)")
+    ap.add_argument(
+        "--scenario", dest="scenario_path", type=Path, default=None, help="resolved scenario.json (default: ask the world)"
+    )
+    ap.add_argument("--run", dest="run_id", default=None, help=f"run id, needed without --scenario (env {ENV_RUN})")
+    ap.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        help=f"router endpoint, repeatable, e.g. tcp/127.0.0.1:7447 (env {ENV_CONNECT})",
+    )
+    ap.add_argument("--listen", action="append", default=None, help=f"also listen here, as a peer (env {ENV_LISTEN})")
+    ap.add_argument("--record", dest="record_path", type=Path, default=None, help="write an exit record (JSON) here")
+    ap.add_argument(
+        "--scenario-timeout", type=float, default=120.0, help="how long to wait for the world's scenario [s] (default 120)"
+    )
+    return ap
 
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
-    ap = _Parser(prog="python -m zswarm.agent", description="Run one UAV's agent process.")
-    ap.add_argument("--id", dest="agent_id", type=int, required=True, help="this UAV's id, 0..N-1")
-    ap.add_argument("--scenario", dest="scenario_path", type=Path, required=True, help="resolved scenario.json")
-    ap.add_argument("--connect", required=True, help="router endpoint, e.g. tcp/127.0.0.1:7447")
-    ap.add_argument("--record", dest="record_path", type=Path, default=None, help="write an exit record here")
+    ap = parser()
     a = ap.parse_args(argv)
-    if a.agent_id < 0:
-        ap.error(f"--id: {a.agent_id} is not a valid id (0 or more)")
-    if not a.scenario_path.is_file():
+    env = os.environ
+    raw_id = a.agent_id if a.agent_id is not None else env.get(ENV_AGENT_ID)
+    if raw_id is None:
+        from_host = agent_id_from_hostname(socket.gethostname())
+        if from_host is None:
+            ap.error(f"no agent id: give --id, set {ENV_AGENT_ID}, or run on a host named like agent-7")
+        raw_id = str(from_host)
+    if not str(raw_id).isdigit():
+        ap.error(f"--id: {raw_id!r} is not a valid id (0 or more)")
+    a.agent_id = int(raw_id)
+    a.connect = endpoint_list(a.connect if a.connect is not None else env.get(ENV_CONNECT))
+    if not a.connect:
+        ap.error(f"no router endpoint: give --connect or set {ENV_CONNECT}")
+    a.listen = endpoint_list(a.listen if a.listen is not None else env.get(ENV_LISTEN))
+    a.run_id = a.run_id if a.run_id is not None else env.get(ENV_RUN)
+    if a.scenario_path is not None and not a.scenario_path.is_file():
         ap.error(f"--scenario: {a.scenario_path} does not exist")
+    if a.scenario_path is None and not a.run_id:
+        ap.error(f"without --scenario the agent needs its run id: give --run or set {ENV_RUN}")
+    if a.scenario_timeout <= 0:
+        ap.error("--scenario-timeout: must be > 0")
     return a
 
 
-if __name__ == "__main__":
-    args = parse()
-    from zswarm.agent.node import main
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
+    from zswarm.agent.node import main as agent_main
 
-    sys.exit(main(args.agent_id, args.scenario_path, args.connect, args.record_path))
+    return agent_main(
+        args.agent_id,
+        args.scenario_path,
+        args.connect,
+        args.record_path,
+        run_id=args.run_id,
+        listen=args.listen,
+        scenario_timeout=args.scenario_timeout,
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import zenoh
 
@@ -43,7 +44,7 @@ from zswarm.wire.messages import (
     decode_sensors,
 )
 from zswarm.wire.rejects import Rejects
-from zswarm.wire.session import open_client
+from zswarm.wire.session import Endpoints, endpoint_list, open_client
 
 log = logging.getLogger("zswarm.agent")
 
@@ -170,7 +171,14 @@ class _Answerer:
             self.answered_tick = f.tick
 
 
-def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, record_path: Path | None = None) -> int:
+def run_agent(
+    agent_id: int,
+    sc: Scenario,
+    connect: Endpoints,
+    stop: threading.Event,
+    record_path: Path | None = None,
+    listen: Endpoints = (),
+) -> int:
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
     brain = Brain(agent_id, sc.flocking, sc.resolved_mode, sc.uvdar.filter)
@@ -179,7 +187,7 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
     done = threading.Event()
     failed = threading.Event()  # the brain raised: exit 1
 
-    with open_client(connect) as session:
+    with open_client(connect, listen) as session:
         block = zenoh.CongestionControl.BLOCK
         ref_pub = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
         tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
@@ -272,17 +280,65 @@ def run_agent(agent_id: int, sc: Scenario, connect: str, stop: threading.Event, 
     return rc
 
 
-def main(agent_id: int, scenario_path: Path, connect: str, record_path: Path | None = None) -> int:
+#: Exit code when the world never served the scenario (as "no world after WORLD_STARTUP_S").
+EXIT_NO_WORLD = 3
+
+
+def fetch_scenario(connect: Endpoints, run: str, timeout_s: float, stop: threading.Event) -> bytes | None:
+    """The resolved scenario the world of run ``run`` serves (``keys.scenario``), asked
+    for every half second until ``timeout_s`` [s]; None if it never answered."""
+    deadline = time.monotonic() + timeout_s
+    with open_client(connect) as session:
+        while not stop.is_set() and time.monotonic() < deadline:
+            for reply in session.get(keys.scenario(run), timeout=2.0):
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+            stop.wait(0.5)
+    return None
+
+
+def main(
+    agent_id: int,
+    scenario_path: Path | None,
+    connect: Endpoints,
+    record_path: Path | None = None,
+    run_id: str | None = None,
+    listen: Endpoints = (),
+    scenario_timeout: float = 120.0,
+) -> int:
+    """The agent process: its scenario from ``scenario_path``, or else from the world of
+    run ``run_id`` over Zenoh; then fly until the run ends."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if scenario_path is not None:
+        data = Path(scenario_path).read_bytes()
+    else:
+        assert run_id
+        log.info(
+            "agent %d: asking the world of run %s for the scenario at %s", agent_id, run_id, ", ".join(endpoint_list(connect))
+        )
+        fetched = fetch_scenario(connect, run_id, scenario_timeout, stop)
+        if fetched is None:
+            if not stop.is_set():
+                log.error("no world of run %s served its scenario within %.0f s; exiting", run_id, scenario_timeout)
+            return EXIT_NO_WORLD
+        data = fetched
     try:
-        sc = from_json(Path(scenario_path).read_bytes())
+        sc = from_json(data)
     except ScenarioError as e:
         log.error("%s", e)
+        return 2
+    if run_id and sc.run_id != run_id:
+        if sc.run_id:
+            log.error("the scenario is for run %s, not %s", sc.run_id, run_id)
+            return 2
+        sc = msgspec.structs.replace(sc, run_id=run_id)
+    if not sc.run_id:
+        log.error("no run id: the scenario has none; give --run or set ZSWARM_RUN")
         return 2
     if not 0 <= agent_id < sc.agents:
         log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
         return 2
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return run_agent(agent_id, sc, connect, stop, record_path)
+    return run_agent(agent_id, sc, connect, stop, record_path, listen)

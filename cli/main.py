@@ -29,8 +29,57 @@ def cli():
     """
 
 
+def scenario_options(f):
+    """What sets a scenario, shared by ``run`` and ``scenario``: the file, the flags of the
+    tree, the few hand-made flags, --set and --fault."""
+    f = tree_options(f)
+    f = click.option(
+        "--fault",
+        "faults",
+        multiple=True,
+        metavar='"t=30 kill agent=3"',
+        help="a scripted fault (repeatable; added to the file's [[faults]]); see the README",
+    )(f)
+    f = click.option("--no-record", is_flag=True, help="do not write recording.rrd")(f)
+    f = click.option(
+        "--set",
+        "sets",
+        multiple=True,
+        metavar="SECTION.KEY=VALUE",
+        help="any scenario setting, e.g. --set wifi.loss=0.2 (repeatable; applied after the other flags; see zswarm schema)",
+    )(f)
+    f = click.option(
+        "--uvdar-cameras", type=click.IntRange(1, 16), default=None, help="cameras evenly spaced in yaw  [default: 2]"
+    )(f)
+    f = click.option("--wifi-partition", default=None, metavar="0,1|2,3", help="radio groups that cannot hear each other")(f)
+    f = click.option(
+        "--wifi-burst",
+        default=None,
+        metavar="PE,PX[,LB[,LG]]",
+        help="Gilbert–Elliott: P(good→bad), P(bad→good), loss when bad (1), when good (0)",
+    )(f)
+    return click.argument("scenario_file", required=False, type=click.Path(dir_okay=False, path_type=Path))(f)
+
+
+def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree) -> Sources:
+    """The scenario's sources in their order (file < flags < --set), checked; ScenarioError on bad input."""
+    src = Sources(scenario_file)
+    src.tree_flags(tree)
+    if wifi_burst is not None:
+        b = _csv_floats(wifi_burst, "--wifi-burst", (2, 4))
+        src.flag("--wifi-burst", "wifi.burst", dict(zip(("p_enter", "p_exit", "loss_bad", "loss_good"), b)))
+    if wifi_partition is not None:
+        src.flag("--wifi-partition", "wifi.partitions", _groups(wifi_partition, "--wifi-partition"))
+    if uvdar_cameras is not None:
+        src.flag("--uvdar-cameras", "uvdar.cameras_deg", [90.0 + 360.0 * k / uvdar_cameras for k in range(uvdar_cameras)])
+    if no_record:
+        src.flag("--no-record", "record", False)
+    src.sets(sets)
+    src.faults(faults)
+    return src
+
+
 @cli.command()
-@click.argument("scenario_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--seeds", type=click.IntRange(1, 1000), default=None, help="run K seeds (--seed, --seed+1, ...) and tabulate them")
 @click.option(
     "--out",
@@ -38,33 +87,10 @@ def cli():
     default=None,
     help="run folder  [default: a new folder under runs/]",
 )
-@click.option(
-    "--wifi-burst",
-    default=None,
-    metavar="PE,PX[,LB[,LG]]",
-    help="Gilbert–Elliott: P(good→bad), P(bad→good), loss when bad (1), when good (0)",
-)
-@click.option("--wifi-partition", default=None, metavar="0,1|2,3", help="radio groups that cannot hear each other")
-@click.option("--uvdar-cameras", type=click.IntRange(1, 16), default=None, help="cameras evenly spaced in yaw  [default: 2]")
-@click.option(
-    "--set",
-    "sets",
-    multiple=True,
-    metavar="SECTION.KEY=VALUE",
-    help="any scenario setting, e.g. --set wifi.loss=0.2 (repeatable; applied after the other flags; see zswarm schema)",
-)
 @click.option("--report", "make_report", is_flag=True, help="write report.md and PNG figures at the end")
 @click.option("--view", is_flag=True, help="stream live to the rerun viewer (the web viewer on 127.0.0.1 without a display)")
-@click.option("--no-record", is_flag=True, help="do not write recording.rrd")
-@click.option(
-    "--fault",
-    "faults",
-    multiple=True,
-    metavar='"t=30 kill agent=3"',
-    help="a scripted fault (repeatable; added to the file's [[faults]]); see the README",
-)
 @click.option("-q", "--quiet", is_flag=True, help="no progress output")
-@tree_options
+@scenario_options
 def run(
     scenario_file,
     seeds,
@@ -89,19 +115,7 @@ def run(
     completed, 1 when a process failed, 2 for bad input, 130 when interrupted.
     """
     try:
-        src = Sources(scenario_file)
-        src.tree_flags(tree)
-        if wifi_burst is not None:
-            b = _csv_floats(wifi_burst, "--wifi-burst", (2, 4))
-            src.flag("--wifi-burst", "wifi.burst", dict(zip(("p_enter", "p_exit", "loss_bad", "loss_good"), b)))
-        if wifi_partition is not None:
-            src.flag("--wifi-partition", "wifi.partitions", _groups(wifi_partition, "--wifi-partition"))
-        if uvdar_cameras is not None:
-            src.flag("--uvdar-cameras", "uvdar.cameras_deg", [90.0 + 360.0 * k / uvdar_cameras for k in range(uvdar_cameras)])
-        if no_record:
-            src.flag("--no-record", "record", False)
-        src.sets(sets)
-        src.faults(faults)
+        src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
         sc = src.resolve()
         runs = [sc] if seeds is None else [src.resolve(seed=sc.seed + k) for k in range(seeds)]
     except ScenarioError as e:
@@ -172,6 +186,34 @@ def schema(output):
         click.echo(text, nl=False)
     else:
         output.write_text(text)
+
+
+@cli.command("scenario")
+@click.option(
+    "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="write it here  [default: stdout]"
+)
+@click.option("--run", "run_id", default=None, help="give it a run id (1-64 of A-Z a-z 0-9 _ -), as the launcher does")
+@scenario_options
+def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree):
+    """Resolve a scenario without running it: the scenario.json a world (or an agent) takes.
+
+    The same SCENARIO_FILE, flags, --set and --fault as zswarm run; every default filled
+    in, every value checked."""
+    from zswarm.scenario import to_json
+    from zswarm.wire.keys import check_run_id
+
+    try:
+        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
+        if run_id is not None:
+            sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id))
+    except (ScenarioError, ValueError) as e:
+        raise click.UsageError(str(e)) from None
+    data = to_json(sc)
+    if output is None:
+        click.echo(data.decode())
+    else:
+        output.write_bytes(data)
+        click.echo(f"wrote {output}", err=True)
 
 
 def _start_live_viewer():
@@ -282,23 +324,84 @@ def report(run_dir):
         raise click.UsageError(str(e)) from None
 
 
+_CONNECT = click.option(
+    "--connect",
+    multiple=True,
+    envvar="ZSWARM_CONNECT",
+    help="router endpoint, e.g. tcp/127.0.0.1:7447; repeatable (env ZSWARM_CONNECT, several separated by spaces or commas)",
+)
+_LISTEN = click.option(
+    "--listen",
+    multiple=True,
+    envvar="ZSWARM_LISTEN",
+    help="also listen on this endpoint, as a peer others may connect to (env ZSWARM_LISTEN)",
+)
+
+
+def _endpoints(values, flag: str, required: bool = True) -> list[str]:
+    from zswarm.wire.session import endpoint_list
+
+    out = endpoint_list(list(values))
+    if required and not out:
+        raise click.UsageError(f"no {flag} endpoint: give {flag} or set ZSWARM_{flag.strip('-').upper()}")
+    return out
+
+
 @cli.command()
-@click.option("--listen", default="tcp/127.0.0.1:7447", show_default=True, help="endpoint to listen on")
-def router(listen):
-    """Run a Zenoh router (multicast scouting off) on one explicit endpoint."""
+@click.option(
+    "--listen",
+    multiple=True,
+    envvar="ZSWARM_LISTEN",
+    help="endpoint to listen on, repeatable (env ZSWARM_LISTEN)  [default: tcp/127.0.0.1:7447]",
+)
+@click.option(
+    "--connect",
+    multiple=True,
+    envvar="ZSWARM_CONNECT",
+    help="another router to link to, repeatable: a mesh, one router per host (env ZSWARM_CONNECT)",
+)
+def router(listen, connect):
+    """Run a Zenoh router (multicast scouting off) on explicit endpoints, optionally linked to other routers."""
     from zswarm.cli.router import main as router_main
 
-    sys.exit(router_main(listen))
+    sys.exit(
+        router_main(_endpoints(listen, "--listen", False) or ["tcp/127.0.0.1:7447"], _endpoints(connect, "--connect", False))
+    )
+
+
+@cli.command()
+@_CONNECT
+@click.option("--run", "run_id", required=True, envvar="ZSWARM_RUN", help="run id (env ZSWARM_RUN)")
+@click.option("--role", type=click.Choice(["agent", "world"]), default="agent", show_default=True)
+@click.option(
+    "--id", "agent_id", default=None, envvar="ZSWARM_AGENT_ID", help="agent id (env ZSWARM_AGENT_ID; host name ordinal)"
+)
+@click.option("--timeout", type=click.FloatRange(min=0.1), default=5.0, show_default=True, help="how long to look [s]")
+def health(connect, run_id, role, agent_id, timeout):
+    """Exit 0 when the process's liveliness token is visible (a container health check), else 1."""
+    import socket
+
+    from zswarm.cli.readiness import health as health_main
+    from zswarm.wire.session import agent_id_from_hostname
+
+    if role == "world":
+        i = 0
+    else:
+        raw = agent_id if agent_id is not None else agent_id_from_hostname(socket.gethostname())
+        if raw is None or not str(raw).isdigit():
+            raise click.UsageError("no agent id: give --id, set ZSWARM_AGENT_ID, or run on a host named like agent-7")
+        i = int(raw)
+    sys.exit(health_main(_endpoints(connect, "--connect"), run_id, role, i, timeout))
 
 
 @cli.command(hidden=True)
-@click.option("--connect", required=True, help="router endpoint, e.g. tcp/127.0.0.1:7447")
-@click.option("--run", "run_id", required=True, help="run id")
+@_CONNECT
+@click.option("--run", "run_id", required=True, envvar="ZSWARM_RUN", help="run id (env ZSWARM_RUN)")
 def watch(connect, run_id):
     """Print a run's liveliness changes, one line each (+ agent 3, - world 0); the launcher reads them."""
     from zswarm.cli.readiness import watch as watch_main
 
-    sys.exit(watch_main(connect, run_id))
+    sys.exit(watch_main(_endpoints(connect, "--connect"), run_id))
 
 
 @cli.command()
@@ -307,9 +410,11 @@ def watch(connect, run_id):
     "scenario_path",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     required=True,
-    help="resolved scenario.json",
+    help="resolved scenario.json (zswarm scenario FILE -o scenario.json writes one)",
 )
-@click.option("--connect", required=True, help="router endpoint, e.g. tcp/127.0.0.1:7447")
+@_CONNECT
+@_LISTEN
+@click.option("--run", "run_id", default=None, envvar="ZSWARM_RUN", help="run id, when the scenario has none (env ZSWARM_RUN)")
 @click.option(
     "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="run folder for metrics.csv and summary.json"
 )
@@ -320,35 +425,34 @@ def watch(connect, run_id):
     default=None,
     help="where to write the world's record  [default: OUT/summary.json]",
 )
-def world(scenario_path, connect, out, record_path):
-    """Run the world process: terrain, quadrotors, flight stack, radio medium, metrics."""
+def world(scenario_path, connect, listen, run_id, out, record_path):
+    """Run the world process: terrain, quadrotors, flight stack, radio medium, metrics.
+
+    It serves the resolved scenario to agents started without one (zswarm/<run>/scenario)."""
     from zswarm.world.node import main as world_main
 
-    sys.exit(world_main(scenario_path, connect, out, record_path))
+    sys.exit(
+        world_main(
+            scenario_path,
+            _endpoints(connect, "--connect"),
+            out,
+            record_path,
+            run_id=run_id,
+            listen=_endpoints(listen, "--listen", False),
+        )
+    )
 
 
-@cli.command()
-@click.option("--id", "agent_id", type=click.IntRange(0), required=True, help="this UAV's id, 0..N-1")
-@click.option(
-    "--scenario",
-    "scenario_path",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    required=True,
-    help="resolved scenario.json",
+@cli.command(
+    context_settings={"ignore_unknown_options": True, "allow_extra_args": True, "help_option_names": []},
+    add_help_option=False,
 )
-@click.option("--connect", required=True, help="router endpoint, e.g. tcp/127.0.0.1:7447")
-@click.option(
-    "--record",
-    "record_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="write an exit record (JSON: reject counts, max RSS) here",
-)
-def agent(agent_id, scenario_path, connect, record_path):
-    """Run one UAV's agent process: sensors in, flocking reference out."""
-    from zswarm.agent.node import main as agent_main
+@click.argument("args", nargs=-1, type=click.UNPROCESSED)
+def agent(args):
+    """Run one UAV's agent process: sensors in, flocking reference out (zswarm agent --help)."""
+    from zswarm.agent.__main__ import main as agent_main  # one parser for both entry points
 
-    sys.exit(agent_main(agent_id, scenario_path, connect, record_path))
+    sys.exit(agent_main(list(args)))
 
 
 def main(argv=None) -> None:

@@ -20,7 +20,7 @@ import time
 STARTING_PER_CORE = 4
 
 
-def watch(connect: str, run: str) -> int:
+def watch(connect: list[str], run: str) -> int:
     """Print ``+ role i`` / ``- role i`` for every liveliness change of run ``run``."""
     import zenoh
 
@@ -52,6 +52,25 @@ def watch(connect: str, run: str) -> int:
             pass
         sub.undeclare()
     return 0
+
+
+def health(connect: list[str], run: str, role: str, i: int, timeout_s: float) -> int:
+    """Exit code 0 when the liveliness token of ``role`` ``i`` of run ``run`` is visible
+    at ``connect`` within ``timeout_s`` [s], else 1: a container health check."""
+    import zenoh  # noqa: F401  (the session below needs it loaded)
+
+    from zswarm.wire import keys
+    from zswarm.wire.session import open_client
+
+    deadline = time.monotonic() + timeout_s
+    with open_client(connect) as session:
+        while time.monotonic() < deadline:
+            wait = max(0.1, min(1.0, deadline - time.monotonic()))
+            for reply in session.liveliness().get(keys.alive(run, role, i), timeout=wait):
+                if reply.ok is not None:
+                    return 0
+            time.sleep(0.1)
+    return 1
 
 
 class Readiness:

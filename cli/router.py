@@ -1,4 +1,5 @@
-"""The Zenoh router process: a Python session in router mode on one explicit endpoint."""
+"""The Zenoh router process: a Python session in router mode on explicit endpoints,
+optionally linked to other routers (a mesh, one router per host)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,16 @@ import threading
 
 import zenoh
 
-from zswarm.wire.session import router_config
+from zswarm.wire.session import Endpoints, endpoint_list, router_config
 
 
-def main(listen: str) -> int:
+def main(listen: Endpoints, connect: Endpoints = ()) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(router_config(listen)):
-        print(f"zswarm router listening on {listen}", flush=True)
+    with zenoh.open(router_config(listen, connect)):
+        links = f", linked to {', '.join(endpoint_list(connect))}" if endpoint_list(connect) else ""
+        print(f"zswarm router listening on {', '.join(endpoint_list(listen))}{links}", flush=True)
         while not stop.wait(0.5):
             pass
     print("zswarm router stopped", flush=True)
@@ -24,4 +26,4 @@ def main(listen: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]))
+    sys.exit(main(sys.argv[1], sys.argv[2:]))

@@ -37,7 +37,12 @@ def test_help_lists_the_commands_and_flocking_options():
 
 @pytest.mark.parametrize(
     "args",
-    [["--id", "-1", "--scenario", "x.json", "--connect", "tcp/127.0.0.1:1"], ["--id", "2"], ["--id", "x"]],
+    [
+        ["--id", "-1", "--scenario", "x.json", "--connect", "tcp/127.0.0.1:1"],
+        ["--id", "2"],
+        ["--id", "x", "--connect", "tcp/127.0.0.1:1"],
+        ["--id", "2", "--connect", "tcp/127.0.0.1:1"],  # neither --scenario nor --run
+    ],
 )
 def test_the_light_agent_entry_point_rejects_bad_input_in_one_line(args, tmp_path):
     import subprocess
@@ -46,7 +51,7 @@ def test_the_light_agent_entry_point_rejects_bad_input_in_one_line(args, tmp_pat
     res = subprocess.run([sys.executable, "-m", "zswarm.agent", *args], capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("zswarm agent: error:"), res.stderr
+    assert len(lines) == 1 and lines[0].startswith("zswarm: error:"), res.stderr
 
 
 @pytest.mark.parametrize(

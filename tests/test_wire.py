@@ -145,3 +145,14 @@ def test_detections_round_trip_and_reject_garbage():
         decode_detections(Detections(1, 4, 0.8, d).encode()[:-3])
     with pytest.raises(DecodeError):  # a sensor frame is not a detection list
         decode_detections(_frame().encode())
+
+
+def test_endpoints_from_flags_and_environment_and_the_ordinal_of_a_host_name():
+    from zswarm.wire.session import agent_id_from_hostname, endpoint_list
+
+    assert endpoint_list("tcp/10.0.0.1:7447,tcp/10.0.0.2:7447") == ["tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447"]
+    assert endpoint_list(["tcp/a:1", " tcp/b:2  tcp/c:3 "]) == ["tcp/a:1", "tcp/b:2", "tcp/c:3"]
+    assert endpoint_list(None) == [] and endpoint_list("") == []
+    assert agent_id_from_hostname("agent-7") == 7
+    assert agent_id_from_hostname("zswarm-agent-12.zswarm.default.svc.cluster.local") == 12
+    assert agent_id_from_hostname("agent") is None and agent_id_from_hostname("agent-7x") is None

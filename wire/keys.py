@@ -6,6 +6,7 @@
 ``zswarm/<run>/agent/<i>/reference``  agent i -> world: position + heading reference
 ``zswarm/<run>/radio/tx/<i>``         agent i -> medium (in the world): its GNSS state
 ``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
+``zswarm/<run>/scenario``             queryable (world): the resolved scenario, for agents started without it
 """
 
 from __future__ import annotations
@@ -45,6 +46,11 @@ def reference(run: str, i: int | str) -> str:
 
 def radio_tx(run: str, i: int | str) -> str:
     return f"zswarm/{run}/radio/tx/{i}"
+
+
+def scenario(run: str) -> str:
+    """The world's queryable: the resolved scenario of the run (``scenario.json``)."""
+    return f"zswarm/{run}/scenario"
 
 
 def alive(run: str, role: str, i: int | str) -> str:

@@ -7,6 +7,8 @@ machine never discover each other and a frozen process is noticed within the lea
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Sequence
 
 import zenoh
 
@@ -23,10 +25,37 @@ def _base_config(mode: str) -> zenoh.Config:
     return conf
 
 
-def router_config(listen: str) -> zenoh.Config:
-    """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``) only."""
+Endpoints = str | Sequence[str]
+
+#: Environment variables every zswarm process reads when its flag is not given.
+ENV_CONNECT, ENV_LISTEN, ENV_RUN, ENV_AGENT_ID = "ZSWARM_CONNECT", "ZSWARM_LISTEN", "ZSWARM_RUN", "ZSWARM_AGENT_ID"
+
+
+def endpoint_list(value: Endpoints | None) -> list[str]:
+    """Endpoints from a flag or an environment variable: one string may hold several,
+    separated by commas or whitespace (``tcp/10.0.0.1:7447,tcp/10.0.0.2:7447``)."""
+    if value is None:
+        return []
+    items = [value] if isinstance(value, str) else list(value)
+    return [e for item in items for e in re.split(r"[,\s]+", item.strip()) if e]
+
+
+def agent_id_from_hostname(hostname: str) -> int | None:
+    """The ordinal a host name ends in, as a StatefulSet names its pods (``agent-7`` → 7;
+    ``swarm-agent-12.zswarm.svc`` → 12); None when it ends in none."""
+    m = re.search(r"-(\d{1,6})$", hostname.split(".")[0])
+    return int(m.group(1)) if m else None
+
+
+def router_config(listen: Endpoints, connect: Endpoints = ()) -> zenoh.Config:
+    """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``) only, and linked to
+    the routers at ``connect`` (a mesh: one router per host), retrying until they are up."""
     conf = _base_config("router")
-    conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
+    if endpoint_list(connect):
+        conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
+        conf.insert_json5("connect/timeout_ms", "-1")
+        conf.insert_json5("connect/exit_on_failure", "false")
     # hundreds of clients on a few busy cores: Zenoh's defaults (100 handshakes pending,
     # each given 10 s) refuse or time out the late ones while the first are still importing
     conf.insert_json5("transport/unicast/accept_pending", "2000")
@@ -34,14 +63,17 @@ def router_config(listen: str) -> zenoh.Config:
     return conf
 
 
-def client_config(connect: str) -> zenoh.Config:
-    """A client of the router at ``connect``; it waits for the router and re-links after a restart."""
-    conf = _base_config("client")
-    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+def client_config(connect: Endpoints, listen: Endpoints = ()) -> zenoh.Config:
+    """A client of the router(s) at ``connect``; it waits for them and re-links after a
+    restart. With ``listen`` endpoints it is a peer that others may connect to as well."""
+    conf = _base_config("peer" if endpoint_list(listen) else "client")
+    conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
     conf.insert_json5("connect/timeout_ms", "-1")
+    if endpoint_list(listen):
+        conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
     return conf
 
 
-def open_client(connect: str) -> zenoh.Session:
+def open_client(connect: Endpoints, listen: Endpoints = ()) -> zenoh.Session:
     """Open a client session. Use it as a context manager so it is always closed."""
-    return zenoh.open(client_config(connect))
+    return zenoh.open(client_config(connect, listen))

@@ -26,7 +26,7 @@ import numpy as np
 import zenoh
 
 from zswarm import records
-from zswarm.scenario import Scenario, ScenarioError, from_json
+from zswarm.scenario import Scenario, ScenarioError, from_json, to_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,
@@ -39,7 +39,7 @@ from zswarm.wire.messages import (
     decode_reference,
 )
 from zswarm.wire.rejects import Rejects
-from zswarm.wire.session import open_client
+from zswarm.wire.session import Endpoints, open_client
 from zswarm.world.core import WorldCore
 from zswarm.world.latency import ReplyClock
 
@@ -214,7 +214,14 @@ class ZenohLink:
             time.sleep(lag)
 
 
-def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, record_path: Path | None = None) -> int:
+def run_world(
+    sc: Scenario,
+    connect: Endpoints,
+    out_dir: Path,
+    stop: threading.Event,
+    record_path: Path | None = None,
+    listen: Endpoints = (),
+) -> int:
     """Run the world of ``sc`` until done or ``stop``; write its record (the summary) to
     ``record_path`` (default: ``out_dir/summary.json``)."""
     run = keys.check_run_id(sc.run_id)
@@ -235,7 +242,17 @@ def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, 
     recorder = _recorder(sc, core, out_dir)
     rc = EXIT_OK
     wall = 0.0
-    with open_client(connect) as session:
+    served = to_json(sc)
+
+    def serve_scenario(query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, served)
+        except Exception as e:  # never raise into a zenoh callback
+            log.warning("could not answer a scenario query: %r", e)
+
+    with open_client(connect, listen) as session:
+        # agents started with only a run id and an endpoint ask for the scenario here
+        queryable = session.declare_queryable(keys.scenario(run), serve_scenario)
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
         subs = [
@@ -291,6 +308,7 @@ def run_world(sc: Scenario, connect: str, out_dir: Path, stop: threading.Event, 
             for s in subs:
                 s.undeclare()
             token.undeclare()
+            queryable.undeclare()
     log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
     return rc
 
@@ -308,15 +326,35 @@ def _recorder(sc: Scenario, core: WorldCore, out_dir: Path):
         return None
 
 
-def main(scenario_path: Path, connect: str, out_dir: Path, record_path: Path | None = None) -> int:
+def main(
+    scenario_path: Path,
+    connect: Endpoints,
+    out_dir: Path,
+    record_path: Path | None = None,
+    run_id: str | None = None,
+    listen: Endpoints = (),
+) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
     try:
         sc = from_json(Path(scenario_path).read_bytes())
     except ScenarioError as e:
         log.error("%s", e)
         return 2
+    if run_id:
+        try:
+            keys.check_run_id(run_id)
+        except ValueError as e:
+            log.error("%s", e)
+            return 2
+        if sc.run_id and sc.run_id != run_id:
+            log.error("the scenario is for run %s, not %s", sc.run_id, run_id)
+            return 2
+        sc = msgspec.structs.replace(sc, run_id=run_id)
+    if not sc.run_id:
+        log.error("no run id: the scenario has none; give --run or set ZSWARM_RUN")
+        return 2
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     out_dir.mkdir(parents=True, exist_ok=True)
-    return run_world(sc, connect, out_dir, stop, record_path)
+    return run_world(sc, connect, out_dir, stop, record_path, listen)

@@ -1,0 +1,76 @@
+"""Processes that stand alone: a router, a world and agents started by hand (as containers
+or hosts start them) from environment variables, the agents with only a run id, an id and
+an endpoint, fetching the scenario from the world."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from zswarm.cli.processes import free_port
+
+from conftest import read_summary, wait_for, zswarm
+
+pytestmark = pytest.mark.integration
+
+PY = [sys.executable, "-m", "zswarm.cli.main"]
+
+
+def _start(args, env, log):
+    return subprocess.Popen(PY + args, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+
+
+def test_router_world_and_agents_started_by_hand_from_the_environment(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sc_path = tmp_path / "scenario.json"
+    res = zswarm("scenario", "-n", 3, "--duration", 6, "--hover", 1, "--no-record", "--run", "byhand1", "-o", sc_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(sc_path.read_text())["run_id"] == "byhand1"
+    env = {**os.environ, "ZSWARM_CONNECT": endpoint, "ZSWARM_RUN": "byhand1"}
+    procs = []
+    try:
+        procs.append(_start(["router", "--listen", endpoint], env, tmp_path / "router.log"))
+        out = tmp_path / "run"
+        # agents first, with no scenario at hand: they wait for the world to serve it
+        agents = [_start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i)}, tmp_path / f"agent-{i}.log") for i in range(3)]
+        procs += agents
+        time.sleep(1.0)
+        world = _start(["world", "--scenario", str(sc_path), "--out", str(out)], env, tmp_path / "world.log")
+        procs.append(world)
+        assert wait_for(lambda: zswarm("health", "--id", 1, "--timeout", 1, env=env).returncode == 0, 60)
+        assert zswarm("health", "--role", "world", "--timeout", 2, env=env).returncode == 0
+        assert zswarm("health", "--id", 7, "--timeout", 0.5, env=env).returncode == 1  # no such agent
+        assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
+        for a in agents:
+            assert a.wait(timeout=30) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+    s = read_summary(out)
+    assert s["complete"] and s["silent_agent_ticks"] == 0 and s["late_ticks"] == 0
+    for i in range(3):
+        log = (tmp_path / f"agent-{i}.log").read_text()
+        assert "asking the world of run byhand1 for the scenario" in log
+        assert f"agent {i} up" in log
+
+
+def test_an_agent_with_no_world_to_ask_gives_up_with_exit_3(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = _start(["router", "--listen", endpoint], dict(os.environ), tmp_path / "router.log")
+    try:
+        res = zswarm("agent", "--id", 0, "--run", "nobody", "--connect", endpoint, "--scenario-timeout", 1.5, timeout=60)
+        assert res.returncode == 3
+        assert "no world of run nobody served its scenario within 2 s" in res.stdout
+        bad = zswarm("agent", "--connect", endpoint, "--id", 0)  # neither a scenario nor a run id
+        assert bad.returncode == 2 and bad.stderr.strip().startswith("zswarm: error:") and len(bad.stderr.splitlines()) == 1
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
