@@ -216,6 +216,78 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
         click.echo(f"wrote {output}", err=True)
 
 
+@cli.command("compose")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("compose.yaml"),
+    show_default=True,
+    help="the compose file; scenario.json is written beside it",
+)
+@click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
+@click.option("--context", default=None, help="build context relative to the compose file  [default: the current directory]")
+@scenario_options
+def compose_cmd(
+    scenario_file, output, run_id, context, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
+):
+    """Write a docker compose file for a swarm: a router, the world, N agents, a report job.
+
+    The same SCENARIO_FILE, flags, --set and --fault as zswarm run (-n sets the number of
+    agent services). Health checks on liveliness tokens, restart policies, depends_on with
+    health conditions and deploy keys: the same file serves docker compose up and docker
+    stack deploy."""
+    import os
+
+    from zswarm.cli.deploy import compose, to_yaml
+    from zswarm.scenario import to_json
+    from zswarm.wire.keys import check_run_id
+
+    try:
+        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
+        sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}"))
+    except (ScenarioError, ValueError) as e:
+        raise click.UsageError(str(e)) from None
+    if sc.launcher_faults():
+        raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
+    out = output.resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ctx = context or os.path.relpath(Path.cwd(), out.parent)
+    doc = compose(sc, context=ctx)
+    header = (
+        f"# zswarm swarm of {sc.agents} UAVs, run {sc.run_id} ({sc.sensing}, {sc.resolved_mode}, {sc.pace}).\n"
+        "# Written by zswarm compose, with scenario.json beside it (the world's config).\n"
+        "# docker compose -f THIS up    |    docker stack deploy -c THIS zswarm\n"
+    )
+    (out.parent / "scenario.json").write_bytes(to_json(sc))
+    out.write_text(header + to_yaml(doc))
+    click.echo(f"wrote {output} and {output.parent / 'scenario.json'} (run {sc.run_id}, {sc.agents} agents)")
+
+
+@cli.command("kube")
+@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True, help="folder for the manifests")
+@click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
+@scenario_options
+def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree):
+    """Write Kubernetes manifests for a swarm: the scenario as a ConfigMap, a router
+    Deployment + Service, the world as a Job, the agents as one StatefulSet (pod agent-<i>
+    is agent i). Apply them with kubectl apply -f DIR."""
+    from zswarm.cli.deploy import kube, to_yaml
+    from zswarm.wire.keys import check_run_id
+
+    try:
+        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
+        sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}").lower())
+    except (ScenarioError, ValueError) as e:
+        raise click.UsageError(str(e)) from None
+    if sc.launcher_faults():
+        raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
+    output.mkdir(parents=True, exist_ok=True)
+    for name, docs in kube(sc).items():
+        (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
+    click.echo(f"wrote {len(kube(sc))} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
+
+
 def _start_live_viewer():
     """Start a viewer waiting for the live stream: (process, gRPC url for the world)."""
     import subprocess

@@ -1,0 +1,64 @@
+---
+apiVersion: "apps/v1"
+kind: "Deployment"
+metadata:
+  name: "zswarm-router"
+  labels:
+    "app.kubernetes.io/part-of": "zswarm"
+    "zswarm/run": "kube100"
+    "app.kubernetes.io/component": "router"
+spec:
+  replicas: 1
+  selector:
+    matchLabels:
+      "app.kubernetes.io/component": "router"
+      "zswarm/run": "kube100"
+  template:
+    metadata:
+      labels:
+        "app.kubernetes.io/part-of": "zswarm"
+        "zswarm/run": "kube100"
+        "app.kubernetes.io/component": "router"
+    spec:
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+      containers:
+        - name: "router"
+          image: "zswarm-agent:latest"
+          imagePullPolicy: "IfNotPresent"
+          command:
+            - "zswarm"
+            - "router"
+            - "--listen"
+            - "tcp/0.0.0.0:7447"
+          ports:
+            - containerPort: 7447
+              name: "zenoh"
+          readinessProbe:
+            tcpSocket:
+              port: 7447
+            periodSeconds: 5
+          resources:
+            requests:
+              cpu: "100m"
+              memory: "64Mi"
+            limits:
+              memory: "256Mi"
+---
+apiVersion: "v1"
+kind: "Service"
+metadata:
+  name: "zswarm-router"
+  labels:
+    "app.kubernetes.io/part-of": "zswarm"
+    "zswarm/run": "kube100"
+    "app.kubernetes.io/component": "router"
+spec:
+  selector:
+    "app.kubernetes.io/component": "router"
+    "zswarm/run": "kube100"
+  ports:
+    - name: "zenoh"
+      port: 7447
+      targetPort: 7447
