@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+ROOT_DIR = Path(__file__).resolve().parent.parent
+
 
 def zswarm(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
     """Run the real CLI in a child process."""
