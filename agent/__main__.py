@@ -16,7 +16,15 @@ import socket
 import sys
 from pathlib import Path
 
-from zswarm.wire.session import ENV_AGENT_ID, ENV_CONNECT, ENV_LISTEN, ENV_RUN, agent_id_from_hostname, endpoint_list
+from zswarm.wire.session import (
+    ENV_AGENT_ID,
+    ENV_CONNECT,
+    ENV_LISTEN,
+    ENV_RADIO_CONNECT,
+    ENV_RUN,
+    agent_id_from_hostname,
+    endpoint_list,
+)
 
 EXIT_BAD_INPUT = 2
 
@@ -45,6 +53,12 @@ def parser() -> argparse.ArgumentParser:
         help=f"router endpoint, repeatable, e.g. tcp/127.0.0.1:7447 (env {ENV_CONNECT})",
     )
     ap.add_argument("--listen", action="append", default=None, help=f"also listen here, as a peer (env {ENV_LISTEN})")
+    ap.add_argument(
+        "--radio-connect",
+        action="append",
+        default=None,
+        help=f"direct radio (comms = direct) on a session of its own to these endpoints, e.g. udp/10.0.0.1:7448 (env {ENV_RADIO_CONNECT})",
+    )
     ap.add_argument("--record", dest="record_path", type=Path, default=None, help="write an exit record (JSON) here")
     ap.add_argument(
         "--scenario-timeout", type=float, default=120.0, help="how long to wait for the world's scenario [s] (default 120)"
@@ -70,6 +84,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error(f"no router endpoint: give --connect or set {ENV_CONNECT}")
     a.listen = endpoint_list(a.listen if a.listen is not None else env.get(ENV_LISTEN))
     a.run_id = a.run_id if a.run_id is not None else env.get(ENV_RUN)
+    a.radio_connect = endpoint_list(a.radio_connect if a.radio_connect is not None else env.get(ENV_RADIO_CONNECT))
     if a.scenario_path is not None and not a.scenario_path.is_file():
         ap.error(f"--scenario: {a.scenario_path} does not exist")
     if a.scenario_path is None and not a.run_id:
@@ -91,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         run_id=args.run_id,
         listen=args.listen,
         scenario_timeout=args.scenario_timeout,
+        radio_connect=args.radio_connect,
     )
 
 

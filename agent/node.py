@@ -34,6 +34,7 @@ from zswarm.agent.uvdar_filter import UvdarFilter
 from zswarm.scenario import Scenario, ScenarioError, from_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
+    RX_DTYPE,
     DecodeError,
     Phase,
     RadioPacket,
@@ -41,6 +42,7 @@ from zswarm.wire.messages import (
     SensorFrame,
     decode_delivery,
     decode_detections,
+    decode_radio,
     decode_sensors,
 )
 from zswarm.wire.rejects import Rejects
@@ -52,6 +54,8 @@ log = logging.getLogger("zswarm.agent")
 WORLD_GRACE_S = 10.0
 #: How long an agent waits for a lost router (its session re-links by itself) before it exits [s].
 ROUTER_GRACE_S = 120.0
+#: Lease of a direct-radio session of its own [ms]: a lossy link must not drop it.
+RADIO_LEASE_MS = 10000
 #: How long an agent waits for the world to appear at all [s].
 WORLD_STARTUP_S = 180.0
 
@@ -134,11 +138,15 @@ class _Answerer:
     (no queue, no hand-off to another thread: the answer goes out from there).
 
     It answers an instant once its own frame and its radio delivery (or UVDAR tracks) for
-    that tick are in; in its radio slot its state goes on air first."""
+    that tick are in; in its radio slot its state goes on air first. With direct radio
+    (``direct``) there is no delivery to wait for: packets come from the other agents
+    whenever the network brings them (:meth:`hear_direct`)."""
 
-    def __init__(self, brain: Brain, need_radio: bool, ref_pub, tx_pub, done: threading.Event):
-        self.brain, self.need_radio = brain, need_radio
+    def __init__(self, brain: Brain, need_radio: bool, ref_pub, tx_pub, done: threading.Event, direct: bool = False):
+        self.brain, self.need_radio, self.direct = brain, need_radio, direct
         self.ref_pub, self.tx_pub, self.done = ref_pub, tx_pub, done
+        self.radio_sent = 0  # packets this agent put on the radio
+        self.heard_from: dict[int, int] = {}  # direct radio: packets received, by sender
         self.lock = threading.Lock()  # the callback thread and the main loop's end
         self.latest: SensorFrame | None = None  # the newest own-sensor frame
         self.heard_tick = -1  # the newest tick whose radio delivery (or UVDAR tracks) arrived
@@ -162,13 +170,24 @@ class _Answerer:
                 self.brain.see(msg.tracks)
                 self.heard_tick = max(self.heard_tick, msg.tick)
             f = self.latest
-            if f is None or f.tick <= self.answered_tick or self.heard_tick < f.tick:
+            if f is None or f.tick <= self.answered_tick or (self.heard_tick < f.tick and not self.direct):
                 return
             if self.need_radio and f.radio_slot and f.fix_valid:
                 self.tx_pub.put(self.brain.transmit(f).encode())  # our slot: our state on air
+                self.radio_sent += 1
             self.ref_pub.put(self.brain.decide(f).encode())
             self.sent += 1
             self.answered_tick = f.tick
+
+    def hear_direct(self, pkt: RadioPacket) -> None:
+        """Direct radio: another agent's packet, straight from the network."""
+        rec = np.zeros(1, dtype=RX_DTYPE)
+        rec["sender"], rec["t"], rec["position"] = pkt.sender, pkt.t, pkt.position
+        rec["velocity"], rec["heading"], rec["height"] = pkt.velocity, pkt.heading, pkt.height
+        with self.lock:
+            if not self.done.is_set():
+                self.brain.hear(rec)
+                self.heard_from[pkt.sender] = self.heard_from.get(pkt.sender, 0) + 1
 
 
 def run_agent(
@@ -178,6 +197,7 @@ def run_agent(
     stop: threading.Event,
     record_path: Path | None = None,
     listen: Endpoints = (),
+    radio_connect: Endpoints = (),
 ) -> int:
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
@@ -190,8 +210,30 @@ def run_agent(
     with open_client(connect, listen) as session:
         block = zenoh.CongestionControl.BLOCK
         ref_pub = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
-        tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
-        answer = _Answerer(brain, sc.sensing == "gnss", ref_pub, tx_pub, done)
+        direct = sc.comms == "direct"
+        # direct radio: its own session when given its own endpoints (a UDP link, say,
+        # where a real network may lose packets), best effort, never blocking
+        radio_session = open_client(radio_connect, lease_ms=RADIO_LEASE_MS) if direct and radio_connect else None
+        radio = radio_session or session
+        if direct:
+            tx_pub = radio.declare_publisher(
+                keys.radio_direct(run, agent_id),
+                reliability=zenoh.Reliability.BEST_EFFORT,
+                congestion_control=zenoh.CongestionControl.DROP,
+            )
+        else:
+            tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
+        answer = _Answerer(brain, sc.sensing == "gnss", ref_pub, tx_pub, done, direct=direct)
+
+        def on_direct(sample: zenoh.Sample) -> None:
+            try:
+                pkt = decode_radio(sample.payload.to_bytes())
+                if keys.agent_id_of(sample.key_expr) != pkt.sender or pkt.sender == agent_id:
+                    raise DecodeError("sender does not match key")
+            except Exception as e:  # never raise into a zenoh callback
+                rejects.add("radio", str(e))
+                return
+            answer.hear_direct(pkt)
 
         # what the world sends this agent, by the last part(s) of the key
         inputs = {
@@ -218,7 +260,12 @@ def run_agent(
                 failed.set()
                 done.set()
 
-        subs = [
+        subs = (
+            []
+            if not direct
+            else [radio.declare_subscriber(keys.radio_direct(run, "*"), on_direct, allowed_origin=zenoh.Locality.REMOTE)]
+        )
+        subs += [
             # one subscriber (one callback thread) for all three inputs, in the order they
             # arrive; our own reference (same key space) does not come back to us
             session.declare_subscriber(keys.agent_inputs(run, agent_id), on_sample, allowed_origin=zenoh.Locality.REMOTE),
@@ -259,6 +306,8 @@ def run_agent(
             token.undeclare()
             for s in subs:
                 s.undeclare()
+            if radio_session is not None:
+                radio_session.close()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     pss_mb, uss_mb = records.memory_mb()
     log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
@@ -272,6 +321,8 @@ def run_agent(
                 rejected_by_kind=dict(rejects.counts),
                 max_rss_mb=round(rss_mb, 1),
                 references_sent=answer.sent,
+                radio_sent=answer.radio_sent,
+                radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
                 cpu_s=records.cpu_seconds(),
                 pss_mb=pss_mb,
                 uss_mb=uss_mb,
@@ -305,6 +356,7 @@ def main(
     run_id: str | None = None,
     listen: Endpoints = (),
     scenario_timeout: float = 120.0,
+    radio_connect: Endpoints = (),
 ) -> int:
     """The agent process: its scenario from ``scenario_path``, or else from the world of
     run ``run_id`` over Zenoh; then fly until the run ends."""
@@ -341,4 +393,4 @@ def main(
     if not 0 <= agent_id < sc.agents:
         log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
         return 2
-    return run_agent(agent_id, sc, connect, stop, record_path, listen)
+    return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect)

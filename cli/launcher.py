@@ -239,6 +239,13 @@ class Launcher:
             agent_cpu_s={name: r.cpu_s for name, r in agent_records.items() if r is not None and r.cpu_s is not None},
             agent_pss_mb={name: r.pss_mb for name, r in agent_records.items() if r is not None and r.pss_mb is not None},
             agent_uss_mb={name: r.uss_mb for name, r in agent_records.items() if r is not None and r.uss_mb is not None},
+            agent_radio_sent={
+                name: r.radio_sent for name, r in agent_records.items() if r is not None and r.radio_sent is not None
+            },
+            agent_radio_heard={
+                name: r.radio_heard for name, r in agent_records.items() if r is not None and r.radio_heard is not None
+            }
+            or None,
             launcher_wall_time_s=round(time.monotonic() - t0, 3),
             startup_s=None if self.startup_s is None else round(self.startup_s, 3),
         )

@@ -87,6 +87,8 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agent_cpu_s: dict[str, float] | None = None  # user + system CPU per agent process [s]
     agent_pss_mb: dict[str, float] | None = None  # proportional set size per agent at exit [MB]
     agent_uss_mb: dict[str, float] | None = None  # private memory per agent at exit [MB]
+    agent_radio_sent: dict[str, int] | None = None  # radio packets each agent put on air
+    agent_radio_heard: dict[str, dict[str, int]] | None = None  # direct radio: what each agent received, by sender
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
@@ -101,6 +103,8 @@ class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
     cpu_s: float | None = None  # user + system CPU time of the process [s]
     pss_mb: float | None = None  # proportional set size at exit: shared pages (libraries) split among their users [MB]
     uss_mb: float | None = None  # unique (private) set size at exit: what this process alone costs [MB]
+    radio_sent: int | None = None  # radio packets this agent put on air
+    radio_heard: dict[str, int] | None = None  # direct radio: packets received, by sender id
 
 
 def write(path: Path, record: Struct) -> None:

@@ -607,6 +607,12 @@ class Scenario(_Section, frozen=True, kw_only=True):
             description="a control instant whose reference reaches the world later than this after its sensor frame, or never, is a late tick [s] (default: one 5 Hz control period)",
         ),
     ] = 0.2
+    comms: Annotated[
+        Literal["medium", "direct"],
+        Meta(
+            description="medium: radio packets go through the world's emulated Wi-Fi; direct: agents publish them straight to each other over Zenoh and the real network is the medium (real time only)"
+        ),
+    ] = "medium"
     terrain: TerrainParams = field(default_factory=TerrainParams)
     arena: ArenaParams = field(default_factory=ArenaParams)
     start: StartParams = field(default_factory=StartParams)
@@ -634,6 +640,10 @@ class Scenario(_Section, frozen=True, kw_only=True):
             raise ValueError(
                 f"radio_hz: {self.radio_hz} must divide control_hz = {self.control_hz} (the radio goes out at control instants)"
             )
+        if self.comms == "direct" and self.pace != "realtime":
+            raise ValueError("comms: 'direct' needs pace = 'realtime' (the network is the medium: lockstep could not replay it)")
+        if self.comms == "direct" and self.sensing != "gnss":
+            raise ValueError("comms: 'direct' is for GNSS sensing (UVDAR uses no radio)")
         n = self.agents
         try:
             _check_groups(self.wifi.partitions, n)

@@ -131,3 +131,52 @@ def test_the_compose_file_as_hosts_a_cut_agent_is_landed_and_rejoins(tmp_path):
     assert timings["detect_s"] <= 3.0  # reference_timeout 1 s, at most a tick or two more
     assert timings["rejoin_s"] <= 30.0
     assert wait_for(lambda: leftovers(tag) == [], 10), leftovers(tag)
+
+
+def test_direct_radio_across_hosts_with_30_percent_loss_on_one_link(tmp_path):
+    """comms = direct: agents publish their radio packets to each other over Zenoh (best
+    effort, on a UDP link of their own), no medium in the world; iptables' statistic
+    match drops 30 % of the UDP packets reaching agent 1. The delivery ratio into agent 1
+    is measured from the agents' own counts."""
+    import json as _json
+
+    sc_path = tmp_path / "scenario.json"
+    res = zswarm(
+        "scenario", "-n", 4, "--pace", "realtime", "--duration", 30, "--hover", 2, "--no-record",
+        "--set", "comms=direct", "--run", "direct1", "-o", sc_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    tag = f"d{os.getpid() % 10000}"
+    names = ["router", "world", "agent-0", "agent-1", "agent-2", "agent-3"]
+    hosts = Hosts(names, tag=tag, net=73)
+    with hosts:
+        hosts.run("router", ["router", "--listen", "tcp/0.0.0.0:7447", "--listen", "udp/0.0.0.0:7448"], tmp_path / "router.log")
+        env = {"ZSWARM_CONNECT": "tcp/router:7447", "ZSWARM_RUN": "direct1", "ZSWARM_RADIO_CONNECT": "udp/router:7448"}
+        # the lossy link: 30 % of the UDP packets into agent 1's host are dropped
+        hosts.exec("agent-1", "iptables", "-A", "INPUT", "-p", "udp", "-m", "statistic", "--mode", "random",
+                   "--probability", "0.3", "-j", "DROP")  # fmt: skip
+        for i in range(4):
+            args = ["agent", "--record", str(tmp_path / f"agent-{i}.record.json")]
+            hosts.run(f"agent-{i}", args, tmp_path / f"agent-{i}.log", {**env, "ZSWARM_AGENT_ID": str(i)})
+        out = tmp_path / "run"
+        world = hosts.run("world", ["world", "--scenario", str(sc_path), "--out", str(out)], tmp_path / "world.log", env)
+        assert world.wait(timeout=240) == 0, (tmp_path / "world.log").read_text()[-3000:]
+        for p in hosts.procs[1:-1]:
+            p.wait(timeout=30)
+    s = _json.loads((out / "summary.json").read_text())
+    assert s["complete"] and s["radio_sent"] == 0  # nothing went through the world's medium
+    heard, sent = {}, {}  # from each agent's exit record
+    for i in range(4):
+        rec = _json.loads((tmp_path / f"agent-{i}.record.json").read_text())
+        heard[i], sent[i] = rec["radio_heard"], rec["radio_sent"]
+    ratio_into_1 = sum(heard[1].get(str(j), 0) for j in (0, 2, 3)) / sum(sent[j] for j in (0, 2, 3))
+    ratio_into_others = [heard[i].get(str(j), 0) / sent[j] for i in (0, 2, 3) for j in range(4) if j != i]
+    (tmp_path / "direct.json").write_text(_json.dumps({"into_agent_1": ratio_into_1, "others": ratio_into_others}))
+    print(
+        f"direct radio delivery ratio into agent 1: {ratio_into_1:.3f}; other links: {min(ratio_into_others):.3f}–{max(ratio_into_others):.3f}"
+    )
+    assert min(sent.values()) >= 25  # about one packet a second each, for ~30 s
+    # ~80 packets into agent 1: the binomial σ of the ratio is ≈ 0.05; these bounds are ± 3σ
+    assert 0.5 < ratio_into_1 < 0.88
+    assert min(ratio_into_others) > 0.9
+    assert wait_for(lambda: leftovers(tag) == [], 10), leftovers(tag)

@@ -5,6 +5,7 @@
 ``zswarm/<run>/agent/<i>/uvdar``      world -> agent i: UVDAR detections (uvdar sensing)
 ``zswarm/<run>/agent/<i>/reference``  agent i -> world: position + heading reference
 ``zswarm/<run>/radio/tx/<i>``         agent i -> medium (in the world): its GNSS state
+``zswarm/<run>/radio/direct/<i>``     agent i -> every other agent (direct radio): its GNSS state
 ``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
 ``zswarm/<run>/scenario``             queryable (world): the resolved scenario, for agents started without it
 """
@@ -51,6 +52,11 @@ def radio_tx(run: str, i: int | str) -> str:
 def scenario(run: str) -> str:
     """The world's queryable: the resolved scenario of the run (``scenario.json``)."""
     return f"zswarm/{run}/scenario"
+
+
+def radio_direct(run: str, i: int | str) -> str:
+    """Direct radio (``comms = "direct"``): agent i's packets, to every other agent."""
+    return f"zswarm/{run}/radio/direct/{i}"
 
 
 def alive(run: str, role: str, i: int | str) -> str:

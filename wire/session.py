@@ -16,12 +16,12 @@ import zenoh
 LEASE_MS = 2000
 
 
-def _base_config(mode: str) -> zenoh.Config:
+def _base_config(mode: str, lease_ms: int = LEASE_MS) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
-    conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    conf.insert_json5("transport/link/tx/lease", str(lease_ms))
     return conf
 
 
@@ -29,6 +29,7 @@ Endpoints = str | Sequence[str]
 
 #: Environment variables every zswarm process reads when its flag is not given.
 ENV_CONNECT, ENV_LISTEN, ENV_RUN, ENV_AGENT_ID = "ZSWARM_CONNECT", "ZSWARM_LISTEN", "ZSWARM_RUN", "ZSWARM_AGENT_ID"
+ENV_RADIO_CONNECT = "ZSWARM_RADIO_CONNECT"
 
 
 def endpoint_list(value: Endpoints | None) -> list[str]:
@@ -63,10 +64,10 @@ def router_config(listen: Endpoints, connect: Endpoints = ()) -> zenoh.Config:
     return conf
 
 
-def client_config(connect: Endpoints, listen: Endpoints = ()) -> zenoh.Config:
+def client_config(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS) -> zenoh.Config:
     """A client of the router(s) at ``connect``; it waits for them and re-links after a
     restart. With ``listen`` endpoints it is a peer that others may connect to as well."""
-    conf = _base_config("peer" if endpoint_list(listen) else "client")
+    conf = _base_config("peer" if endpoint_list(listen) else "client", lease_ms)
     conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
     conf.insert_json5("connect/timeout_ms", "-1")
     if endpoint_list(listen):
@@ -74,6 +75,6 @@ def client_config(connect: Endpoints, listen: Endpoints = ()) -> zenoh.Config:
     return conf
 
 
-def open_client(connect: Endpoints, listen: Endpoints = ()) -> zenoh.Session:
+def open_client(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS) -> zenoh.Session:
     """Open a client session. Use it as a context manager so it is always closed."""
-    return zenoh.open(client_config(connect, listen))
+    return zenoh.open(client_config(connect, listen, lease_ms))

@@ -148,7 +148,8 @@ class WorldCore:
         self.failsafe = Supervisor(n, sc.failsafe, self.takeoff_z, self.terrain)
         self.gate = ReferenceGate(self.terrain.extent_m, self.takeoff_z + sc.failsafe.ceiling_above_takeoff_m)
         self.log = RunLog(out_dir)
-        self.radio_on = sc.sensing == "gnss"
+        self.radio_slots = sc.sensing == "gnss"  # agents put their state on the radio, in their slots
+        self.radio_on = self.radio_slots and sc.comms == "medium"  # ... through the world's medium
         self.uvdar_on = sc.sensing == "uvdar"
         self.tick_count = 0
         self.events: list[Event] = []
@@ -228,7 +229,7 @@ class WorldCore:
         """The control instant of agents ``due``: frames out; lockstep waits for their answers."""
         k, sw = self.tick_count, self.swarm
         t_now = sw.t
-        slots = [self.radio_on and self.schedule.radio_slot(i, k) for i in due]
+        slots = [self.radio_slots and self.schedule.radio_slot(i, k) for i in due]
         frames = self.sensors.read(
             due, k, t_now, sw, [self.failsafe.phase_of(i, self.phase, bool(sw.crashed[i])) for i in due], slots
         )
