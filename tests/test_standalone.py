@@ -74,3 +74,25 @@ def test_an_agent_with_no_world_to_ask_gives_up_with_exit_3(tmp_path):
     finally:
         router.terminate()
         router.wait(timeout=10)
+
+
+def test_a_process_waiting_for_a_router_that_is_not_there_ends_on_sigterm(tmp_path):
+    """Opening a session waits for its router inside Zenoh, where Python signal handlers do
+    not run: SIGTERM must still end the process (it did not: an agent of a run whose router
+    died first waited for it for ever)."""
+    import signal
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nobody listens
+    for args in (
+        ["agent", "--id", "0", "--run", "nobody", "--connect", endpoint],
+        ["watch", "--run", "nobody", "--connect", endpoint],
+    ):
+        p = subprocess.Popen(PY + args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(2.0)
+        assert p.poll() is None  # still waiting for its router
+        p.send_signal(signal.SIGTERM)
+        try:
+            assert p.wait(timeout=5) == -signal.SIGTERM, args
+        except subprocess.TimeoutExpired:
+            p.kill()
+            raise AssertionError(f"{args[0]} ignored SIGTERM while waiting for its router") from None

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import re
+import signal
+import threading
 from collections.abc import Sequence
 
 import zenoh
@@ -76,5 +78,19 @@ def client_config(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LE
 
 
 def open_client(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS) -> zenoh.Session:
-    """Open a client session. Use it as a context manager so it is always closed."""
-    return zenoh.open(client_config(connect, listen, lease_ms))
+    """Open a client session. Use it as a context manager so it is always closed.
+
+    Opening waits for a router without end (``connect/timeout_ms`` −1), inside Zenoh,
+    where no Python signal handler runs: a SIGTERM (the launcher stopping, or its death)
+    would be noted and never acted on, and the process would wait for a router that is
+    gone, for ever. So while it opens, SIGTERM and SIGINT do what they do by default
+    (end the process: there is nothing to close yet); the process's own handlers are back
+    once the session is open."""
+    if threading.current_thread() is not threading.main_thread():
+        return zenoh.open(client_config(connect, listen, lease_ms))
+    held = {sig: signal.signal(sig, signal.SIG_DFL) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        return zenoh.open(client_config(connect, listen, lease_ms))
+    finally:
+        for sig, handler in held.items():
+            signal.signal(sig, handler)
