@@ -61,8 +61,12 @@ def _child_env() -> dict:
 
 
 class Launcher:
-    def __init__(self, scenario: Scenario, out_dir: Path, quiet: bool = False):
+    def __init__(self, scenario: Scenario, out_dir: Path, quiet: bool = False, auth: bool = False, tls: bool = False):
         self.sc = scenario
+        self.auth = auth
+        self.tls = tls
+        self.tls_env: dict[str, str] = {}  # with --tls: the CA for every child, the certificate for the router
+        self.credentials: dict[str, dict[str, str]] = {}  # with --auth: each child's user and password
         self.out = out_dir
         self.quiet = quiet
         self.children: list[Child] = []
@@ -84,7 +88,7 @@ class Launcher:
         # stops: hold SIGINT/SIGTERM until the child is on the list
         held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
-            proc = self._popen(cmd, fh, pipe)
+            proc = self._popen(cmd, fh, pipe, {**self.tls_env, **self.credentials.get(name, {})})
             fh.close()
             child = Child(name, proc, log_path)
             self.children.append(child)
@@ -93,7 +97,7 @@ class Launcher:
         return child
 
     @staticmethod
-    def _popen(cmd: list[str], fh, pipe: bool) -> subprocess.Popen:
+    def _popen(cmd: list[str], fh, pipe: bool, extra_env: dict[str, str]) -> subprocess.Popen:
         return subprocess.Popen(
             cmd,
             stdin=subprocess.PIPE if pipe else subprocess.DEVNULL,
@@ -102,7 +106,7 @@ class Launcher:
             text=pipe,
             start_new_session=True,  # own process group: a terminal's Ctrl-C reaches only us
             preexec_fn=die_with_parent,
-            env=_child_env(),
+            env={**_child_env(), **extra_env},
         )
 
     def _wait_port(self, port: int, timeout: float, router: Child) -> bool:
@@ -139,11 +143,21 @@ class Launcher:
 
     def run(self) -> int:
         port = free_port()
-        endpoint = f"tcp/127.0.0.1:{port}"
+        endpoint = f"tls/localhost:{port}" if self.tls else f"tcp/127.0.0.1:{port}"
+        if self.tls:
+            from zswarm.cli import auth as _auth
+
+            self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
         self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
         self.scenario_path.write_bytes(to_json(sc))
         t0 = time.monotonic()
-        self.router = self.spawn("router", "router", "--listen", endpoint)
+        auth_args = []
+        if self.auth:
+            from zswarm.cli import auth
+
+            self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
+            auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
+        self.router = self.spawn("router", "router", "--listen", endpoint, *auth_args)
         if not self._wait_port(port, 15.0, self.router):
             click.echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1

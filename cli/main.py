@@ -90,11 +90,19 @@ def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_
 @click.option("--report", "make_report", is_flag=True, help="write report.md and PNG figures at the end")
 @click.option("--view", is_flag=True, help="stream live to the rerun viewer (the web viewer on 127.0.0.1 without a display)")
 @click.option("-q", "--quiet", is_flag=True, help="no progress output")
+@click.option(
+    "--auth",
+    is_flag=True,
+    help="per-process credentials; the router authenticates every session and lets each process use only its own keys (see the README)",
+)
+@click.option("--tls", is_flag=True, help="tls/ endpoints: a throw-away CA and router certificate, every link encrypted")
 @scenario_options
 def run(
     scenario_file,
     seeds,
     out,
+    auth,
+    tls,
     wifi_burst,
     wifi_partition,
     uvdar_cameras,
@@ -139,7 +147,7 @@ def run(
             folder = out_dir if seeds is None else out_dir / f"seed-{one.seed}"
             if seeds is not None:
                 click.echo(f"== seed {one.seed} ({k + 1} of {seeds}) -> {folder}")
-            launcher = Launcher(one, folder, quiet=quiet)
+            launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls)
             try:
                 rc_one = launcher.run()
             finally:
@@ -432,12 +440,20 @@ def _endpoints(values, flag: str, required: bool = True) -> list[str]:
     envvar="ZSWARM_CONNECT",
     help="another router to link to, repeatable: a mesh, one router per host (env ZSWARM_CONNECT)",
 )
-def router(listen, connect):
+@click.option(
+    "--auth-config",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="JSON with Zenoh's transport/auth and access_control sections (zswarm run --auth writes one)",
+)
+def router(listen, connect, auth_config):
     """Run a Zenoh router (multicast scouting off) on explicit endpoints, optionally linked to other routers."""
     from zswarm.cli.router import main as router_main
 
     sys.exit(
-        router_main(_endpoints(listen, "--listen", False) or ["tcp/127.0.0.1:7447"], _endpoints(connect, "--connect", False))
+        router_main(
+            _endpoints(listen, "--listen", False) or ["tcp/127.0.0.1:7447"], _endpoints(connect, "--connect", False), auth_config
+        )
     )
 
 

@@ -12,13 +12,14 @@ import zenoh
 from zswarm.wire.session import Endpoints, endpoint_list, router_config
 
 
-def main(listen: Endpoints, connect: Endpoints = ()) -> int:
+def main(listen: Endpoints, connect: Endpoints = (), auth_file: str | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(router_config(listen, connect)):
+    with zenoh.open(router_config(listen, connect, auth_file)):
         links = f", linked to {', '.join(endpoint_list(connect))}" if endpoint_list(connect) else ""
-        print(f"zswarm router listening on {', '.join(endpoint_list(listen))}{links}", flush=True)
+        auth = ", with authentication and access control" if auth_file else ""
+        print(f"zswarm router listening on {', '.join(endpoint_list(listen))}{links}{auth}", flush=True)
         while not stop.wait(0.5):
             pass
     print("zswarm router stopped", flush=True)

@@ -7,6 +7,7 @@ machine never discover each other and a frozen process is noticed within the lea
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import threading
@@ -32,6 +33,9 @@ Endpoints = str | Sequence[str]
 #: Environment variables every zswarm process reads when its flag is not given.
 ENV_CONNECT, ENV_LISTEN, ENV_RUN, ENV_AGENT_ID = "ZSWARM_CONNECT", "ZSWARM_LISTEN", "ZSWARM_RUN", "ZSWARM_AGENT_ID"
 ENV_RADIO_CONNECT = "ZSWARM_RADIO_CONNECT"
+ENV_USER, ENV_PASSWORD = "ZSWARM_USER", "ZSWARM_PASSWORD"
+#: TLS: the CA a client trusts; the router's certificate and key
+ENV_TLS_CA, ENV_TLS_CERT, ENV_TLS_KEY = "ZSWARM_TLS_CA", "ZSWARM_TLS_CERT", "ZSWARM_TLS_KEY"
 
 
 def endpoint_list(value: Endpoints | None) -> list[str]:
@@ -50,10 +54,21 @@ def agent_id_from_hostname(hostname: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def router_config(listen: Endpoints, connect: Endpoints = ()) -> zenoh.Config:
+def router_config(listen: Endpoints, connect: Endpoints = (), auth_file: str | None = None) -> zenoh.Config:
     """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``) only, and linked to
-    the routers at ``connect`` (a mesh: one router per host), retrying until they are up."""
+    the routers at ``connect`` (a mesh: one router per host), retrying until they are up.
+    ``auth_file``: a JSON file with Zenoh's ``transport/auth`` and ``access_control``
+    sections (``zswarm run --auth`` writes one)."""
     conf = _base_config("router")
+    if os.environ.get(ENV_TLS_CERT) and os.environ.get(ENV_TLS_KEY):  # for tls/ listen endpoints
+        conf.insert_json5("transport/link/tls/listen_certificate", json.dumps(os.environ[ENV_TLS_CERT]))
+        conf.insert_json5("transport/link/tls/listen_private_key", json.dumps(os.environ[ENV_TLS_KEY]))
+    if os.environ.get(ENV_TLS_CA):  # and for tls/ links to other routers
+        conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(os.environ[ENV_TLS_CA]))
+    if auth_file:
+        extra = json.loads(open(auth_file).read())
+        conf.insert_json5("transport/auth", json.dumps(extra["transport"]["auth"]))
+        conf.insert_json5("access_control", json.dumps(extra["access_control"]))
     conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
     if endpoint_list(connect):
         conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
@@ -71,6 +86,13 @@ def client_config(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LE
     restart. With ``listen`` endpoints it is a peer that others may connect to as well."""
     conf = _base_config("peer" if endpoint_list(listen) else "client", lease_ms)
     conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
+    if os.environ.get(ENV_TLS_CA):  # tls/ endpoints: the CA that signed the router's certificate
+        conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(os.environ[ENV_TLS_CA]))
+    # credentials for a router that authenticates (zswarm run --auth sets them per process)
+    user, password = os.environ.get(ENV_USER), os.environ.get(ENV_PASSWORD)
+    if user and password:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     conf.insert_json5("connect/timeout_ms", "-1")
     if endpoint_list(listen):
         conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))

@@ -1,0 +1,143 @@
+"""``zswarm run --auth``: per-process credentials and the router's access-control rules.
+
+The launcher makes a user and a random password for the world, each agent and its
+liveliness watcher (``logs/../auth/users.txt``, mode 0600), and starts the router with
+Zenoh's user/password authentication and an access-control list whose default is *deny*:
+
+* agent i may put only on its own keys (its reference, its radio packets), declare only
+  its own liveliness token, subscribe only to its own inputs (and, with direct radio,
+  the others' packets), and ask for the scenario;
+* the world may put only sensor frames, radio deliveries and UVDAR tracks, subscribe to
+  references and radio packets, declare the world's token and serve the scenario;
+* the watcher may only follow liveliness tokens.
+
+What it protects: a process without credentials cannot open a session with the router at
+all; a process with one agent's credentials cannot fly another UAV, feed another agent, or
+pose as the world. What it does not: the credentials travel in the processes'
+environment (``ZSWARM_USER``/``ZSWARM_PASSWORD``, readable by the same OS user and root)
+and, on plain ``tcp/`` endpoints, the traffic is neither encrypted nor signed: use TLS
+endpoints across untrusted networks; a compromised agent can still lie about its own
+state.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from pathlib import Path
+
+
+def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict:
+    return {"id": rid, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
+
+
+def access_control(run: str, n: int) -> dict:
+    """Zenoh's ``access_control`` section for run ``run`` with ``n`` agents (users
+    ``world``, ``watch``, ``agent-<i>``)."""
+    k = f"zswarm/{run}"
+    rules, subjects, policies = [], [], []
+
+    def grant(user: str, ingress: dict[str, list[str]], egress: dict[str, list[str]]) -> None:
+        ids = []
+        for flow, table in (("ingress", ingress), ("egress", egress)):
+            for msg, keys in table.items():
+                rid = f"{user}-{flow}-{msg}"
+                rules.append(_rule(rid, flow, [msg], keys))
+                ids.append(rid)
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append({"rules": ids, "subjects": [user]})
+
+    grant(
+        "world",
+        ingress={
+            "put": [f"{k}/agent/*/sensors", f"{k}/agent/*/radio/rx", f"{k}/agent/*/uvdar"],
+            "declare_subscriber": [f"{k}/agent/*/reference", f"{k}/radio/tx/*"],
+            "liveliness_token": [f"{k}/alive/world/0"],
+            "declare_liveliness_subscriber": [f"{k}/alive/agent/*"],
+            "liveliness_query": [f"{k}/alive/agent/*"],
+            "declare_queryable": [f"{k}/scenario"],
+            "reply": [f"{k}/scenario"],
+        },
+        egress={
+            "put": [f"{k}/agent/*/reference", f"{k}/radio/tx/*"],
+            # a publisher sends only where it knows of a subscriber: the world must hear of the agents'
+            # (declarations are checked by the key they declare: an agent subscribes to agent/<i>/**)
+            "declare_subscriber": [f"{k}/agent/*/**"],
+            "liveliness_token": [f"{k}/alive/agent/*"],
+            "reply": [f"{k}/alive/agent/*"],
+            "query": [f"{k}/scenario"],
+        },
+    )
+    grant(
+        "watch",
+        ingress={"declare_liveliness_subscriber": [f"{k}/alive/**"], "liveliness_query": [f"{k}/alive/**"]},
+        egress={"liveliness_token": [f"{k}/alive/**"], "reply": [f"{k}/alive/**"]},
+    )
+    for i in range(n):
+        grant(
+            f"agent-{i}",
+            ingress={
+                "put": [f"{k}/agent/{i}/reference", f"{k}/radio/tx/{i}", f"{k}/radio/direct/{i}"],
+                "declare_subscriber": [f"{k}/agent/{i}/**", f"{k}/radio/direct/*"],
+                "liveliness_token": [f"{k}/alive/agent/{i}"],
+                "declare_liveliness_subscriber": [f"{k}/alive/world/0"],
+                "liveliness_query": [f"{k}/alive/world/0"],
+                "query": [f"{k}/scenario"],
+            },
+            egress={
+                "put": [f"{k}/agent/{i}/sensors", f"{k}/agent/{i}/radio/rx", f"{k}/agent/{i}/uvdar", f"{k}/radio/direct/*"],
+                "declare_subscriber": [f"{k}/agent/*/reference", f"{k}/radio/tx/*", f"{k}/radio/direct/*"],
+                "declare_queryable": [f"{k}/scenario"],
+                "liveliness_token": [f"{k}/alive/world/0"],
+                "reply": [f"{k}/scenario", f"{k}/alive/world/0"],
+            },
+        )
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def make(folder: Path, run: str, n: int) -> dict[str, dict[str, str]]:
+    """Write ``users.txt`` and ``router.json`` (both 0600) in ``folder``; returns each
+    process's environment additions by name (``world``, ``watch``, ``agent-<i>``)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    users = {name: secrets.token_urlsafe(18) for name in ("world", "watch", *(f"agent-{i}" for i in range(n)))}
+    users_file = folder / "users.txt"
+    router_file = folder / "router.json"
+    for path, text in (
+        (users_file, "".join(f"{u}:{p}\n" for u, p in users.items())),
+        (
+            router_file,
+            json.dumps(
+                {
+                    "transport": {"auth": {"usrpwd": {"dictionary_file": str(users_file.resolve())}}},
+                    "access_control": access_control(run, n),
+                },
+                indent=1,
+            ),
+        ),
+    ):
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+    return {u: {"ZSWARM_USER": u, "ZSWARM_PASSWORD": p} for u, p in users.items()}
+
+
+def make_tls(folder: Path, host: str = "localhost") -> dict[str, str]:
+    """A throw-away CA and a router certificate for ``host`` (and 127.0.0.1), made with
+    ``openssl`` in ``folder``; returns the environment that points the router at its
+    certificate and every client at the CA."""
+    import subprocess
+
+    folder.mkdir(parents=True, exist_ok=True)
+    ca, ca_key = folder / "ca.pem", folder / "ca.key"
+    cert, key, csr, ext = folder / "router.pem", folder / "router.key", folder / "router.csr", folder / "ext.cnf"
+    ext.write_text(f"subjectAltName=DNS:{host},IP:127.0.0.1\n")
+    run = lambda *a: subprocess.run(["openssl", *map(str, a)], check=True, capture_output=True)  # noqa: E731
+    run(
+        "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", ca_key, "-out", ca, "-days", "7", "-subj", "/CN=zswarm run CA"
+    )
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", csr, "-subj", f"/CN={host}")
+    run("x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial", "-out", cert, "-days", "7", "-extfile", ext)
+    for p in (ca_key, key):
+        os.chmod(p, 0o600)
+    return {"ZSWARM_TLS_CA": str(ca.resolve()), "ZSWARM_TLS_CERT": str(cert.resolve()), "ZSWARM_TLS_KEY": str(key.resolve())}
