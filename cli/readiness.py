@@ -84,6 +84,9 @@ class Readiness:
         self._thread.start()
 
     def _read(self) -> None:
+        # signals are for the main thread: it holds SIGINT/SIGTERM while it forks, and a
+        # process-directed signal must then wait for it, not land here
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
             parts = line.split()
