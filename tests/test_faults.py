@@ -287,12 +287,20 @@ def test_kill_9_of_the_router_is_reported_and_leaves_no_orphans(run_dir):
     assert len((run_dir / "metrics.csv").read_text().splitlines()) > 10
 
 
+def _ctrl_c_as_on_a_terminal() -> None:
+    # a test suite started in the background (`cmd &`, nohup) inherits SIGINT ignored, and
+    # Python then keeps ignoring it: give the launcher the terminal's default (Python
+    # turns that into KeyboardInterrupt at start-up)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_start_up_leaves_no_orphans(run_dir):
     proc = subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--out", str(run_dir), "-q"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_ctrl_c_as_on_a_terminal,
     )
     try:
         assert wait_for(lambda: (run_dir / "scenario.json").exists() and len(processes_mentioning(str(run_dir))) >= 3, 30)
