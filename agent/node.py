@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import numpy as np
 import zenoh
 
@@ -31,7 +30,7 @@ from zswarm import records
 from zswarm.agent.flocking import FlockingParams, highest_neighbour, init_state, proximal_vector, reference_step
 from zswarm.agent.perception import NeighbourTable, to_body_frame
 from zswarm.agent.uvdar_filter import UvdarFilter
-from zswarm.scenario import Scenario, ScenarioError, from_json
+from zswarm.scenario import Scenario, ScenarioError, for_run, from_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     RX_DTYPE,
@@ -378,17 +377,9 @@ def main(
             return EXIT_NO_WORLD
         data = fetched
     try:
-        sc = from_json(data)
+        sc = for_run(from_json(data), run_id)
     except ScenarioError as e:
         log.error("%s", e)
-        return 2
-    if run_id and sc.run_id != run_id:
-        if sc.run_id:
-            log.error("the scenario is for run %s, not %s", sc.run_id, run_id)
-            return 2
-        sc = msgspec.structs.replace(sc, run_id=run_id)
-    if not sc.run_id:
-        log.error("no run id: the scenario has none; give --run or set ZSWARM_RUN")
         return 2
     if not 0 <= agent_id < sc.agents:
         log.error("agent id %d out of range for %d agents", agent_id, sc.agents)

@@ -291,9 +291,10 @@ def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_ca
     if sc.launcher_faults():
         raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
     output.mkdir(parents=True, exist_ok=True)
-    for name, docs in kube(sc).items():
+    manifests = kube(sc)
+    for name, docs in manifests.items():
         (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
-    click.echo(f"wrote {len(kube(sc))} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
+    click.echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
 
 
 def _start_live_viewer():

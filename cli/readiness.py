@@ -57,8 +57,6 @@ def watch(connect: list[str], run: str) -> int:
 def health(connect: list[str], run: str, role: str, i: int, timeout_s: float) -> int:
     """Exit code 0 when the liveliness token of ``role`` ``i`` of run ``run`` is visible
     at ``connect`` within ``timeout_s`` [s], else 1: a container health check."""
-    import zenoh  # noqa: F401  (the session below needs it loaded)
-
     from zswarm.wire import keys
     from zswarm.wire.session import open_client
 

@@ -878,6 +878,25 @@ def to_json(sc: Scenario) -> bytes:
     return msgspec.json.format(msgspec.json.encode(sc), indent=2) + b"\n"
 
 
+def for_run(sc: Scenario, run_id: str | None) -> Scenario:
+    """``sc`` for run ``run_id`` (a process started with ``--run``/``ZSWARM_RUN``): the
+    scenario's own run id when none is given; ScenarioError when there is none at all,
+    when ``run_id`` is not a valid id, or when the scenario belongs to another run."""
+    from zswarm.wire.keys import check_run_id
+
+    if run_id:
+        try:
+            check_run_id(run_id)
+        except ValueError as e:
+            raise ScenarioError(str(e), "run_id") from None
+        if sc.run_id and sc.run_id != run_id:
+            raise ScenarioError(f"the scenario is for run {sc.run_id}, not {run_id}", "run_id")
+        sc = msgspec.structs.replace(sc, run_id=run_id)
+    if not sc.run_id:
+        raise ScenarioError("no run id: the scenario has none; give --run or set ZSWARM_RUN", "run_id")
+    return sc
+
+
 def from_json(data: bytes | str) -> Scenario:
     """Read ``scenario.json`` back (exactly what :func:`to_json` wrote)."""
     try:

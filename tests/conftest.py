@@ -59,3 +59,13 @@ def run_dir(tmp_path):
 
 
 __all__ = ["zswarm", "read_summary", "processes_mentioning", "wait_for", "signal"]
+
+
+def wait_flocking(run_dir: Path, proc: subprocess.Popen, timeout: float = 90) -> None:
+    """Wait until a run's metrics.csv shows the flocking phase (a run started with Popen)."""
+
+    def flocking():
+        p = Path(run_dir) / "metrics.csv"
+        return p.exists() and ",flock," in p.read_text()
+
+    assert wait_for(flocking, timeout), proc.stderr.read() if proc.poll() is not None and proc.stderr else "no flocking"

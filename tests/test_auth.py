@@ -13,7 +13,7 @@ import zenoh
 from zswarm.wire.messages import Reference
 from zswarm.wire.session import client_config
 
-from conftest import read_summary, wait_for
+from conftest import read_summary, wait_flocking
 
 pytestmark = pytest.mark.integration
 
@@ -33,18 +33,22 @@ def _session(endpoint, user=None, password=None):
     return zenoh.open(conf)
 
 
-def test_auth_keeps_strangers_out_and_agents_to_their_own_keys(tmp_path):
-    run_dir = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--pace", "realtime", "--duration", "12", "--hover", "1"]
-        + ["--no-record", "--auth", "--out", str(run_dir), "-q"],
+def _start_run(run_dir, n: int, duration: float, *flags: str) -> subprocess.Popen:
+    """A short real-time ``zswarm run`` with ``flags``, left running."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--pace", "realtime", "--duration", str(duration)]
+        + ["--hover", "1", "--no-record", *flags, "--out", str(run_dir), "-q"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def test_auth_keeps_strangers_out_and_agents_to_their_own_keys(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = _start_run(run_dir, 4, 12, "--auth")
     try:
-        metrics = run_dir / "metrics.csv"
-        assert wait_for(lambda: metrics.exists() and ",flock," in metrics.read_text(), 90)
+        wait_flocking(run_dir, proc)
         sc = json.loads((run_dir / "scenario.json").read_text())
         run, endpoint = sc["run_id"], sc["endpoint"]
         users = dict(line.split(":", 1) for line in (run_dir / "auth" / "users.txt").read_text().split())
@@ -79,16 +83,9 @@ def test_tls_endpoints_with_a_generated_certificate(tmp_path):
     """zswarm run --tls: a throw-away CA signs the router's certificate; every process
     connects over tls/ trusting that CA; a client that does not trust it gets no session."""
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--pace", "realtime", "--duration", "6", "--hover", "1"]
-        + ["--no-record", "--tls", "--out", str(run_dir), "-q"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = _start_run(run_dir, 2, 6, "--tls")
     try:
-        metrics = run_dir / "metrics.csv"
-        assert wait_for(lambda: metrics.exists() and ",flock," in metrics.read_text(), 90)
+        wait_flocking(run_dir, proc)
         endpoint = json.loads((run_dir / "scenario.json").read_text())["endpoint"]
         assert endpoint.startswith("tls/localhost:")
         with pytest.raises(zenoh.ZError):

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import processes_mentioning, read_summary, wait_for, zswarm
+from conftest import processes_mentioning, read_summary, wait_flocking, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -128,14 +128,6 @@ def test_uvdar_camera_failure_blinds_one_agent(run_dir):
     assert _events(s, "fault", "camera-fail")
 
 
-def _wait_flocking(run_dir, proc, timeout=90):
-    def flocking():
-        p = run_dir / "metrics.csv"
-        return p.exists() and ",flock," in p.read_text()
-
-    assert wait_for(flocking, timeout), proc.stderr.read() if proc.poll() is not None else "no flocking"
-
-
 def _hostile_payloads(rng, make, own: int, other: int):
     """Payloads that must all be rejected by the decoder of the kind ``make`` builds.
 
@@ -197,7 +189,7 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
     rng = np.random.default_rng(42)
     expected = {"world": 0, **{f"agent-{i}": 0 for i in range(n)}}
     try:
-        _wait_flocking(run_dir, proc)
+        wait_flocking(run_dir, proc)
         sc = json.loads((run_dir / "scenario.json").read_text())
         run = sc["run_id"]
         with open_client(sc["endpoint"]) as session:
@@ -273,7 +265,7 @@ def test_kill_9_of_the_router_is_reported_and_leaves_no_orphans(run_dir):
         text=True,
     )
     try:
-        _wait_flocking(run_dir, proc)
+        wait_flocking(run_dir, proc)
         endpoint = json.loads((run_dir / "scenario.json").read_text())["endpoint"]
         router = [p for p in processes_mentioning(endpoint) if "router" in open(f"/proc/{p}/cmdline").read().split("\0")]
         assert len(router) == 1

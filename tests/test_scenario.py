@@ -133,3 +133,17 @@ def test_scenario_files_ship_and_resolve():
         assert sc.terrain.dune_height_m == 2.5 and sc.start.heading_spread_deg == 15
         assert sc.wind.speed * (1 + 2 * sc.wind.gust_intensity) * 3.6 <= 13.0  # gusts (2σ) to ≈ 12 km/h
     assert (g.sensing, g.mode, u.sensing, u.mode) == ("gnss", "3d", "uvdar", "2d")
+
+
+def test_a_scenario_for_a_run():
+    import msgspec
+
+    from zswarm.scenario import Scenario, ScenarioError, for_run
+
+    sc = Scenario()
+    assert for_run(sc, "r1").run_id == "r1"
+    own = msgspec.structs.replace(sc, run_id="r1")
+    assert for_run(own, None).run_id == "r1" and for_run(own, "r1").run_id == "r1"
+    for bad, run in ((sc, None), (own, "r2"), (sc, "no spaces")):
+        with pytest.raises(ScenarioError):
+            for_run(bad, run)

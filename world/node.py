@@ -26,7 +26,7 @@ import numpy as np
 import zenoh
 
 from zswarm import records
-from zswarm.scenario import Scenario, ScenarioError, from_json, to_json
+from zswarm.scenario import Scenario, ScenarioError, for_run, from_json, to_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,
@@ -336,22 +336,9 @@ def main(
 ) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
     try:
-        sc = from_json(Path(scenario_path).read_bytes())
+        sc = for_run(from_json(Path(scenario_path).read_bytes()), run_id)
     except ScenarioError as e:
         log.error("%s", e)
-        return 2
-    if run_id:
-        try:
-            keys.check_run_id(run_id)
-        except ValueError as e:
-            log.error("%s", e)
-            return 2
-        if sc.run_id and sc.run_id != run_id:
-            log.error("the scenario is for run %s, not %s", sc.run_id, run_id)
-            return 2
-        sc = msgspec.structs.replace(sc, run_id=run_id)
-    if not sc.run_id:
-        log.error("no run id: the scenario has none; give --run or set ZSWARM_RUN")
         return 2
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
