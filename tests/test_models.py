@@ -86,3 +86,15 @@ def test_medium_delay_is_in_sim_time():
     m.transmit(0, "a", 1.0, np.zeros((2, 3)))
     assert m.deliver(1.2) == {}
     assert m.deliver(1.3) == {1: ["a"]}
+
+
+def test_uav_colours_are_stable_and_match_matplotlib_tab10():
+    import matplotlib
+
+    from zswarm.palette import uav_colours, uav_colours_float
+
+    c = uav_colours(12)
+    assert c.shape == (12, 3) and c.dtype == np.uint8
+    assert (c[10] == c[0]).all() and len({tuple(x) for x in c[:10]}) == 10
+    tab10 = np.array(matplotlib.colormaps["tab10"].colors)
+    assert np.allclose(uav_colours_float(10), tab10, atol=1 / 255)
