@@ -12,12 +12,19 @@ Units: distances [m], angles [rad]. ``u`` and ``ω`` are displacements per contr
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
+import msgspec
 import numpy as np
 
+from zswarm.agent.controller import Command, Controller, ControllerError, Observation
 from zswarm.geometry import wrap_angle
 from zswarm.scenario import MODES, FlockingParams
+
+if TYPE_CHECKING:
+    from zswarm.scenario import Scenario
 
 __all__ = [
     "MODES",
@@ -33,6 +40,7 @@ __all__ = [
     "highest_neighbour",
     "reference_step",
     "MAX_TURN_RAD",
+    "ProximalFlocking",
 ]
 
 #: Numerical guard [m per tick]: the LJ term diverges as d → 0 (at 0.1 m, p ≈ 10⁸), and a
@@ -174,3 +182,53 @@ def reference_step(
         z_target = z + omega + h_push
     target = np.array([position[0] + u * math.cos(forward), position[1] + u * math.sin(forward), z_target])
     return target, ref_heading, LawState(smoothed, z_target)
+
+
+class ProximalFlocking(Controller):
+    """The paper's law (Amorim et al., JINT 2024) as a :class:`~zswarm.agent.controller.Controller`:
+    the default controller of every agent.
+
+    Parameters: any ``[flocking]`` key (:class:`~zswarm.scenario.FlockingParams`: d_des,
+    λ, ε, α, κ1–κ3, B_s, γ, h_limit, …) and ``mode`` ("3d"/"2d"). Built from a scenario,
+    it takes the scenario's ``[flocking]`` table and mode, with ``[controller.params]``
+    over them.
+    """
+
+    def __init__(self, agent_id: int, params: Mapping[str, Any] | None = None) -> None:
+        super().__init__(agent_id, params)
+        law = dict(self.params)
+        self.mode = str(law.pop("mode", "3d"))
+        if self.mode not in MODES:
+            raise ControllerError(f"ProximalFlocking: mode must be one of {MODES}, got {self.mode!r}")
+        if "lambda" in law:
+            law["lam"] = law.pop("lambda")
+        if type(self) is not ProximalFlocking:  # a subclass may take parameters of its own
+            law = {k: v for k, v in law.items() if k in FlockingParams.__struct_fields__}
+        try:
+            self.law = msgspec.convert(law, FlockingParams, strict=False)
+        except msgspec.ValidationError as e:
+            raise ControllerError(f"ProximalFlocking: {e}") from None
+        self.state: LawState | None = None
+
+    @classmethod
+    def from_scenario(cls, agent_id: int, sc: Scenario) -> ProximalFlocking:
+        return cls(agent_id, {**msgspec.to_builtins(sc.flocking), "mode": sc.resolved_mode, **sc.controller.params})
+
+    def reset(self) -> None:
+        self.state = None
+
+    def decide(self, obs: Observation) -> Command:
+        pos = obs.position
+        if self.state is None:
+            self.state = init_state(pos, obs.heading)
+        rel = obs.neighbours
+        if obs.sensing == "gnss" and self.law.vertical == "height":
+            # as flown: z of a neighbour from the two rangefinder heights (odometry/height)
+            rel = rel.copy()
+            rel[:, 2] = obs.neighbour_heights - obs.height_above_ground
+        p_vec = proximal_vector(rel, self.law, self.mode)
+        climb = highest_neighbour(rel, self.law) if self.mode == "2d" and self.law.altitude_law_2d == "paper" else 0.0
+        target, heading, self.state = reference_step(
+            self.state, pos, obs.height_above_ground, p_vec, self.law, self.mode, heading=obs.heading, climb_to=climb
+        )
+        return Command(target, heading)

@@ -27,7 +27,8 @@ import numpy as np
 import zenoh
 
 from zswarm import records
-from zswarm.agent.flocking import FlockingParams, highest_neighbour, init_state, proximal_vector, reference_step
+from zswarm.agent.controller import Controller, ControllerError, Observation
+from zswarm.agent.controller import build as build_controller
 from zswarm.agent.perception import NeighbourTable, to_body_frame
 from zswarm.agent.uvdar_filter import UvdarFilter
 from zswarm.scenario import Scenario, ScenarioError, for_run, from_json
@@ -60,17 +61,29 @@ WORLD_STARTUP_S = 180.0
 
 
 class Brain:
-    """The agent's pure core: what it hears in, radio packet and reference out."""
+    """The agent's pure core: what it hears in, radio packet and reference out.
 
-    def __init__(self, agent_id: int, params: FlockingParams, mode: str, uvdar_filter: str = "kalman"):
+    It keeps what the UAV knows (the neighbour table, the UVDAR filter) and asks its
+    :class:`~zswarm.agent.controller.Controller` for a reference at each flocking instant.
+    A controller that raises or answers with a non-finite command gets the UAV held where
+    it is; the error is logged once (with its traceback) and counted in ``controller_errors``."""
+
+    def __init__(self, agent_id: int, controller: Controller, mode: str, uvdar_filter: str = "kalman", control_hz: float = 5.0):
         self.id = agent_id
-        self.params = params
+        self.controller = controller
         self.mode = mode
+        self.dt = 1.0 / control_hz
         self.table = NeighbourTable(agent_id)
-        self.state = None  # the law's state, from the first flocking tick on
+        self.flocking = False  # whether the controller flew the last instant (else reset it at the next)
         self.uvdar: UvdarFilter | None = None  # UVDAR sensing: the onboard filter; None with GNSS + radio
         self._uvdar_kalman = uvdar_filter == "kalman"
         self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
+        self.controller_errors = 0
+
+    @classmethod
+    def for_scenario(cls, agent_id: int, sc: Scenario) -> Brain:
+        """UAV ``agent_id``'s brain with the scenario's controller (:func:`zswarm.agent.controller.build`)."""
+        return cls(agent_id, build_controller(agent_id, sc), sc.resolved_mode, sc.uvdar.filter, sc.control_hz)
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
         """The packet that broadcasts our own GNSS fix and rangefinder height."""
@@ -85,6 +98,35 @@ class Brain:
             self.uvdar = UvdarFilter(self._uvdar_kalman)
         self.uvdar.update(dets)
 
+    def observe(self, f: SensorFrame) -> Observation:
+        """What the controller may know at the frame's instant."""
+        pos = np.asarray(f.position, dtype=float)
+        if self.uvdar is not None:
+            ids, positions = self.uvdar.positions(f.t)
+            m = len(ids)
+            nan = np.full(m, np.nan)
+            vel, heights, ages = np.full((m, 3), np.nan), nan, self.uvdar.ages(ids, f.t)
+            sensing = "uvdar"
+        else:
+            ids, positions, vel, heights, ages = self.table.fresh(f.t)
+            sensing = "gnss"
+        return Observation(
+            agent=self.id,
+            t=f.t,
+            position=pos,
+            velocity=np.asarray(f.velocity, dtype=float),
+            heading=f.heading,
+            height_above_ground=f.height_above_ground,
+            neighbour_ids=ids,
+            neighbours=to_body_frame(pos, f.heading, positions),
+            neighbour_velocities=vel,
+            neighbour_heights=heights,
+            neighbour_ages=ages,
+            sensing=sensing,
+            mode=self.mode,
+            dt=self.dt,
+        )
+
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""
         if not f.fix_valid:
@@ -94,27 +136,26 @@ class Brain:
         if f.phase != Phase.FLOCK:
             # the world (take-off, hover, a failsafe) flies the UAV: hold where we are, and
             # start the law afresh from wherever the UAV is when flocking resumes
-            self.state = None
+            self.flocking = False
             self.last_target = (f.position, f.heading)
             return Reference(self.id, f.tick, f.t, f.position, f.heading)
-        pos = np.asarray(f.position)
-        if self.state is None:
-            self.state = init_state(pos, f.heading)
-        if self.uvdar is not None:
-            rel = to_body_frame(pos, f.heading, self.uvdar.positions(f.t)[1])
-        else:
-            _, positions, heights, _ = self.table.fresh(f.t)
-            rel = to_body_frame(pos, f.heading, positions)
-            if self.params.vertical == "height":
-                # as flown: z of a neighbour from the two rangefinder heights (odometry/height)
-                rel[:, 2] = heights - f.height_above_ground
-        p_vec = proximal_vector(rel, self.params, self.mode)
-        climb = highest_neighbour(rel, self.params) if self.mode == "2d" and self.params.altitude_law_2d == "paper" else 0.0
-        target, heading, self.state = reference_step(
-            self.state, pos, f.height_above_ground, p_vec, self.params, self.mode, heading=f.heading, climb_to=climb
-        )
-        self.last_target = ((float(target[0]), float(target[1]), float(target[2])), heading)
-        return Reference(self.id, f.tick, f.t, self.last_target[0], heading)
+        try:
+            if not self.flocking:
+                self.controller.reset()
+                self.flocking = True
+            target = self.controller.decide(self.observe(f)).finite()
+        except Exception:
+            self.controller_errors += 1
+            if self.controller_errors == 1:
+                log.exception(
+                    "agent %d: controller %s failed at t=%.2f s; holding the UAV (logged once, counted in controller_errors)",
+                    self.id,
+                    type(self.controller).__name__,
+                    f.t,
+                )
+            target = (f.position, f.heading)
+        self.last_target = target
+        return Reference(self.id, f.tick, f.t, target[0], target[1])
 
 
 class _World:
@@ -200,7 +241,7 @@ def run_agent(
 ) -> int:
     """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
     run = keys.check_run_id(sc.run_id)
-    brain = Brain(agent_id, sc.flocking, sc.resolved_mode, sc.uvdar.filter)
+    brain = Brain.for_scenario(agent_id, sc)
     rejects = Rejects(log)
     world = _World()
     done = threading.Event()
@@ -320,6 +361,7 @@ def run_agent(
                 rejected_by_kind=dict(rejects.counts),
                 max_rss_mb=round(rss_mb, 1),
                 references_sent=answer.sent,
+                controller_errors=brain.controller_errors,
                 radio_sent=answer.radio_sent,
                 radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
                 cpu_s=records.cpu_seconds(),
@@ -384,4 +426,8 @@ def main(
     if not 0 <= agent_id < sc.agents:
         log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
         return 2
-    return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect)
+    try:
+        return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect)
+    except ControllerError as e:
+        log.error("%s", e)
+        return 2

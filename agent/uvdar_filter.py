@@ -83,3 +83,7 @@ class UvdarFilter:
             del self.tracks[i]
         live = sorted(i for i, tr in self.tracks.items() if tr.validated)
         return np.array(live, dtype=int), np.array([self.tracks[i].x for i in live], dtype=float).reshape(-1, 3)
+
+    def ages(self, ids: np.ndarray, now: float) -> np.ndarray:
+        """Seconds since the last measurement fused into each of the tracks ``ids`` (m,) [s]."""
+        return np.array([now - self.tracks[int(i)].t for i in ids], dtype=float)

@@ -34,6 +34,7 @@ TREE_FLAGS: list[tuple[tuple[str, ...], str, str | None]] = [
     (("--mode",), "mode", None),
     (("--pace",), "pace", None),
     (("--sensing",), "sensing", None),
+    (("--controller",), "controller.name", "MODULE:CLASS"),
     (("--hover",), "hover_s", None),
     (("--dune-height",), "terrain.dune_height_m", None),
     (("--gnss-sigma",), "gnss.sigma", None),

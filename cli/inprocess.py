@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
 from zswarm.agent.node import Brain
@@ -29,7 +30,7 @@ class InProcessLink:
     def __init__(self, sc: Scenario):
         self.n = sc.agents
         self.radio = sc.sensing == "gnss"
-        self.brains = [Brain(i, sc.flocking, sc.resolved_mode, sc.uvdar.filter) for i in range(self.n)]
+        self.brains = [Brain.for_scenario(i, sc) for i in range(self.n)]
         self.dead: set[int] = set()  # no liveliness token
         self.mute: set[int] = set()  # alive, but sends nothing
         self._frames: dict[int, SensorFrame] = {}
@@ -75,6 +76,10 @@ def run_inprocess(
             row = core.tick(link)
             if on_tick is not None:
                 on_tick(core, link, row)
-        return core, core.summary(time.monotonic() - t0)
+        summary = core.summary(time.monotonic() - t0)
+        errors = {str(b.id): b.controller_errors for b in link.brains if b.controller_errors}
+        return core, msgspec.structs.replace(
+            summary, controller_errors=sum(errors.values()), agent_controller_errors=errors or None
+        )
     finally:
         core.close()

@@ -61,8 +61,17 @@ def _child_env() -> dict:
 
 
 class Launcher:
-    def __init__(self, scenario: Scenario, out_dir: Path, quiet: bool = False, auth: bool = False, tls: bool = False):
+    def __init__(
+        self,
+        scenario: Scenario,
+        out_dir: Path,
+        quiet: bool = False,
+        auth: bool = False,
+        tls: bool = False,
+        show_summary: bool = True,
+    ):
         self.sc = scenario
+        self.show_summary = show_summary
         self.auth = auth
         self.tls = tls
         self.tls_env: dict[str, str] = {}  # with --tls: the CA for every child, the certificate for the router
@@ -228,7 +237,8 @@ class Launcher:
                 pass
         summary = self._summary(records.read_summary(world_record), t0)
         records.write(self.out / "summary.json", summary)
-        click.echo(format_summary(summary, self.out))
+        if self.show_summary:
+            click.echo(format_summary(summary, self.out))
         return 0 if summary.complete else 1
 
     def _summary(self, world: records.Summary, t0: float) -> records.Summary:
@@ -258,6 +268,11 @@ class Launcher:
             },
             agent_radio_heard={
                 name: r.radio_heard for name, r in agent_records.items() if r is not None and r.radio_heard is not None
+            }
+            or None,
+            controller_errors=sum(r.controller_errors or 0 for r in agent_records.values() if r is not None),
+            agent_controller_errors={
+                name: r.controller_errors for name, r in agent_records.items() if r is not None and r.controller_errors
             }
             or None,
             launcher_wall_time_s=round(time.monotonic() - t0, 3),

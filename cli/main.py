@@ -122,18 +122,16 @@ def run(
     folder per seed and a table (seeds.md, seeds.csv). Exit code 0 when every run
     completed, 1 when a process failed, 2 for bad input, 130 when interrupted.
     """
+    from zswarm.cli import api  # import late: --help stays fast
+
     try:
         src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
-        sc = src.resolve()
-        runs = [sc] if seeds is None else [src.resolve(seed=sc.seed + k) for k in range(seeds)]
+        sc = api.prepare(src.resolve())
+        runs = [sc] if seeds is None else [api.prepare(src.resolve(seed=sc.seed + k)) for k in range(seeds)]
+        out_dir = api._folder(out, sc)
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
-    out_dir = out or _new_run_dir(sc.agents, sc.seed, sc.name or None)
-    if out_dir.exists() and any(out_dir.iterdir()):
-        raise click.UsageError(f"run folder {out_dir} exists and is not empty")
-    out_dir.mkdir(parents=True, exist_ok=True)
 
-    from zswarm.cli.launcher import Launcher  # import late: --help stays fast
     from zswarm.cli.seeds import write_table
 
     viewer = _start_live_viewer() if view else None
@@ -141,24 +139,16 @@ def run(
     rc, done = 0, []
     try:
         for k, one in enumerate(runs):
-            one = msgspec.structs.replace(
-                one, run_id=f"r{secrets.token_hex(4)}", view_url=viewer[1] if viewer is not None else None
-            )
             folder = out_dir if seeds is None else out_dir / f"seed-{one.seed}"
+            folder.mkdir(parents=True, exist_ok=True)
             if seeds is not None:
                 click.echo(f"== seed {one.seed} ({k + 1} of {seeds}) -> {folder}")
-            launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls)
-            try:
-                rc_one = launcher.run()
-            finally:
-                launcher.stop_all()
+            rc_one = api.run_in(
+                one, folder, quiet=quiet, report=make_report, view_url=viewer[1] if viewer else None, auth=auth, tls=tls
+            )
             rc = rc or rc_one
             if (folder / "summary.json").exists():
                 done.append(folder)
-                if make_report:
-                    from zswarm.cli.report import write_report
-
-                    click.echo(f"report: {write_report(folder)}")
     except KeyboardInterrupt:
         click.echo("\ninterrupted: stopping every process", err=True)
         rc = 130
@@ -326,16 +316,6 @@ def _start_live_viewer():
 
 def _raise_interrupt(*_):
     raise KeyboardInterrupt
-
-
-def _new_run_dir(agents: int, seed: int, name: str | None = None) -> Path:
-    tag = f"{name}-" if name else ""
-    base = Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}n{agents}-s{seed}"
-    path, k = base, 1
-    while path.exists():
-        k += 1
-        path = base.with_name(f"{base.name}-{k}")
-    return path
 
 
 @cli.command()

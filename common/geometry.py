@@ -30,6 +30,11 @@ def world_to_heading(vectors, heading) -> np.ndarray:
     return out
 
 
+def heading_to_world(vectors, heading) -> np.ndarray:
+    """Rotate heading-frame vectors (m, 3) by +heading [rad] back into world axes (the inverse of :func:`world_to_heading`)."""
+    return world_to_heading(vectors, -np.asarray(heading, dtype=float))
+
+
 def yaw_matrix(heading) -> np.ndarray:
     """Heading frame → world rotation about z: (3, 3) for a scalar, (m, 3, 3) for (m,) [rad]."""
     h = np.asarray(heading, dtype=float)

@@ -77,6 +77,8 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     reference_latency_p50_ms: float | None = None  # sensor frame published → reference received
     reference_latency_p99_ms: float | None = None
     world_cpu_s: float | None = None  # user + system CPU of the world process [s]
+    controller: str | None = None  # the agents' controller, MODULE:CLASS or file.py:CLASS
+    controller_errors: int | None = None  # control instants whose controller raised or gave a non-finite command (all agents)
     # added by the launcher
     processes: dict[str, int | list[int]] | None = None
     agent_exit_codes: dict[str, int | None] | None = None
@@ -89,6 +91,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agent_uss_mb: dict[str, float] | None = None  # private memory per agent at exit [MB]
     agent_radio_sent: dict[str, int] | None = None  # radio packets each agent put on air
     agent_radio_heard: dict[str, dict[str, int]] | None = None  # direct radio: what each agent received, by sender
+    agent_controller_errors: dict[str, int] | None = None  # controller_errors of each agent that had any
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
@@ -105,6 +108,7 @@ class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
     uss_mb: float | None = None  # unique (private) set size at exit: what this process alone costs [MB]
     radio_sent: int | None = None  # radio packets this agent put on air
     radio_heard: dict[str, int] | None = None  # direct radio: packets received, by sender id
+    controller_errors: int | None = None  # control instants whose controller raised or gave a non-finite command
 
 
 def write(path: Path, record: Struct) -> None:

@@ -558,6 +558,30 @@ PACES: tuple[str, ...] = get_args(Pace)
 SENSING: tuple[str, ...] = get_args(Sensing)
 
 
+class ControllerParams(_Section, frozen=True, kw_only=True):
+    """Each agent's flocking law: any importable :class:`zswarm.agent.controller.Controller`.
+
+    In a file, ``controller = "MODULE:CLASS"`` is short for ``[controller] name = "MODULE:CLASS"``;
+    the law's parameters go in ``[controller.params]`` (TOML cannot have both a
+    ``controller = "…"`` string and a ``[controller.params]`` table, so with parameters
+    use the table form).
+    """
+
+    name: Annotated[
+        str,
+        Meta(
+            min_length=3,
+            max_length=1000,
+            pattern=r"^.+:[A-Za-z_][A-Za-z0-9_]*$",
+            description="MODULE:CLASS (importable) or path/to/file.py:CLASS; the built-ins: zswarm.agent.flocking:ProximalFlocking (the paper's law), zswarm.agent.vasarhelyi:Vasarhelyi",
+        ),
+    ] = "zswarm.agent.flocking:ProximalFlocking"
+    params: Annotated[
+        dict[str, Any],
+        Meta(description="keyword parameters of the controller (its own names); ProximalFlocking: any [flocking] key"),
+    ] = field(default_factory=dict)
+
+
 class Scenario(_Section, frozen=True, kw_only=True):
     """One run: the swarm, the world, the sensors, the law, the faults.
 
@@ -627,6 +651,7 @@ class Scenario(_Section, frozen=True, kw_only=True):
     faults: Annotated[tuple[Fault, ...], Meta(description="scripted faults ([[faults]] tables)")] = ()
     record: Annotated[bool, Meta(description="write recording.rrd (rerun)")] = True
     flocking: FlockingParams = field(default_factory=FlockingParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
     # set by the launcher for one run, not by scenario files
     run_id: Annotated[str, Meta(pattern=r"^[A-Za-z0-9_-]{0,64}$", description="run id (set by the launcher)")] = ""
     endpoint: Annotated[str, Meta(description="router endpoint (set by the launcher)")] = ""
@@ -660,6 +685,41 @@ class Scenario(_Section, frozen=True, kw_only=True):
                 except ValueError as e:
                     raise ValueError(f"{where}.groups: {e}") from None
 
+    @classmethod
+    def load(cls, path: Path | str | None = None, **changes: Any) -> Scenario:
+        """A resolved scenario from a TOML file (``None``: the defaults), with ``changes``
+        applied as :meth:`replace` does. ScenarioError (one line) on bad input."""
+        return resolve(load_file(path) if path is not None else {}).replace(**changes)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with ``changes`` applied and every default derived again, checked.
+
+        Keys are settings: top level (``agents=4``, ``duration_s=20``), a table as a dict
+        merged into it (``wifi={"loss": 0.2}``), or a dotted path through a dict
+        (``**{"flocking.d_des": 8.0}``). A derived default that was never set by hand
+        follows its source (``terrain.seed`` the seed, ``start.spacing_m`` and
+        ``flocking.d_lim`` ``d_des``, ``mode`` the sensing)."""
+        if not changes:
+            return self
+        tables = msgspec.to_builtins(self)
+        # derived values equal to what their sources give are released, to be derived again
+        if self.terrain.seed == self.seed:
+            tables["terrain"]["seed"] = None
+        if self.start.spacing_m == self.flocking.d_des:
+            tables["start"]["spacing_m"] = None
+        if self.flocking.d_lim is not None and math.isclose(self.flocking.d_lim, self.flocking.lam * self.flocking.d_des):
+            tables["flocking"]["d_lim"] = None
+        if self.mode == ("2d" if self.sensing == "uvdar" else "3d"):
+            tables["mode"] = None
+        for key, value in changes.items():
+            if "." in key:
+                tables = set_path(tables, key, value)
+            elif isinstance(value, dict) and isinstance(tables.get(key), dict):
+                tables = merge(tables, {key: value})
+            else:
+                tables[key] = value
+        return resolve(tables)
+
     @property
     def resolved_mode(self) -> str:
         return self.mode or ("2d" if self.sensing == "uvdar" else "3d")
@@ -680,7 +740,10 @@ def load_file(path: Path | str) -> dict:
     """Read a TOML scenario file as plain tables; any failure is a one-line ScenarioError naming the file."""
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            tables = tomllib.load(f)
+        if isinstance(tables.get("controller"), str):  # controller = "MODULE:CLASS", so that flags merge into it
+            tables["controller"] = {"name": tables["controller"]}
+        return tables
     except OSError as e:
         raise ScenarioError(f"{path}: {e.strerror}") from None
     except UnicodeDecodeError as e:
@@ -851,6 +914,8 @@ def decode(tables: dict) -> Scenario:
     if not isinstance(tables, dict):
         raise ScenarioError("a scenario is a table of settings")
     tables = _apply_aliases(tables)
+    if isinstance(tables.get("controller"), str):  # controller = "MODULE:CLASS"
+        tables = {**tables, "controller": {"name": tables["controller"]}}
     _check_unknown(tables)
     try:
         return msgspec.convert(tables, Scenario, strict=True)

@@ -402,6 +402,7 @@ class WorldCore:
             wall_breakdown_s={k: round(v, 3) for k, v in self.wall.items()} if wall_breakdown else {},
             world_max_rss_mb=max_rss_mb,
             complete=self.done,
+            controller=sc.controller.name,
         )
 
     def close(self) -> None:

@@ -1,0 +1,236 @@
+"""The Python API: run a swarm from a script, as ``zswarm run`` does (it is what the CLI calls).
+
+::
+
+    import zswarm
+    sc = zswarm.Scenario.load("scenarios/desert-gnss.toml").replace(agents=4, duration_s=20)
+    res = zswarm.run(sc, out="runs/try1", quiet=True)   # real processes: router, world, 4 agents
+    res.summary["order_steady_state"]; res.metrics["order"]   # summary.json; metrics.csv as arrays
+    table = zswarm.run_seeds(sc, seeds=range(1, 11))           # as --seeds: one folder per seed
+
+Bad input raises :class:`~zswarm.scenario.ScenarioError` (a ``ValueError``) with the
+one-line message ``zswarm run`` prints (where it exits 2); a run that fails (a process
+died, the run did not complete: exit 1 on the command line) raises :class:`RunError`,
+which carries the exit code and the :class:`Result` when there is one (``check=False``
+returns it instead). Ctrl-C raises ``KeyboardInterrupt`` after every process is stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import secrets
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from zswarm.scenario import Scenario, ScenarioError
+
+__all__ = ["Result", "RunError", "SeedsResult", "new_run_dir", "prepare", "read_metrics", "run", "run_seeds"]
+
+
+class RunError(RuntimeError):
+    """A run that did not complete. ``exit_code`` as ``zswarm run`` would exit (1, or
+    130 when interrupted); ``result``: what the run left, when it wrote a summary."""
+
+    def __init__(self, message: str, exit_code: int = 1, result: Result | None = None):
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.result = result
+
+
+def read_metrics(path: Path | str) -> np.ndarray:
+    """``metrics.csv`` as a numpy structured array, one field per column (``t`` [s],
+    ``order``, ``groups``, …; ``phase`` as text). Empty (zero rows) when there is no data."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return np.zeros(0, dtype=[("t", float)])
+    header, data = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    cols: list[tuple[str, Any]] = []
+    values = []
+    for k, name in enumerate(header):
+        col = [r[k] for r in data]
+        try:
+            arr = np.array([float(v) if v != "" else np.nan for v in col], dtype=float)
+        except ValueError:
+            arr = np.array(col, dtype=str)
+        cols.append((name, arr.dtype))
+        values.append(arr)
+    out = np.zeros(len(data), dtype=cols)
+    for (name, _), arr in zip(cols, values):
+        out[name] = arr
+    return out
+
+
+@dataclass
+class Result:
+    """One run's folder and what it left: ``summary`` (summary.json as a dict), ``metrics``
+    (metrics.csv, :func:`read_metrics`), ``exit_code`` (as ``zswarm run``: 0 complete)."""
+
+    out: Path
+    exit_code: int
+    summary: dict[str, Any] = field(repr=False)
+    metrics: np.ndarray = field(repr=False)
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.summary.get("complete"))
+
+    @classmethod
+    def read(cls, out: Path | str, exit_code: int | None = None) -> Result:
+        """A finished run folder, read back."""
+        out = Path(out)
+        summary = json.loads((out / "summary.json").read_text())
+        metrics_path = out / "metrics.csv"
+        metrics = read_metrics(metrics_path) if metrics_path.exists() else np.zeros(0, dtype=[("t", float)])
+        rc = exit_code if exit_code is not None else (0 if summary.get("complete") else 1)
+        return cls(out, rc, summary, metrics)
+
+
+@dataclass
+class SeedsResult:
+    """A multi-seed run: the folder (``seeds.csv``, ``seeds.md``, one ``seed-N/`` each),
+    the runs that wrote a summary, and the markdown table."""
+
+    out: Path
+    runs: list[Result]
+    table: str
+
+    @property
+    def exit_code(self) -> int:
+        return max((r.exit_code for r in self.runs), default=1)
+
+
+def new_run_dir(agents: int, seed: int, name: str | None = None, root: Path | str = "runs") -> Path:
+    """A new folder name under ``root``: ``YYYYmmdd-HHMMSS-[name-]nN-sS`` (suffixed -2, -3 … if taken)."""
+    tag = f"{name}-" if name else ""
+    base = Path(root) / f"{time.strftime('%Y%m%d-%H%M%S')}-{tag}n{agents}-s{seed}"
+    path, k = base, 1
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path
+
+
+def prepare(sc: Scenario) -> Scenario:
+    """``sc`` ready to launch: its controller imported once here (a bad one is a
+    ScenarioError now, not N agent failures later) and a controller file given by a
+    relative path made absolute (the agents may run elsewhere)."""
+    from zswarm.agent import controller
+
+    spec = sc.controller.name
+    try:
+        controller.load(spec)
+    except controller.ControllerError as e:
+        raise ScenarioError(str(e), "controller.name") from None
+    if controller.is_file_spec(spec):
+        where, _, name = spec.rpartition(":")
+        absolute = f"{Path(where).resolve()}:{name}"
+        if absolute != spec:
+            sc = msgspec.structs.replace(sc, controller=msgspec.structs.replace(sc.controller, name=absolute))
+    return sc
+
+
+def _folder(out: Path | str | None, sc: Scenario) -> Path:
+    folder = Path(out) if out is not None else new_run_dir(sc.agents, sc.seed, sc.name or None)
+    if folder.exists() and any(folder.iterdir()):
+        raise ScenarioError(f"run folder {folder} exists and is not empty")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def run_in(
+    sc: Scenario,
+    folder: Path,
+    quiet: bool = False,
+    report: bool = False,
+    view_url: str | None = None,
+    auth: bool = False,
+    tls: bool = False,
+    show_summary: bool = True,
+) -> int:
+    """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``."""
+    from zswarm.cli.launcher import Launcher
+
+    one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
+    launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary)
+    try:
+        rc = launcher.run()
+    finally:
+        launcher.stop_all()
+    if report and (folder / "summary.json").exists():
+        from zswarm.cli.report import write_report
+
+        path = write_report(folder)
+        if not quiet:
+            print(f"report: {path}")
+    return rc
+
+
+def run(
+    sc: Scenario,
+    out: Path | str | None = None,
+    quiet: bool = False,
+    report: bool = False,
+    auth: bool = False,
+    tls: bool = False,
+    check: bool = True,
+) -> Result:
+    """Fly ``sc`` with real processes (router, world, one per agent), as ``zswarm run``.
+
+    ``out``: the run folder (new or empty; default a new one under ``runs/``);
+    ``quiet``: print nothing; ``report``: write report.md and figures; ``auth``/``tls``
+    as the flags. Returns the :class:`Result`; raises :class:`RunError` if the run did not
+    complete (unless ``check=False``) and ScenarioError on bad input."""
+    sc = prepare(sc)
+    folder = _folder(out, sc)
+    rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet)
+    if not (folder / "summary.json").exists():
+        raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
+    res = Result.read(folder, rc)
+    if check and rc != 0:
+        raise RunError(f"the run in {folder} did not complete (exit code {rc}); see {folder / 'logs'}", rc, res)
+    return res
+
+
+def run_seeds(
+    sc: Scenario,
+    seeds: Iterable[int],
+    out: Path | str | None = None,
+    quiet: bool = False,
+    report: bool = False,
+) -> SeedsResult:
+    """Fly ``sc`` once per seed (``seed-N/`` folders under ``out``) and tabulate them
+    (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``. A run that fails is left out
+    of the table (and has exit code ≠ 0 in its folder); RunError if none completed."""
+    from zswarm.cli.seeds import write_table
+
+    seeds = list(seeds)
+    if not seeds:
+        raise ScenarioError("run_seeds: no seeds given")
+    sc = prepare(sc)
+    folder = _folder(out, sc)
+    results = []
+    for k, seed in enumerate(seeds):
+        one = sc.replace(seed=int(seed))
+        sub = folder / f"seed-{one.seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        if not quiet:
+            print(f"== seed {one.seed} ({k + 1} of {len(seeds)}) -> {sub}")
+        rc = run_in(one, sub, quiet=quiet, report=report, show_summary=not quiet)
+        if (sub / "summary.json").exists():
+            results.append(Result.read(sub, rc))
+    if not results:
+        raise RunError(f"no run in {folder} left a summary; see the logs under it")
+    table = write_table([r.out for r in results], folder)
+    if report:
+        from zswarm.cli.report import write_report
+
+        write_report(folder)
+    return SeedsResult(folder, results, table)
