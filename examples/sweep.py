@@ -1,0 +1,59 @@
+"""A parameter sweep from Python: the order μ̄ against the desired distance d_des.
+
+Each point is a real run (router, world, one process per UAV), as ``zswarm run`` starts
+it; the figure goes to ``OUT/sweep.png`` and the numbers to ``OUT/sweep.csv``.
+
+    python examples/sweep.py                       # 9 UAVs, 60 s of flocking, 4 values
+    python examples/sweep.py --agents 3 --duration 5 --values 4,8   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import zswarm
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(Path(__file__).resolve().parent.parent / "scenarios" / "desert-gnss.toml"))
+    ap.add_argument("--agents", type=int, default=9)
+    ap.add_argument("--duration", type=float, default=60.0, help="flocking time per run [s]")
+    ap.add_argument("--values", default="4,6,8,10", help="d_des values [m], comma-separated")
+    ap.add_argument("--out", type=Path, default=Path("runs/sweep-d_des"))
+    args = ap.parse_args()
+
+    base = zswarm.Scenario.load(args.scenario).replace(agents=args.agents, duration_s=args.duration, record=False)
+    rows = []
+    for d_des in (float(v) for v in args.values.split(",")):
+        res = zswarm.run(base.replace(flocking={"d_des": d_des}), out=args.out / f"d_des-{d_des:g}", quiet=True)
+        m = res.metrics
+        rows.append((d_des, res.summary["order_steady_state"], res.summary["min_pair_distance_m"], m["t"], m["order"]))
+        print(f"d_des {d_des:5.1f} m: order μ̄ {rows[-1][1]:.4f}, min pair distance {rows[-1][2]:.2f} m")
+
+    with open(args.out / "sweep.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["d_des_m", "order_steady_state", "min_pair_distance_m"])
+        w.writerows(r[:3] for r in rows)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for d_des, _, _, t, order in rows:
+        ax1.plot(t, order, label=f"d_des = {d_des:g} m")
+    ax1.set(xlabel="sim time [s]", ylabel="order ψ", ylim=(0, 1.02), title="order over time")
+    ax1.legend(fontsize=8)
+    ax2.plot([r[0] for r in rows], [r[1] for r in rows], "o-")
+    ax2.set(xlabel="d_des [m]", ylabel="order μ̄ (steady state)", ylim=(0, 1.02), title="steady-state order")
+    fig.tight_layout()
+    fig.savefig(args.out / "sweep.png", dpi=120)
+    print(f"wrote {args.out / 'sweep.png'} and {args.out / 'sweep.csv'}")
+
+
+if __name__ == "__main__":
+    main()

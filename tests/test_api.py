@@ -1,0 +1,126 @@
+"""The Python API and the examples, with real processes: zswarm.run / run_seeds as
+``zswarm run`` does it, --controller with a file and the built-ins, the example scripts."""
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import zswarm
+
+from conftest import ROOT_DIR, read_summary
+from conftest import zswarm as zswarm_cli
+
+pytestmark = pytest.mark.integration
+
+GNSS = ROOT_DIR / "scenarios" / "desert-gnss.toml"
+
+
+def tiny(**more):
+    return zswarm.Scenario.load(GNSS).replace(**{"agents": 3, "duration_s": 4.0, "hover_s": 1.0, "record": False, **more})
+
+
+def test_run_from_python_writes_the_run_folder_and_returns_its_metrics(tmp_path, capfd):
+    res = zswarm.run(tiny(), out=tmp_path / "try1", quiet=True)
+    assert capfd.readouterr().out == ""  # quiet: nothing printed
+    assert res.exit_code == 0 and res.complete and res.out == tmp_path / "try1"
+    for name in ("scenario.json", "summary.json", "metrics.csv", "logs"):
+        assert (res.out / name).exists()
+    assert res.summary == read_summary(res.out) and res.summary["agents"] == 3
+    m = res.metrics
+    assert m.dtype.names is not None and {"t", "order", "groups", "phase"} <= set(m.dtype.names)
+    assert len(m) > 10 and np.all(np.diff(m["t"]) > 0) and m["phase"][-1] == "flock"
+    assert 0.0 <= res.summary["order_steady_state"] <= 1.0
+    # the same folder again: refused, as on the command line
+    with pytest.raises(zswarm.ScenarioError, match="exists and is not empty"):
+        zswarm.run(tiny(), out=res.out)
+
+
+def test_bad_input_raises_the_one_line_message():
+    with pytest.raises(zswarm.ScenarioError, match=r"^agents: expected") as e:
+        tiny().replace(agents=0)
+    assert "\n" not in str(e.value)
+    with pytest.raises(zswarm.ScenarioError, match="controller.*no_such_module"):
+        zswarm.run(tiny(controller="no_such_module:Law"))
+
+
+def test_run_seeds_tabulates_like_the_flag(tmp_path):
+    table = zswarm.run_seeds(tiny(), seeds=[3, 4], out=tmp_path / "seeds", quiet=True)
+    assert [r.summary["seed"] for r in table.runs] == [3, 4] and table.exit_code == 0
+    assert (tmp_path / "seeds" / "seed-3" / "summary.json").exists() and "2 seeds" in table.table
+    lines = (tmp_path / "seeds" / "seeds.csv").read_text().splitlines()
+    assert len(lines) == 3 and lines[0].startswith("seed,order_steady_state")
+    # a seed changes the terrain too (a derived default follows its source)
+    assert table.runs[0].summary["seed"] != table.runs[1].summary["seed"]
+
+
+def test_controller_from_a_file_on_the_command_line(tmp_path):
+    law = tmp_path / "laws.py"
+    law.write_text(
+        textwrap.dedent(
+            """
+            from zswarm.agent.controller import Command, Controller
+
+            class HoldThenFail(Controller):
+                '''Holds; agent 2 raises at every instant.'''
+
+                def decide(self, obs):
+                    if self.id == 2:
+                        raise RuntimeError("agent two's law is broken")
+                    return Command.hold(obs)
+            """
+        )
+    )
+    out = tmp_path / "run"
+    r = zswarm_cli(
+        "run", "-n", "3", "--duration", "3", "--hover", "1", "--no-record", "-q", "--out", str(out),
+        "--controller", f"{law}:HoldThenFail", cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = read_summary(out)
+    assert s["controller"] == f"{law}:HoldThenFail" and s["complete"]
+    assert s["controller_errors"] == s["agent_controller_errors"]["agent-2"] > 5 and set(s["agent_controller_errors"]) == {
+        "agent-2"
+    }
+    log = (out / "logs" / "agent-2.log").read_text()
+    assert log.count("controller HoldThenFail failed") == 1 and "RuntimeError: agent two's law is broken" in log
+
+
+def test_a_bad_controller_is_exit_2_before_anything_starts(tmp_path):
+    r = zswarm_cli("run", "-n", "2", "--controller", "zswarm.agent.flocking:Nope", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "has no Nope" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
+
+
+def test_the_second_builtin_law_flies(tmp_path):
+    res = zswarm.run(tiny(controller="zswarm.agent.vasarhelyi:Vasarhelyi", duration_s=8.0), out=tmp_path / "v", quiet=True)
+    s = res.summary
+    assert s["controller"] == "zswarm.agent.vasarhelyi:Vasarhelyi" and s["controller_errors"] == 0
+    assert s["collisions"] == 0 and s["groups_final"] == 1
+    # it flies on: the flock's speed once flocking rises towards the tracker's 1 m/s
+    flocking = res.metrics["phase"] == "flock"
+    assert np.nanmax(res.metrics["speed"][flocking]) > 0.3
+
+
+@pytest.mark.parametrize(
+    "script, args, expect",
+    [
+        ("sweep.py", ["--agents", "3", "--duration", "3", "--values", "4,8"], ["sweep.png", "sweep.csv"]),
+        ("custom_controller.py", ["--agents", "3", "--duration", "3"], []),
+    ],
+)
+def test_the_examples_run(tmp_path, script, args, expect):
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, str(ROOT_DIR / "examples" / script), *args, "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "order μ̄" in r.stdout
+    for name in expect:
+        assert (out / name).stat().st_size > 0
+    if script == "custom_controller.py":
+        s = read_summary(out)
+        assert s["controller"].endswith("custom_controller.py:Cohesion") and s["controller_errors"] == 0
