@@ -201,7 +201,28 @@ def provenance(cmd: str, commits: set[str]) -> str:
     )
 
 
-PARTS = ("main", "gnss", "uvdar", "realtime", "sweep-gnss", "sweep-uvdar")
+PARTS = ("main", "gnss", "uvdar", "realtime", "sweep-gnss", "sweep-uvdar", "laws")
+
+#: the built-in laws compared on desert-gnss (part "laws"), with the README's name for each
+LAWS = (
+    ("zswarm.agent.flocking:ProximalFlocking", "ProximalFlocking (Amorim et al. 2024, the default)"),
+    ("zswarm.agent.vasarhelyi:Vasarhelyi", "Vasarhelyi (Vásárhelyi et al. 2018)"),
+)
+
+
+def laws_table(data: dict, seeds: int) -> str:
+    """The README's comparison of the built-in laws on desert-gnss, from part "laws"."""
+    lines = [
+        f"desert-gnss, nine UAVs, lockstep, seeds 1–{seeds}, real processes over Zenoh; per law "
+        f"`zswarm run scenarios/desert-gnss.toml --seeds {seeds} --controller LAW`:",
+        "",
+        HEADER.replace("| experiment |", "| law |"),
+    ]
+    for spec, name in LAWS:
+        rows = data.get(spec, [])
+        if rows:
+            lines.append(_row(f"`{spec}`: {name}", rows, PAPER["gnss"] if spec.endswith("ProximalFlocking") else None))
+    return "\n".join(lines) + "\n"
 
 
 def main() -> int:
@@ -244,6 +265,14 @@ def main() -> int:
             if folder.exists():
                 subprocess.run(["rm", "-rf", str(folder)])
             save(part, run_experiment(scen, args.seeds, folder))
+        elif part == "laws":
+            got = {}
+            for spec, _ in LAWS:
+                folder = out / f"laws-{spec.rsplit(':', 1)[1]}"
+                if folder.exists():
+                    subprocess.run(["rm", "-rf", str(folder)])
+                got[spec] = run_experiment("desert-gnss", args.seeds, folder, "--controller", spec)
+            save(part, {"seeds": args.seeds, "rows": got})
         elif part == "realtime":
             folder = out / "gnss-realtime"
             if folder.exists():
@@ -253,7 +282,7 @@ def main() -> int:
             which = "desert-gnss" if part == "sweep-gnss" else "desert-uvdar"
             save(part, [[sc, key, v, rows] for sc, key, v, rows in run_sweep(args.sweep_seeds, which)])
     cached = {p: json.loads((out / f"{p}.json").read_text()) for p in PARTS if (out / f"{p}.json").exists()}
-    commits = {c["commit"] for c in cached.values()}
+    commits = {c["commit"] for p, c in cached.items() if p not in ("main", "laws")}
     cmd = (
         "python bench/experiments.py"
         + (f" --seeds {args.seeds}" if args.seeds != 10 else "")
@@ -319,6 +348,12 @@ def main() -> int:
         a, b = "<!-- experiments:begin -->", "<!-- experiments:end -->"
         if a in s and b in s:
             s = s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b) :]
+        laws = cached.get("laws")
+        a, b = "<!-- laws:begin -->", "<!-- laws:end -->"
+        if laws and a in s and b in s:
+            where = provenance(f"python bench/experiments.py --parts laws --seeds {laws['data']['seeds']}", {laws["commit"]})
+            block = laws_table(laws["data"]["rows"], laws["data"]["seeds"]) + f"\nEvery number here: {where}\n"
+            s = s[: s.index(a) + len(a)] + "\n" + block + s[s.index(b) :]
         main_job = cached.get("main")
         a, b = "<!-- main-job:begin -->", "<!-- main-job:end -->"
         if main_job and a in s and b in s:
