@@ -31,6 +31,7 @@ import msgspec
 from zswarm import records
 from zswarm.cli.processes import die_with_parent, free_port, signal_group
 from zswarm.cli.readiness import STARTING_PER_CORE, Readiness
+from zswarm.provenance import provenance
 from zswarm.scenario import Freeze, Kill, Respawn, RouterRestart, Scenario, to_json
 from zswarm.world.metrics import METRIC_COLUMNS
 
@@ -149,7 +150,7 @@ class Launcher:
 
             self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
         self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
-        self.scenario_path.write_bytes(to_json(sc))
+        self.scenario_path.write_bytes(to_json(sc, provenance()))
         t0 = time.monotonic()
         auth_args = []
         if self.auth:

@@ -19,7 +19,14 @@ from zswarm.scenario import ScenarioError
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
-@click.version_option(package_name="zswarm")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=lambda ctx, _param, value: _print_version(ctx) if value else None,
+    help="print the zswarm version, git commit, library versions and the machine, and exit",
+)
 def cli():
     """zswarm: a multi-process UAV swarm emulator over Eclipse Zenoh.
 
@@ -27,6 +34,13 @@ def cli():
     controller (Amorim et al., JINT 2024) is its own OS process; they talk only over
     Zenoh. Start with:  zswarm run -n 9 --seed 1
     """
+
+
+def _print_version(ctx: click.Context) -> None:
+    from zswarm.provenance import format_provenance
+
+    click.echo(format_provenance())
+    ctx.exit()
 
 
 def scenario_options(f):

@@ -11,6 +11,7 @@ Keys are contracts for scripts: add fields, never rename them.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import msgspec
 from msgspec import Struct
@@ -71,6 +72,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     wall_breakdown_s: dict[str, float]
     world_max_rss_mb: float
     complete: bool
+    provenance: dict[str, Any] | None = None  # who made the run: zswarm.provenance.provenance() of the world process
     # measured by the world process on its wall clock (world/latency.py); absent in process
     late_ticks: int | None = None  # control instants whose reference came after reference_deadline_s, or never
     control_instants: int | None = None

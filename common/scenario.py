@@ -873,9 +873,22 @@ def resolve(tables: dict | Scenario) -> Scenario:
     return decode(out)  # every check again, cross-field ones included, on the resolved values
 
 
-def to_json(sc: Scenario) -> bytes:
-    """The resolved tree as indented JSON (``scenario.json``)."""
-    return msgspec.json.format(msgspec.json.encode(sc), indent=2) + b"\n"
+#: The top-level key of the run folder's scenario.json that records who wrote it (not a setting).
+PROVENANCE_KEY = "provenance"
+
+
+def to_json(sc: Scenario, provenance: dict | None = None) -> bytes:
+    """The resolved tree as indented JSON (``scenario.json``).
+
+    ``provenance`` (:func:`zswarm.provenance.provenance`), if given, is added as a last
+    top-level key ``provenance``: a record of who wrote the file, not a setting;
+    :func:`from_json` skips it. Only the run folder's copy carries it (the compose and
+    kube files stay the same from commit to commit)."""
+    if provenance is None:
+        return msgspec.json.format(msgspec.json.encode(sc), indent=2) + b"\n"
+    tree = msgspec.to_builtins(sc)
+    tree[PROVENANCE_KEY] = provenance
+    return msgspec.json.format(msgspec.json.encode(tree), indent=2) + b"\n"
 
 
 def for_run(sc: Scenario, run_id: str | None) -> Scenario:
@@ -898,10 +911,18 @@ def for_run(sc: Scenario, run_id: str | None) -> Scenario:
 
 
 def from_json(data: bytes | str) -> Scenario:
-    """Read ``scenario.json`` back (exactly what :func:`to_json` wrote)."""
+    """Read ``scenario.json`` back (exactly what :func:`to_json` wrote; its
+    ``provenance`` key, if any, is skipped)."""
     try:
         return msgspec.json.decode(data, type=Scenario, strict=True)
     except msgspec.ValidationError as e:
+        tree = msgspec.json.decode(data)
+        if isinstance(tree, dict) and PROVENANCE_KEY in tree:  # the run folder's copy: the tree without its record
+            tree.pop(PROVENANCE_KEY)
+            try:
+                return msgspec.convert(tree, Scenario, strict=True)
+            except msgspec.ValidationError as e2:
+                raise ScenarioError(f"scenario.json: {e2}") from None
         raise ScenarioError(f"scenario.json: {e}") from None
     except msgspec.DecodeError as e:
         raise ScenarioError(f"scenario.json: not valid JSON ({e})") from None

@@ -48,6 +48,7 @@ WALL_CLOCK_KEYS = {
     "agent_pss_mb",
     "agent_uss_mb",
     "startup_s",
+    "provenance",  # who made the run, not what it flew
 }
 METRIC_COLUMNS = ["t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive"]
 
@@ -94,6 +95,14 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert len(flock) == 150  # 30 s at 5 Hz
     sc = (run_dir / "scenario.json").read_text()
     assert '"d_lim": 10.8' in sc and '"run_id"' in sc
+    # who made the run: the world's provenance in the summary, the launcher's in scenario.json (which still loads)
+    from zswarm import __version__
+    from zswarm.scenario import from_json
+
+    prov = s["provenance"]
+    assert prov["zswarm"] == __version__ and prov["numpy"] == np.__version__ and prov["machine"]["cpu_count"] == os.cpu_count()
+    assert json.loads(sc)["provenance"] == prov  # same code, same machine
+    assert from_json(sc).agents == 4
 
 
 #: every random model on: GNSS (default), wind (default), a lossy, jittery, bursty link

@@ -26,6 +26,7 @@ import numpy as np
 import zenoh
 
 from zswarm import records
+from zswarm.provenance import provenance
 from zswarm.scenario import Scenario, ScenarioError, for_run, from_json, to_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
@@ -300,7 +301,9 @@ def run_world(
                 wall_breakdown=lockstep,
                 max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             )
-            summary = msgspec.structs.replace(summary, **link.clock.stats(time.monotonic()), world_cpu_s=records.cpu_seconds())
+            summary = msgspec.structs.replace(
+                summary, **link.clock.stats(time.monotonic()), world_cpu_s=records.cpu_seconds(), provenance=provenance()
+            )
             records.write(record_path or out_dir / "summary.json", summary)
             core.close()
             if recorder is not None:
