@@ -409,12 +409,18 @@ def _stop_group(proc: subprocess.Popen) -> None:
 
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
-def report(run_dir):
-    """Write PNG figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder)."""
+@click.option(
+    "--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True, help="the figures' file format"
+)
+def report(run_dir, fmt):
+    """Write figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder).
+
+    A run that did not finish (no summary.json) is reported from metrics.csv,
+    trajectory.csv and the logs, and report.md says so at the top."""
     from zswarm.cli.report import ReportError, write_report
 
     try:
-        click.echo(write_report(run_dir))
+        click.echo(write_report(run_dir, fmt))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
 

@@ -1,26 +1,58 @@
-"""``zswarm report RUN_DIR``: PNG figures like the paper's, and a report.md embedding them.
+"""``zswarm report RUN_DIR``: figures like the paper's, and a report.md embedding them.
 
-Reads the run folder only (scenario.json, summary.json, metrics.csv, trajectory.csv):
-XY trajectories with heading marks, the flock over the terrain in 3D, order ψ(t) with
-μ̄ marked, and nearest-neighbour / closest-pair distances over time. For a multi-seed
-folder (seeds.csv), a plot of μ̄ per seed.
+Reads the run folder only (scenario.json, summary.json, metrics.csv, trajectory.csv,
+logs/): XY trajectories with heading marks, the flock over the terrain in 3D, order ψ(t)
+with μ̄ over the window it was taken on, nearest-neighbour distances (min, mean, max)
+against d_des and d_lim, altitude and speed over time. Every time plot shades the flight
+phases; every view marks each UAV's start (open circle) and end (filled square) the same
+way, in the UAV's colour of the recording (:mod:`zswarm.palette`). Figures are PNG, SVG
+or PDF (``--format``).
+
+A run that did not finish (no summary.json: the world or the launcher was killed) is
+reported from metrics.csv, trajectory.csv and the logs, and report.md says so at the top.
+For a multi-seed folder (seeds.csv), a plot of μ̄ per seed.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from zswarm.scenario import ScenarioError, from_json
+from zswarm.palette import uav_colours_float
+from zswarm.scenario import Scenario, ScenarioError, from_json
 
-FIGURES = ("trajectories_xy.png", "flock_3d.png", "order.png", "distances.png")
+#: The report's figures (PNG names; with ``--format svg|pdf`` only the extension changes).
+#: The first four are the original contract; add names, never rename them.
+FIGURES = ("trajectories_xy.png", "flock_3d.png", "order.png", "distances.png", "altitude.png", "speed.png")
+FORMATS = ("png", "svg", "pdf")
+
+#: μ̄ is the mean order over this last stretch of flocking [s] (world/runlog.py STEADY_WINDOW_S).
+STEADY_WINDOW_S = 100.0
+#: Shading of the flight phases in the time plots (flocking is left white).
+PHASE_SHADES = {"takeoff": ("#f3e2c3", "take-off"), "hover": ("#d9e6f2", "hover")}
+#: The same start and end marks in every view.
+START = dict(marker="o", markerfacecolor="white", markersize=6, markeredgewidth=1.5, linestyle="none")
+END = dict(marker="s", markersize=5, linestyle="none")
+#: Lines of the logs quoted for a run that did not finish.
+LOG_TAIL_LINES = 15
+LOG_ERRORS_PER_FILE = 8
+_ERROR = re.compile(r"Traceback|\b(ERROR|CRITICAL|FATAL)\b|\w+(Error|Exception)\b|error:")
 
 
 class ReportError(ValueError):
     pass
+
+
+def figure_names(fmt: str = "png") -> tuple[str, ...]:
+    """The figures' file names for format ``fmt`` (png, svg or pdf)."""
+    if fmt not in FORMATS:
+        raise ReportError(f"--format: one of {', '.join(FORMATS)}, not {fmt!r}")
+    return tuple(str(Path(f).with_suffix("." + fmt)) for f in FIGURES)
 
 
 def _plt():
@@ -32,14 +64,22 @@ def _plt():
     return plt
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
+def _read_csv(path: Path) -> dict[str, np.ndarray] | None:
+    """Columns of a CSV file, numeric where every value parses; None without data rows.
+
+    Rows with the wrong number of fields are dropped (a killed run may leave half a line)."""
+    if not path.exists():
+        return None
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    if len(rows) < 2:
-        raise ReportError(f"{path}: no data rows")
+    if not rows:
+        return None
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    if not body:
+        return None
     cols = {}
-    for k, name in enumerate(rows[0]):
-        vals = [r[k] if k < len(r) else "" for r in rows[1:]]
+    for k, name in enumerate(header):
+        vals = [r[k] for r in body]
         try:
             cols[name] = np.array([float(v) if v not in ("", "nan") else np.nan for v in vals])
         except ValueError:
@@ -47,56 +87,205 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return cols
 
 
-def write_report(run_dir: Path) -> Path:
+# -- pure helpers (numpy in, numpy out) --------------------------------------------------
+
+
+def phase_spans(t: np.ndarray, phase: np.ndarray) -> list[tuple[str, float, float]]:
+    """Contiguous stretches (phase, start, end) [s] of the metrics rows; the row at ``t``
+    covers the tick (t - dt, t]."""
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return []
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.2
+    spans = []
+    start = 0
+    for k in range(1, t.size + 1):
+        if k == t.size or phase[k] != phase[start]:
+            spans.append((str(phase[start]), float(t[start]) - dt, float(t[k - 1])))
+            start = k
+    return spans
+
+
+def steady_state(t: np.ndarray, psi: np.ndarray, phase: np.ndarray, window: float = STEADY_WINDOW_S) -> tuple[float, float]:
+    """(μ̄, window used [s]) from metrics rows, as the world computes them: the mean ψ
+    over the last ``window`` s of flocking, or all of it when the flocking was shorter."""
+    from zswarm.world.metrics import steady_state_order
+
+    flock = np.asarray(phase) == "flock"
+    if not np.any(flock):
+        return float("nan"), 0.0
+    tf = np.asarray(t, dtype=float)[flock]
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.2
+    flight = tf[-1] - (tf[0] - dt)  # flocking starts a tick before its first row
+    return steady_state_order(tf, np.asarray(psi)[flock], float(tf[-1]), window), round(min(window, flight), 3)
+
+
+def nn_distance_stats(t: np.ndarray, ids: np.ndarray, xyz: np.ndarray, flying: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per tick of trajectory rows: (times [s], min, mean, max nearest-neighbour distance
+    [m]) over the flying UAVs; NaN with fewer than two flying."""
+    from zswarm.world.metrics import pair_distances
+
+    times = np.unique(t)
+    out = np.full((3, times.size), np.nan)
+    for k, tk in enumerate(times):
+        sel = (t == tk) & flying
+        if sel.sum() > 1:
+            nn = pair_distances(xyz[sel]).min(axis=1)
+            out[:, k] = nn.min(), nn.mean(), nn.max()
+    return times, out[0], out[1], out[2]
+
+
+def horizontal_speed(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One UAV's horizontal speed [m/s] between consecutive samples, at their midpoints [s]."""
+    dt = np.diff(t)
+    ok = dt > 0
+    v = np.hypot(np.diff(x), np.diff(y))[ok] / dt[ok]
+    return (t[:-1] + dt / 2)[ok], v
+
+
+def complete_ticks(tr: dict[str, np.ndarray], n: int, drop_last: bool) -> dict[str, np.ndarray]:
+    """Trajectory rows of the ticks that hold all ``n`` UAVs; ``drop_last``: also drop the
+    last tick (a killed run's buffered file may end anywhere in it)."""
+    t = tr["t"]
+    times, counts = np.unique(t, return_counts=True)
+    keep = times[counts == n]
+    if drop_last and keep.size:
+        keep = keep[:-1]
+    sel = np.isin(t, keep)
+    return {k: v[sel] for k, v in tr.items()}
+
+
+# -- reading the run folder --------------------------------------------------------------
+
+
+@dataclass
+class Run:
+    folder: Path
+    sc: Scenario
+    provenance: dict | None  # of the run (the world's, else the launcher's); None for older runs
+    summary: dict | None  # summary.json, or the world's own record when only that exists
+    summary_source: str | None  # the file it came from
+    metrics: dict[str, np.ndarray] | None  # None: no data rows
+    traj: dict[str, np.ndarray] | None
+
+    @property
+    def finished(self) -> bool:
+        return self.summary_source == "summary.json"
+
+
+def read_run(run_dir: Path) -> Run:
     run_dir = Path(run_dir)
-    if (run_dir / "seeds.csv").exists() and not (run_dir / "summary.json").exists():
-        return _seeds_report(run_dir)
-    for need in ("summary.json", "scenario.json", "metrics.csv", "trajectory.csv"):
+    for need in ("scenario.json", "metrics.csv"):
         if not (run_dir / need).exists():
             raise ReportError(f"{run_dir}: no {need} (is this a zswarm run folder?)")
-    s = json.loads((run_dir / "summary.json").read_text())
+    data = (run_dir / "scenario.json").read_bytes()
     try:
-        sc = from_json((run_dir / "scenario.json").read_bytes())
+        sc = from_json(data)
     except ScenarioError as e:
         raise ReportError(f"{run_dir}: {e}") from None
+    summary = source = None
+    for name in ("summary.json", "logs/world.record.json"):  # the world's record: the launcher died before copying it
+        try:
+            summary, source = json.loads((run_dir / name).read_text()), name
+            break
+        except (OSError, ValueError):
+            continue
+    if source == "summary.json" and not (run_dir / "trajectory.csv").exists():
+        raise ReportError(f"{run_dir}: no trajectory.csv (is this a zswarm run folder?)")
+    prov = (summary or {}).get("provenance") or json.loads(data).get("provenance")
     m = _read_csv(run_dir / "metrics.csv")
     tr = _read_csv(run_dir / "trajectory.csv")
-    plt = _plt()
-    n = sc.agents
-    ids = tr["id"].astype(int)
-    t_all = tr["t"]
-    flock = m["phase"] == "flock"
-    t0 = float(m["t"][flock][0]) if np.any(flock) else 0.0
-    colors = plt.cm.tab10(np.arange(n) % 10)
+    if tr is not None and "id" in tr:
+        tr = complete_ticks(tr, sc.agents, drop_last=source != "summary.json")
+        if tr["t"].size == 0:
+            tr = None
+    if m is None and source == "summary.json":
+        raise ReportError(f"{run_dir}/metrics.csv: no data rows")
+    return Run(run_dir, sc, prov, summary, source, m, tr)
 
-    # XY trajectories with heading marks every 10 s (paper Fig. 9 style)
-    fig, ax = plt.subplots(figsize=(8, 7), dpi=120)
+
+# -- the figures ---------------------------------------------------------------------------
+
+
+def _shade_phases(ax, spans: list[tuple[str, float, float]]) -> None:
+    seen = set()
+    for phase, a, b in spans:
+        if phase in PHASE_SHADES:
+            colour, label = PHASE_SHADES[phase]
+            ax.axvspan(a, b, color=colour, alpha=0.7, lw=0, zorder=0, label=None if phase in seen else label)
+            seen.add(phase)
+
+
+def _start_end_legend():
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], color="k", label="start", **START), Line2D([], [], color="k", label="end", **END)]
+
+
+def _time_axes(plt, spans, ylabel: str):
+    fig, ax = plt.subplots(figsize=(9, 4), dpi=120)
+    _shade_phases(ax, spans)
+    ax.set_xlabel("sim time [s] (shaded: take-off, hover; white: flocking)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    return fig, ax
+
+
+def _save(plt, fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _per_uav(tr: dict[str, np.ndarray], n: int):
+    """(i, rows of UAV i) over the whole flight."""
+    ids = tr["id"].astype(int)
     for i in range(n):
-        sel = (ids == i) & (t_all >= t0)
-        x, y, h, t = tr["x"][sel], tr["y"][sel], tr["heading"][sel], t_all[sel]
-        ax.plot(x, y, color=colors[i], lw=1.2, label=f"UAV {i}")
-        marks = np.nonzero(np.isclose(np.mod(t - t0, 10.0), 0.0, atol=0.09))[0]
-        ax.quiver(x[marks], y[marks], np.cos(h[marks]), np.sin(h[marks]), color=colors[i], scale=25, width=0.004)
-        if len(x):
-            ax.plot(x[0], y[0], "o", color=colors[i], ms=4)
+        yield i, ids == i
+
+
+def _flying(tr: dict[str, np.ndarray]) -> np.ndarray:
+    control = tr.get("control")
+    if control is None or control.dtype.kind not in "US":
+        return np.ones(tr["t"].size, dtype=bool)
+    return ~np.isin(control, ("crashed", "landed"))
+
+
+def _fig_xy(plt, run: Run, tr, colours, path: Path, t0: float) -> None:
+    s = run.summary or {}
+    sc = run.sc
+    fig, ax = plt.subplots(figsize=(8, 7), dpi=120)
+    for i, sel in _per_uav(tr, sc.agents):
+        x, y, h, t = tr["x"][sel], tr["y"][sel], tr["heading"][sel], tr["t"][sel]
+        if not len(x):
+            continue
+        ax.plot(x, y, color=colours[i], lw=1.2, label=f"UAV {i}")
+        marks = np.nonzero((t >= t0 - 1e-9) & np.isclose(np.mod(t - t0, 10.0), 0.0, atol=0.09))[0]
+        ax.quiver(x[marks], y[marks], np.cos(h[marks]), np.sin(h[marks]), color=colours[i], scale=25, width=0.004)
+        ax.plot(x[0], y[0], color=colours[i], **START)
+        ax.plot(x[-1], y[-1], color=colours[i], **END)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"Trajectories while flocking ({s['sensing']}, {s['mode']}, seed {s['seed']}); arrows: heading every 10 s")
-    ax.legend(fontsize=7, ncol=3, loc="best")
+    ax.set_title(
+        f"Trajectories ({s.get('sensing', sc.sensing)}, {s.get('mode', sc.resolved_mode)}, seed {sc.seed}); "
+        "arrows: heading every 10 s of flocking",
+        fontsize=10,
+    )
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + _start_end_legend(), fontsize=7, ncol=3, loc="best")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(run_dir / FIGURES[0])
-    plt.close(fig)
+    _save(plt, fig, path)
 
-    # the flock over the terrain, in 3D
+
+def _fig_3d(plt, run: Run, tr, colours, path: Path) -> None:
     from zswarm.world.terrain import generate_dunes
 
+    sc = run.sc
     ter = sc.terrain
     terrain = generate_dunes(ter.seed if ter.seed is not None else sc.seed, ter.extent_m, ter.resolution_m, ter.dune_height_m)
-    sel = t_all >= t0
-    lo = np.array([tr["x"][sel].min(), tr["y"][sel].min()]) - 10
-    hi = np.array([tr["x"][sel].max(), tr["y"][sel].max()]) + 10
+    lo = np.array([tr["x"].min(), tr["y"].min()]) - 10
+    hi = np.array([tr["x"].max(), tr["y"].max()]) + 10
     coords = (np.arange(terrain.size) - (terrain.size - 1) / 2) * terrain.resolution
     cx = (coords >= lo[0]) & (coords <= hi[0])
     cy = (coords >= lo[1]) & (coords <= hi[1])
@@ -105,106 +294,294 @@ def write_report(run_dir: Path) -> Path:
     fig = plt.figure(figsize=(9, 7), dpi=120)
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(X, Y, Z, cmap="copper", alpha=0.6, linewidth=0, rstride=2, cstride=2)
-    for i in range(n):
-        s_i = (ids == i) & sel
-        ax.plot(tr["x"][s_i], tr["y"][s_i], tr["z"][s_i], color=colors[i], lw=1.0)
-        if np.any(s_i):
-            last = np.nonzero(s_i)[0][-1]
-            ax.scatter(tr["x"][last], tr["y"][last], tr["z"][last], color=colors[i], s=20)  # pyright: ignore[reportArgumentType]
+    for i, sel in _per_uav(tr, sc.agents):
+        x, y, z = tr["x"][sel], tr["y"][sel], tr["z"][sel]
+        if not len(x):
+            continue
+        ax.plot(x, y, z, color=colours[i], lw=1.0)
+        ax.plot([x[0]], [y[0]], [z[0]], color=colours[i], **START)
+        ax.plot([x[-1]], [y[-1]], [z[-1]], color=colours[i], **END)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("The flock over the dunes (dots: final positions)")
-    fig.tight_layout()
-    fig.savefig(run_dir / FIGURES[1])
-    plt.close(fig)
+    ax.set_title("The flock over the dunes")
+    ax.legend(handles=_start_end_legend(), fontsize=8, loc="upper left")
+    _save(plt, fig, path)
 
-    # order ψ(t) with μ̄ over the last 100 s
-    fig, ax = plt.subplots(figsize=(9, 4), dpi=120)
-    tf = m["t"][flock] - t0
-    ax.plot(tf, m["order"][flock], lw=1.2, label="ψ(t)")
-    mu = s.get("order_steady_state")
-    if mu is not None:
-        t_end = tf[-1]
-        ax.hlines(mu, max(0.0, t_end - 100.0), t_end, colors="C3", linestyles="--", label=f"μ̄ = {mu:.4f} (last 100 s)")
-    ax.set_ylim(min(0.5, float(np.nanmin(m["order"][flock])) - 0.05) if np.any(flock) else 0, 1.01)
-    ax.set_xlabel("time since flocking started [s]")
-    ax.set_ylabel("order ψ")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(run_dir / FIGURES[2])
-    plt.close(fig)
 
-    # distances over time
-    fig, ax = plt.subplots(figsize=(9, 4), dpi=120)
-    ax.plot(tf, m["mean_nn_distance"][flock], lw=1.2, label="mean nearest-neighbour distance")
-    ax.plot(tf, m["min_pair_distance"][flock], lw=1.2, label="closest pair")
-    d_des = sc.flocking.d_des
-    ax.axhline(d_des, color="k", ls=":", lw=1, label=f"d_des = {d_des} m")
-    ax.set_xlabel("time since flocking started [s]")
-    ax.set_ylabel("distance [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(run_dir / FIGURES[3])
-    plt.close(fig)
+def _fig_order(plt, run: Run, m, spans, mu: float | None, window: float, path: Path) -> None:
+    fig, ax = _time_axes(plt, spans, "order ψ")
+    ax.plot(m["t"], m["order"], lw=1.2, color="C0", label="ψ(t)")
+    flock = m["phase"] == "flock"
+    if mu is not None and np.isfinite(mu) and np.any(flock):
+        t_end = float(m["t"][flock][-1])
+        ax.hlines(mu, t_end - window, t_end, colors="C3", linestyles="--", lw=2, label=f"μ̄ = {mu:.4f} ({_window_label(window)})")
+    lowest = float(np.nanmin(m["order"])) if np.any(np.isfinite(m["order"])) else 0.5
+    ax.set_ylim(min(0.5, lowest - 0.05), 1.01)
+    ax.legend(loc="lower right", fontsize=8)
+    _save(plt, fig, path)
 
-    keys = (
-        "agents",
-        "sensing",
-        "mode",
-        "pace",
-        "duration_s",
-        "seed",
-        "order_steady_state",
-        "order_final",
-        "groups_final",
-        "min_pair_distance_m",
-        "collisions",
-        "crashed_agents",
-        "min_terrain_clearance_m",
-        "radio_loss_measured",
-        "wall_time_s",
-        "real_time_factor",
-    )
-    lines = [
-        f"# zswarm run {run_dir.name}",
-        "",
-        sc.description.strip(),
-        "",
-        "| metric | value |",
-        "|---|---|",
-        *[f"| {k} | {s.get(k)} |" for k in keys],
-        "",
-        "## Trajectories",
-        "",
-        f"![XY trajectories]({FIGURES[0]})",
-        "",
-        "## The flock over the terrain",
-        "",
-        f"![3D flock]({FIGURES[1]})",
-        "",
-        "## Order",
-        "",
-        f"![order]({FIGURES[2]})",
-        "",
-        "## Distances",
-        "",
-        f"![distances]({FIGURES[3]})",
-        "",
-    ]
-    events = [e for e in s.get("events", []) if e["kind"] not in ("takeoff_complete", "flocking_started")]
-    if events:
-        lines += ["## Events", "", "| t [s] | event | detail |", "|---:|---|---|"]
-        lines += [f"| {e['t']} | {e['kind']} | {e['detail']} |" for e in events]
-    out = run_dir / "report.md"
-    out.write_text("\n".join(lines) + "\n")
+
+def _fig_distances(plt, run: Run, m, tr, spans, path: Path) -> None:
+    fl = run.sc.flocking
+    fig, ax = _time_axes(plt, spans, "nearest-neighbour distance [m]")
+    if tr is not None:
+        xyz = np.stack([tr["x"], tr["y"], tr["z"]], axis=1)
+        t, lo, mean, hi = nn_distance_stats(tr["t"], tr["id"], xyz, _flying(tr))
+        ax.fill_between(t, lo, hi, color="C0", alpha=0.2, lw=0, label="min to max")
+        ax.plot(t, hi, lw=1.0, color="C0", ls="--", label="max (the most isolated UAV)")
+    else:  # no trajectory: what metrics.csv holds (no max)
+        t, lo, mean = m["t"], m["min_pair_distance"], m["mean_nn_distance"]
+    ax.plot(t, mean, lw=1.4, color="C0", label="mean")
+    ax.plot(t, lo, lw=1.2, color="C1", label="min (the closest pair)")
+    ax.axhline(fl.d_des, color="k", ls=":", lw=1.2, label=f"d_des = {fl.d_des:g} m")
+    if fl.d_lim is not None:
+        ax.axhline(fl.d_lim, color="C3", ls="-.", lw=1.2, label=f"d_lim = {fl.d_lim:g} m (perception limit)")
+    ax.set_ylim(bottom=0)
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    _save(plt, fig, path)
+
+
+def _fig_altitude(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
+    sc = run.sc
+    fig, ax = _time_axes(plt, spans, "altitude z [m]")
+    for i, sel in _per_uav(tr, sc.agents):
+        t, z = tr["t"][sel], tr["z"][sel]
+        if not len(t):
+            continue
+        ax.plot(t, z, color=colours[i], lw=1.0, label=f"UAV {i}")
+        ax.plot(t[0], z[0], color=colours[i], **START)
+        ax.plot(t[-1], z[-1], color=colours[i], **END)
+    ax.axhline(sc.takeoff_altitude_m, color="k", ls=":", lw=1, label=f"take-off altitude {sc.takeoff_altitude_m:g} m")
+    if m is not None and "min_clearance" in m:
+        ax.plot(m["t"], m["min_clearance"], color="k", lw=1.2, ls="--", label="lowest height above terrain")
+        ax.axhline(sc.flocking.h_limit, color="C3", ls="-.", lw=1, label=f"h_limit = {sc.flocking.h_limit:g} m")
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + _start_end_legend(), loc="best", fontsize=7, ncol=3)
+    _save(plt, fig, path)
+
+
+def _fig_speed(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
+    sc = run.sc
+    fig, ax = _time_axes(plt, spans, "horizontal speed [m/s]")
+    if tr is not None:
+        for i, sel in _per_uav(tr, sc.agents):
+            t, v = horizontal_speed(tr["t"][sel], tr["x"][sel], tr["y"][sel])
+            ax.plot(t, v, color=colours[i], lw=0.7, alpha=0.6)
+    if m is not None:
+        ax.plot(m["t"], m["speed"], color="k", lw=1.6, label="flock (mean over the flying UAVs)")
+    ax.axhline(sc.tracker.speed_mps, color="C3", ls="-.", lw=1, label=f"tracker limit {sc.tracker.speed_mps:g} m/s")
+    ax.set_ylim(bottom=0)
+    ax.legend(loc="best", fontsize=7, title="thin: each UAV" if tr is not None else None, title_fontsize=7)
+    _save(plt, fig, path)
+
+
+def _window_label(window: float) -> str:
+    """What μ̄ was averaged over, for labels: the last 100 s, or all of a shorter flocking."""
+    if window >= STEADY_WINDOW_S - 1e-6:
+        return f"last {window:g} s of flocking"
+    return f"all {window:g} s of flocking, shorter than {STEADY_WINDOW_S:g} s"
+
+
+# -- report.md -----------------------------------------------------------------------------
+
+
+def _log_excerpt(run_dir: Path) -> list[str]:
+    """What the logs say about a run that did not finish: the tail of world.log and the
+    error lines of every log."""
+    logs = run_dir / "logs"
+    lines = []
+    world = logs / "world.log"
+    if world.exists():
+        tail = world.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:]
+        lines += ["Last lines of logs/world.log:", "", "```", *tail, "```", ""]
+    else:
+        lines += ["There is no logs/world.log.", ""]
+    errors = []
+    for log in sorted(logs.glob("*.log")) if logs.is_dir() else ():
+        hits = [ln for ln in log.read_text(errors="replace").splitlines() if _ERROR.search(ln)]
+        errors += [f"logs/{log.name}: {ln}" for ln in hits[:LOG_ERRORS_PER_FILE]]
+        if len(hits) > LOG_ERRORS_PER_FILE:
+            errors.append(f"logs/{log.name}: … {len(hits) - LOG_ERRORS_PER_FILE} more")
+    if errors:
+        lines += ["Errors in the logs:", "", "```", *errors, "```", ""]
+    else:
+        lines += ["No errors in the logs.", ""]
+    return lines
+
+
+def _metrics_summary(run: Run, m: dict[str, np.ndarray] | None, mu: float, window: float) -> dict:
+    """The headline metrics of a run with no summary, from metrics.csv."""
+    sc = run.sc
+    out: dict = {"agents": sc.agents, "sensing": sc.sensing, "mode": sc.resolved_mode, "pace": sc.pace}
+    out |= {"duration_s": sc.duration_s, "seed": sc.seed}
+    if m is None:
+        return out
+    last = {k: v[-1] for k, v in m.items()}
+    airborne = np.isin(m["phase"], ("hover", "flock"))
+
+    def low(col):
+        v = m[col][airborne]
+        v = v[np.isfinite(v)]
+        return round(float(v.min()), 6) if v.size else None
+
+    out |= {
+        "sim_time_s": float(last["t"]),
+        "phase_reached": str(last["phase"]),
+        "order_steady_state": None if not np.isfinite(mu) else round(mu, 6),
+        "order_window_s": window,
+        "order_final": round(float(last["order"]), 6),
+        "groups_final": int(last["groups"]),
+        "min_pair_distance_m": low("min_pair_distance"),
+        "min_terrain_clearance_m": low("min_clearance"),
+        "alive_final": int(last["alive"]),
+    }
     return out
 
 
-def _seeds_report(run_dir: Path) -> Path:
+def _events_from_metrics(m: dict[str, np.ndarray] | None) -> list[dict]:
+    if m is None or "events" not in m or m["events"].dtype.kind not in "US":
+        return []
+    out = []
+    for t, cell in zip(m["t"], m["events"]):
+        for item in filter(None, str(cell).split(";")):
+            kind, _, detail = item.partition(":")
+            out.append({"t": round(float(t), 3), "kind": kind, "detail": detail})
+    return out
+
+
+def _provenance_lines(p: dict | None) -> list[str]:
+    if not p:
+        return ["The run recorded no provenance (made by a zswarm older than provenance records).", ""]
+    commit = p.get("git_commit")
+    if commit and p.get("git_dirty"):
+        commit += " (with uncommitted changes)"
+    m = p.get("machine") or {}
+    rows = [
+        ("zswarm", p.get("zswarm")),
+        ("git commit", commit or "not run from a git checkout"),
+        ("python", p.get("python")),
+        *[(k, p.get(k) or "not installed") for k in ("zenoh", "pybullet", "numpy", "rerun", "msgspec")],
+        ("machine", f"{m.get('hostname')}: {m.get('platform')}, {m.get('cpu_count')} CPUs, {m.get('memory_mb')} MB"),
+    ]
+    return ["| | |", "|---|---|", *[f"| {k} | {v} |" for k, v in rows], ""]
+
+
+SUMMARY_KEYS = (
+    "agents",
+    "sensing",
+    "mode",
+    "pace",
+    "duration_s",
+    "seed",
+    "order_steady_state",
+    "order_window_s",
+    "order_final",
+    "groups_final",
+    "min_pair_distance_m",
+    "collisions",
+    "crashed_agents",
+    "min_terrain_clearance_m",
+    "radio_loss_measured",
+    "wall_time_s",
+    "real_time_factor",
+)
+
+
+def write_report(run_dir: Path, fmt: str = "png") -> Path:
+    """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md."""
+    run_dir = Path(run_dir)
+    names = figure_names(fmt)
+    if (run_dir / "seeds.csv").exists() and not (run_dir / "summary.json").exists():
+        return _seeds_report(run_dir, fmt)
+    run = read_run(run_dir)
+    m, tr, sc = run.metrics, run.traj, run.sc
+    plt = _plt()
+    colours = uav_colours_float(sc.agents)
+    spans = phase_spans(m["t"], m["phase"]) if m is not None else []
+    if run.summary is not None and "order_window_s" in run.summary:
+        mu, window = run.summary.get("order_steady_state"), float(run.summary["order_window_s"])
+    elif m is not None:
+        mu, window = steady_state(m["t"], m["order"], m["phase"])
+    else:
+        mu, window = None, 0.0
+    flock = [a for p, a, _ in spans if p == "flock"]
+    t0 = flock[0] if flock else 0.0
+
+    made: dict[str, str] = {}  # figure → its section title
+    if tr is not None:
+        _fig_xy(plt, run, tr, colours, run_dir / names[0], t0)
+        _fig_3d(plt, run, tr, colours, run_dir / names[1])
+        made[names[0]], made[names[1]] = "Trajectories", "The flock over the terrain"
+    if m is not None:
+        _fig_order(plt, run, m, spans, mu, window, run_dir / names[2])
+        _fig_distances(plt, run, m, tr, spans, run_dir / names[3])
+        made[names[2]], made[names[3]] = "Order", "Distances"
+    if tr is not None:
+        _fig_altitude(plt, run, m, tr, colours, spans, run_dir / names[4])
+        made[names[4]] = "Altitude"
+    if m is not None:
+        _fig_speed(plt, run, m, tr, colours, spans, run_dir / names[5])
+        made[names[5]] = "Speed"
+    for name in names:  # a figure left from an earlier report would show data this one has not
+        if name not in made and (run_dir / name).exists():
+            (run_dir / name).unlink()
+
+    lines = [f"# zswarm run {run_dir.name}", ""]
+    if not run.finished:
+        reached = f"t = {m['t'][-1]:g} s of sim time, phase {m['phase'][-1]}" if m is not None else "no tick at all"
+        lines += [
+            "> **This run did not finish.** There is no summary.json"
+            + (f"; the figures and the table come from {run.summary_source} and metrics.csv" if run.summary else "")
+            + (", trajectory.csv" if tr is not None else "")
+            + f". The metrics end at {reached}"
+            + f" (the run was to fly {sc.hover_s:g} s of hover and {sc.duration_s:g} s of flocking).",
+            "",
+        ]
+    elif run.summary is not None and run.summary.get("complete") is False:
+        lines += [f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`.", ""]
+    if sc.description.strip():
+        lines += [sc.description.strip(), ""]
+    values = run.summary if run.summary is not None else _metrics_summary(run, m, mu if mu is not None else float("nan"), window)
+    keys = list(SUMMARY_KEYS) + [
+        k for k in ("sim_time_s", "phase_reached", "alive_final") if k in values and k not in SUMMARY_KEYS
+    ]
+    labels = {"order_steady_state": f"order_steady_state (μ̄, {_window_label(window)})"}
+    lines += ["| metric | value |", "|---|---|", *[f"| {labels.get(k, k)} | {values.get(k)} |" for k in keys if k in values], ""]
+    link = "[{title}]({name})" if fmt == "pdf" else "![{title}]({name})"
+    notes = {
+        names[2]: f"μ̄ (dashed) is the mean order over the {_window_label(window)}.",
+        names[3]: "Nearest-neighbour distances of the flying UAVs.",
+    }
+    for name, title in made.items():
+        lines += [f"## {title}", "", link.format(title=title, name=name), ""]
+        if name in notes:
+            lines += [notes[name], ""]
+    events = run.summary.get("events", []) if run.summary is not None else _events_from_metrics(m)
+    events = [e for e in events if e["kind"] not in ("takeoff_complete", "flocking_started")]
+    if events:
+        lines += ["## Events", "", "| t [s] | event | detail |", "|---:|---|---|"]
+        lines += [f"| {e['t']} | {e['kind']} | {e['detail']} |" for e in events]
+        lines += [""]
+    if not run.finished:
+        lines += ["## What the logs say", "", *_log_excerpt(run_dir)]
+    lines += ["## Provenance", "", *_provenance_lines(run.provenance)]
+    out = run_dir / "report.md"
+    out.write_text("\n".join(lines).rstrip("\n") + "\n")
+    return out
+
+
+def _seeds_report(run_dir: Path, fmt: str = "png") -> Path:
     rows = _read_csv(run_dir / "seeds.csv")
+    if rows is None:
+        raise ReportError(f"{run_dir}/seeds.csv: no data rows")
+    windows = set()
+    for p in run_dir.glob("seed-*/summary.json"):
+        try:
+            windows.add(float(json.loads(p.read_text())["order_window_s"]))
+        except (OSError, ValueError, KeyError):
+            pass
+    window = f"mean ψ over the {_window_label(windows.pop())}" if len(windows) == 1 else "mean ψ, last ≤ 100 s of flocking"
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
     seeds = rows["seed"].astype(int)
@@ -213,13 +590,14 @@ def _seeds_report(run_dir: Path) -> Path:
     ax.axhline(float(np.nanmean(mu)), color="C3", ls="--", label=f"mean μ̄ = {np.nanmean(mu):.4f}")
     ax.set_ylim(max(0.0, np.nanmin(mu) - 0.05), 1.0)
     ax.set_xlabel("seed")
-    ax.set_ylabel("μ̄ (mean ψ, last 100 s)")
+    ax.set_ylabel("μ̄")
+    ax.set_title(f"μ̄ per seed ({window})", fontsize=10)
     ax.legend(loc="lower right")
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(run_dir / "order_per_seed.png")
-    plt.close(fig)
+    name = f"order_per_seed.{fmt}"
+    _save(plt, fig, run_dir / name)
     table = (run_dir / "seeds.md").read_text() if (run_dir / "seeds.md").exists() else ""
     out = run_dir / "report.md"
-    out.write_text(table + "\n![μ̄ per seed](order_per_seed.png)\n")
+    img = f"[μ̄ per seed]({name})" if fmt == "pdf" else f"![μ̄ per seed]({name})"
+    out.write_text(table + f"\n{img}\n")
     return out
