@@ -169,10 +169,10 @@ def run(
             rc = rc or rc_one
             if (folder / "summary.json").exists():
                 done.append(folder)
-                if make_report:
-                    from zswarm.cli.report import write_report
+            if make_report and (folder / "metrics.csv").exists():  # a run that did not finish too: report.md says so
+                from zswarm.cli.report import write_report
 
-                    click.echo(f"report: {write_report(folder)}")
+                click.echo(f"report: {write_report(folder)}")
     except KeyboardInterrupt:
         click.echo("\ninterrupted: stopping every process", err=True)
         rc = 130

@@ -378,9 +378,11 @@ def _fig_speed(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
 
 def _window_label(window: float) -> str:
     """What μ̄ was averaged over, for labels: the last 100 s, or all of a shorter flocking."""
+    if window <= 0:
+        return "no flocking (none flown)"
     if window >= STEADY_WINDOW_S - 1e-6:
-        return f"last {window:g} s of flocking"
-    return f"all {window:g} s of flocking, shorter than {STEADY_WINDOW_S:g} s"
+        return f"the last {window:g} s of flocking"
+    return f"all {window:g} s of flocking (shorter than {STEADY_WINDOW_S:g} s)"
 
 
 # -- report.md -----------------------------------------------------------------------------
@@ -406,7 +408,7 @@ def _log_excerpt(run_dir: Path) -> list[str]:
     if errors:
         lines += ["Errors in the logs:", "", "```", *errors, "```", ""]
     else:
-        lines += ["No errors in the logs.", ""]
+        lines += ["No errors in the logs (a process killed outright, by SIGKILL or the OOM killer, leaves none).", ""]
     return lines
 
 
@@ -530,12 +532,11 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
     lines = [f"# zswarm run {run_dir.name}", ""]
     if not run.finished:
         reached = f"t = {m['t'][-1]:g} s of sim time, phase {m['phase'][-1]}" if m is not None else "no tick at all"
+        sources = [run.summary_source or "", "metrics.csv", "trajectory.csv" if tr is not None else "", "the logs"]
         lines += [
-            "> **This run did not finish.** There is no summary.json"
-            + (f"; the figures and the table come from {run.summary_source} and metrics.csv" if run.summary else "")
-            + (", trajectory.csv" if tr is not None else "")
-            + f". The metrics end at {reached}"
-            + f" (the run was to fly {sc.hover_s:g} s of hover and {sc.duration_s:g} s of flocking).",
+            f"> **This run did not finish**: there is no summary.json. This report comes from {', '.join(filter(None, sources))}."
+            f" The metrics end at {reached}; the run was to fly {sc.hover_s:g} s of hover and {sc.duration_s:g} s of"
+            " flocking. What the logs say is at the end.",
             "",
         ]
     elif run.summary is not None and run.summary.get("complete") is False:
@@ -549,10 +550,13 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
     labels = {"order_steady_state": f"order_steady_state (μ̄, {_window_label(window)})"}
     lines += ["| metric | value |", "|---|---|", *[f"| {labels.get(k, k)} | {values.get(k)} |" for k in keys if k in values], ""]
     link = "[{title}]({name})" if fmt == "pdf" else "![{title}]({name})"
+    has_mu = mu is not None and np.isfinite(mu)
     notes = {
-        names[2]: f"μ̄ (dashed) is the mean order over the {_window_label(window)}.",
+        names[2]: f"μ̄ (dashed) is the mean order over {_window_label(window)}.",
         names[3]: "Nearest-neighbour distances of the flying UAVs.",
     }
+    if not has_mu:
+        notes[names[2]] = "No μ̄: the run did not reach flocking."
     for name, title in made.items():
         lines += [f"## {title}", "", link.format(title=title, name=name), ""]
         if name in notes:
@@ -581,7 +585,7 @@ def _seeds_report(run_dir: Path, fmt: str = "png") -> Path:
             windows.add(float(json.loads(p.read_text())["order_window_s"]))
         except (OSError, ValueError, KeyError):
             pass
-    window = f"mean ψ over the {_window_label(windows.pop())}" if len(windows) == 1 else "mean ψ, last ≤ 100 s of flocking"
+    window = f"mean ψ over {_window_label(windows.pop())}" if len(windows) == 1 else "mean ψ, last ≤ 100 s of flocking"
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
     seeds = rows["seed"].astype(int)

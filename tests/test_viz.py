@@ -81,6 +81,8 @@ def test_report_figures_and_markdown(recorded):
         "flock_3d.png": (1080, 840),
         "order.png": (1080, 480),
         "distances.png": (1080, 480),
+        "altitude.png": (1080, 480),
+        "speed.png": (1080, 480),
     }
     for name, size in expected.items():
         img = Image.open(recorded / name)
@@ -89,6 +91,7 @@ def test_report_figures_and_markdown(recorded):
         assert px.std() > 10 and len(np.unique(px)) > 50, f"{name} looks blank"
         assert f"]({name})" in md
     assert "order_steady_state" in md and "| fault | gust" in md
+    assert "## Provenance" in md and "did not finish" not in md
 
 
 def test_report_of_a_multi_seed_folder(tmp_path):

@@ -1,6 +1,7 @@
 """The run's log: per-tick metrics (metrics.csv), ground truth (trajectory.csv), and the
-running aggregates the summary needs. Rows are written as they happen (line-buffered),
-so a crash loses at most the last tick.
+running aggregates the summary needs. Rows are written as they happen (metrics.csv
+line-buffered, trajectory.csv flushed once per tick), so a crash loses at most the last
+tick and ``zswarm report`` can still show a killed run.
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ class RunLog:
             for i in range(len(heading)):
                 p = position[i]
                 self._traj.writerow((f"{t:.3f}", i, f"{p[0]:.3f}", f"{p[1]:.3f}", f"{p[2]:.3f}", f"{heading[i]:.4f}", control[i]))
+            self._files[1].flush()  # one write per tick, not a 64 kB block a SIGKILL would lose
         return m
 
     def close(self) -> None:
