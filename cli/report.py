@@ -20,6 +20,7 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,8 +37,8 @@ STEADY_WINDOW_S = 100.0
 #: Shading of the flight phases in the time plots (flocking is left white).
 PHASE_SHADES = {"takeoff": ("#f3e2c3", "take-off"), "hover": ("#d9e6f2", "hover")}
 #: The same start and end marks in every view.
-START = dict(marker="o", markerfacecolor="white", markersize=6, markeredgewidth=1.5, linestyle="none")
-END = dict(marker="s", markersize=5, linestyle="none")
+START: dict[str, Any] = dict(marker="o", markerfacecolor="white", markersize=6, markeredgewidth=1.5, linestyle="none")
+END: dict[str, Any] = dict(marker="s", markersize=5, linestyle="none")
 #: Lines of the logs quoted for a run that did not finish.
 LOG_TAIL_LINES = 15
 LOG_ERRORS_PER_FILE = 8

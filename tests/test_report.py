@@ -97,6 +97,7 @@ def test_the_steady_state_window_is_the_one_used(finished):
     assert "mean order over all 8 s of flocking" in md
     # the report's own μ̄ from metrics.csv (for runs without a summary) is the world's
     run = read_run(finished)
+    assert run.metrics is not None
     mu, window = steady_state(run.metrics["t"], run.metrics["order"], run.metrics["phase"])
     assert window == s["order_window_s"] and mu == pytest.approx(s["order_steady_state"], abs=1e-6)
 
@@ -113,6 +114,7 @@ def test_report_md_carries_the_provenance_and_says_the_run_finished(finished):
 def test_distances_and_speed_from_the_trajectory_match_metrics_csv(finished):
     run = read_run(finished)
     m, tr = run.metrics, run.traj
+    assert m is not None and tr is not None
     xyz = np.stack([tr["x"], tr["y"], tr["z"]], axis=1)
     t, lo, mean, hi = nn_distance_stats(tr["t"], tr["id"], xyz, np.ones(tr["t"].size, dtype=bool))
     assert np.allclose(t, m["t"], atol=1e-3)
@@ -157,6 +159,7 @@ def test_a_run_that_did_not_finish_is_reported_from_what_is_there(tmp_path):
         assert (out / name).stat().st_size > 10_000, name
     # the cut last tick is dropped: only whole ticks of N UAVs remain
     run = read_run(out)
+    assert run.traj is not None
     assert run.traj["t"].size % N == 0 and run.traj["t"].max() < 9.0
 
 
