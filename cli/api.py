@@ -164,7 +164,7 @@ def run_in(
         rc = launcher.run()
     finally:
         launcher.stop_all()
-    if report and (folder / "summary.json").exists():
+    if report and (folder / "metrics.csv").exists():  # a run that did not finish too: report.md says so
         from zswarm.cli.report import write_report
 
         path = write_report(folder)

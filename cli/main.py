@@ -19,7 +19,14 @@ from zswarm.scenario import ScenarioError
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
-@click.version_option(package_name="zswarm")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=lambda ctx, _param, value: _print_version(ctx) if value else None,
+    help="print the zswarm version, git commit, library versions and the machine, and exit",
+)
 def cli():
     """zswarm: a multi-process UAV swarm emulator over Eclipse Zenoh.
 
@@ -27,6 +34,13 @@ def cli():
     controller (Amorim et al., JINT 2024) is its own OS process; they talk only over
     Zenoh. Start with:  zswarm run -n 9 --seed 1
     """
+
+
+def _print_version(ctx: click.Context) -> None:
+    from zswarm.provenance import format_provenance
+
+    click.echo(format_provenance())
+    ctx.exit()
 
 
 def scenario_options(f):
@@ -375,12 +389,18 @@ def _stop_group(proc: subprocess.Popen) -> None:
 
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
-def report(run_dir):
-    """Write PNG figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder)."""
+@click.option(
+    "--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True, help="the figures' file format"
+)
+def report(run_dir, fmt):
+    """Write figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder).
+
+    A run that did not finish (no summary.json) is reported from metrics.csv,
+    trajectory.csv and the logs, and report.md says so at the top."""
     from zswarm.cli.report import ReportError, write_report
 
     try:
-        click.echo(write_report(run_dir))
+        click.echo(write_report(run_dir, fmt))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
 

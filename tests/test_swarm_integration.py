@@ -48,6 +48,7 @@ WALL_CLOCK_KEYS = {
     "agent_pss_mb",
     "agent_uss_mb",
     "startup_s",
+    "provenance",  # who made the run, not what it flew
 }
 METRIC_COLUMNS = ["t", "order", "groups", "min_pair_distance", "mean_nn_distance", "speed", "min_clearance", "alive"]
 
@@ -94,6 +95,14 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert len(flock) == 150  # 30 s at 5 Hz
     sc = (run_dir / "scenario.json").read_text()
     assert '"d_lim": 10.8' in sc and '"run_id"' in sc
+    # who made the run: the world's provenance in the summary, the launcher's in scenario.json (which still loads)
+    from zswarm import __version__
+    from zswarm.scenario import from_json
+
+    prov = s["provenance"]
+    assert prov["zswarm"] == __version__ and prov["numpy"] == np.__version__ and prov["machine"]["cpu_count"] == os.cpu_count()
+    assert json.loads(sc)["provenance"] == prov  # same code, same machine
+    assert from_json(sc).agents == 4
 
 
 #: every random model on: GNSS (default), wind (default), a lossy, jittery, bursty link
@@ -194,6 +203,15 @@ def test_world_death_is_reported_and_leaves_no_orphans(run_dir):
     # the metrics written before the crash are readable
     rows = list(csv.reader(open(run_dir / "metrics.csv")))
     assert rows[0][0] == "t" and len(rows) > 20
+    # and the report of what is there says the run did not finish, quoting the world's log
+    assert not (run_dir / "summary.json").exists()
+    res = zswarm("report", run_dir)
+    assert res.returncode == 0, res.stderr
+    md = (run_dir / "report.md").read_text()
+    assert md.split("\n\n")[1].startswith("> **This run did not finish**")
+    world_log = (run_dir / "logs" / "world.log").read_text().splitlines()
+    assert "Last lines of logs/world.log" in md and world_log[-1] in md
+    assert (run_dir / "order.png").exists() and (run_dir / "trajectories_xy.png").exists()
 
 
 def test_sigterm_to_the_launcher_stops_every_child(run_dir):
