@@ -29,6 +29,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from zswarm.cli.console import echo
 from zswarm.scenario import Scenario, ScenarioError
 
 __all__ = ["Result", "RunError", "SeedsResult", "new_run_dir", "prepare", "read_metrics", "run", "run_seeds"]
@@ -169,7 +170,7 @@ def run_in(
 
         path = write_report(folder)
         if not quiet:
-            print(f"report: {path}")
+            echo(f"report: {path}")
     return rc
 
 
@@ -222,7 +223,7 @@ def run_seeds(
         sub = folder / f"seed-{one.seed}"
         sub.mkdir(parents=True, exist_ok=True)
         if not quiet:
-            print(f"== seed {one.seed} ({k + 1} of {len(seeds)}) -> {sub}")
+            echo(f"== seed {one.seed} ({k + 1} of {len(seeds)}) -> {sub}")
         rc = run_in(one, sub, quiet=quiet, report=report, show_summary=not quiet)
         if (sub / "summary.json").exists():
             results.append(Result.read(sub, rc))

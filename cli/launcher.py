@@ -17,6 +17,7 @@ launch → every agent up.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -25,10 +26,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import click
 import msgspec
 
 from zswarm import records
+from zswarm.cli.console import echo
 from zswarm.cli.processes import die_with_parent, free_port, signal_group
 from zswarm.cli.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
@@ -169,7 +170,7 @@ class Launcher:
             auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
         self.router = self.spawn("router", "router", "--listen", endpoint, *auth_args)
         if not self._wait_port(port, 15.0, self.router):
-            click.echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
+            echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1
         self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
         world_record = self.logs / "world.record.json"
@@ -203,7 +204,7 @@ class Launcher:
                     self.startup_s = time.monotonic() - t0
                 if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
                     self.router.exit_reported = True
-                    click.echo(
+                    echo(
                         f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}",
                         err=True,
                     )
@@ -217,7 +218,8 @@ class Launcher:
                 if t_sim is not None:
                     self.faults.step(t_sim)
                 time.sleep(0.05 if self.faults.pending else 0.25)
-            progress.update(final=True)
+            final_rtf = records.read_summary(world_record).real_time_factor if world_record.exists() else None
+            progress.update(final=True, rtf=final_rtf)  # the last figure shown is the summary's
         finally:
             progress.close()
             self.faults.release()
@@ -225,7 +227,7 @@ class Launcher:
         rc = world.proc.returncode
         if rc != 0:
             what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
-            click.echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
+            echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
             if world_record.exists():  # it stopped, but wrote what it had
                 records.write(self.out / "summary.json", self._summary(records.read_summary(world_record), t0))
             return 1
@@ -237,9 +239,15 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 pass
         summary = self._summary(records.read_summary(world_record), t0)
+        if summary.faults_not_done:
+            echo(
+                f"warning: the run ended at t={summary.sim_time_s:.1f} s, before {len(summary.faults_not_done)} scripted fault(s): "
+                + "; ".join(summary.faults_not_done),
+                err=True,
+            )
         records.write(self.out / "summary.json", summary)
         if self.show_summary:
-            click.echo(format_summary(summary, self.out))
+            echo(format_summary(summary, self.out))
         return 0 if summary.complete else 1
 
     def _summary(self, world: records.Summary, t0: float) -> records.Summary:
@@ -276,6 +284,7 @@ class Launcher:
                 name: r.controller_errors for name, r in agent_records.items() if r is not None and r.controller_errors
             }
             or None,
+            faults_not_done=[f"t={f.t:g} {f.describe()}" for f in self.sc.faults if f.t > (world.sim_time_s or 0.0)] or None,
             launcher_wall_time_s=round(time.monotonic() - t0, 3),
             startup_s=None if self.startup_s is None else round(self.startup_s, 3),
         )
@@ -287,7 +296,7 @@ class Launcher:
             if world.proc.poll() is not None:
                 return False
             if time.monotonic() > deadline:
-                click.echo(f"error: the world was not up after {WORLD_BUILD_TIMEOUT_S:.0f} s; see {world.log_path}", err=True)
+                echo(f"error: the world was not up after {WORLD_BUILD_TIMEOUT_S:.0f} s; see {world.log_path}", err=True)
                 signal_group(world.proc, signal.SIGTERM)
                 return False
             time.sleep(0.02)
@@ -331,7 +340,7 @@ class Launcher:
 
     def _say(self, msg: str) -> None:
         if not self.quiet:
-            click.echo(msg)
+            echo(msg)
 
 
 class _LauncherFaults:
@@ -352,7 +361,7 @@ class _LauncherFaults:
     def _event(self, t: float, text: str) -> None:
         self.events.append({"t": round(t, 3), "kind": "fault", "detail": text})
         if not self.l.quiet:
-            click.echo(f"\nfault at t={t:.1f} s: {text}", err=True)
+            echo(f"\nfault at t={t:.1f} s: {text}", err=True)
 
     def step(self, t: float) -> None:
         for thaw_t, child in list(self.frozen):
@@ -405,16 +414,20 @@ class _LauncherFaults:
 
 
 class _Progress:
-    """Progress from the tail of metrics.csv: a bar on a terminal, a line every 10 % otherwise."""
+    """Progress from the tail of metrics.csv: a tqdm bar on a terminal (stderr, at most 80
+    columns, with an ETA), one log line every 10 % of sim time otherwise (CI, files).
+
+    The real-time factor is sim time over wall time since the first row, as the world
+    measures it for the summary (from its first tick, not from the launch)."""
 
     def __init__(self, metrics: Path, sc: Scenario, quiet: bool):
         self.path = metrics
         self.total = sc.takeoff_altitude_m / sc.tracker.vertical_speed_mps + 3.0 + sc.hover_s + sc.duration_s
-        self.tty = sys.stdout.isatty()
-        self.quiet = quiet or not self.tty  # quiet in CI and pipes: the bar is for people
-        self.shown = 0.0
-        self.t_wall = time.monotonic()
-        self._last_line = ""
+        self.tty = sys.stderr.isatty()
+        self.quiet = quiet
+        self.first: tuple[float, float] | None = None  # (sim t, wall) of the first row seen
+        self.next_decile = 1
+        self.bar = None
 
     def _tail(self) -> dict | None:
         try:
@@ -431,40 +444,72 @@ class _Progress:
         return dict(zip(METRIC_COLUMNS, vals)) if len(vals) >= len(METRIC_COLUMNS) - 1 else None
 
     def note(self, msg: str) -> None:
-        click.echo(("\n" if self.tty and not self.quiet else "") + f"warning: {msg}", err=True)
+        if self.bar is not None:
+            self.bar.clear()
+        echo(f"warning: {msg}", err=True)
+        if self.bar is not None:
+            self.bar.refresh()
 
-    def update(self, final: bool = False) -> float | None:
-        """Show progress; return the sim time of the last metrics row (None before the first)."""
+    def rtf(self, t: float) -> float | None:
+        """Real-time factor since the first row (None until there is a second)."""
+        if self.first is None:
+            return None
+        wall = time.monotonic() - self.first[1]
+        return (t - self.first[0]) / wall if wall > 0.2 else None
+
+    def update(self, final: bool = False, rtf: float | None = None) -> float | None:
+        """Show progress; return the sim time of the last metrics row (None before the first).
+        ``rtf``: the real-time factor to show (at the end, the world's own)."""
         row = self._tail()
         if row is None:
             return None
         try:
             t = float(row["t"])
-            float(row["order"])
+            order = float(row["order"])
         except (TypeError, ValueError):  # no row yet, or caught mid-write
             return None
+        if self.first is None:
+            self.first = (t, time.monotonic())
         if self.quiet:
             return t
-        wall = time.monotonic() - self.t_wall
-        frac = min(1.0, t / self.total) if not final else 1.0
-        text = (
-            f"sim {t:6.1f} s  {row['phase']:<7} x{t / max(wall, 1e-9):5.1f} real time  "
-            f"order {float(row['order']):.3f}  groups {row['groups']}  alive {row['alive']}"
-        )
+        rtf = rtf if rtf is not None else self.rtf(t)
+        x = "" if rtf is None else f"x{rtf:.1f} "
         if self.tty:
-            width = 24
-            bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
-            line = f"\r[{bar}] {frac * 100:3.0f}%  {text}"
-            if line != self._last_line:
-                sys.stdout.write(line)
-                sys.stdout.flush()
-                self._last_line = line
+            if self.bar is None:
+                from tqdm import tqdm
+
+                size = shutil.get_terminal_size((80, 24))  # (0, 0) on a fresh pty: the fallback
+                self.bar = tqdm(
+                    total=round(self.total, 1),
+                    initial=round(t, 1),
+                    unit="s",
+                    ncols=min(80, size.columns),
+                    nrows=max(size.lines, 2),  # tqdm hides a bar beyond the screen's height
+                    bar_format="{percentage:3.0f}%|{bar}| sim {n:.0f}/{total:.0f} s, {remaining} left{postfix}",
+                    dynamic_ncols=False,
+                    leave=True,
+                )
+            self.bar.total = max(self.bar.total, round(t, 1))
+            self.bar.n = round(self.bar.total if final else t, 1)
+            self.bar.set_postfix_str(f"{x}{row['phase']} ψ{order:.2f} g{row['groups']}", refresh=False)
+            self.bar.refresh()
+        else:
+            if final:  # the estimate of the total was short or long: say 100 % once, with the end
+                self.next_decile = 10
+            frac = 1.0 if final else t / self.total
+            while self.next_decile <= 10 and frac >= self.next_decile / 10 - 1e-9:
+                eta = "" if rtf is None or rtf <= 0 or final else f", about {max(0.0, self.total - t) / rtf:.0f} s left"
+                echo(
+                    f"progress {self.next_decile * 10:3d} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
+                    f"{x or 'x? '}real time, order {order:.3f}, groups {row['groups']}, alive {row['alive']}{eta}"
+                )
+                self.next_decile += 1
         return t
 
     def close(self) -> None:
-        if self.tty and not self.quiet and self._last_line:
-            sys.stdout.write("\n")
-            sys.stdout.flush()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def format_summary(summary: records.Summary, out: Path) -> str:

@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 import msgspec
 
+from zswarm.cli.console import echo
 from zswarm.cli.flags import Sources, _csv_floats, _groups, tree_options
 from zswarm.cli.processes import die_with_parent, free_port, signal_group
 from zswarm.scenario import ScenarioError
@@ -39,7 +40,7 @@ def cli():
 def _print_version(ctx: click.Context) -> None:
     from zswarm.provenance import format_provenance
 
-    click.echo(format_provenance())
+    echo(format_provenance())
     ctx.exit()
 
 
@@ -156,7 +157,7 @@ def run(
             folder = out_dir if seeds is None else out_dir / f"seed-{one.seed}"
             folder.mkdir(parents=True, exist_ok=True)
             if seeds is not None:
-                click.echo(f"== seed {one.seed} ({k + 1} of {seeds}) -> {folder}")
+                echo(f"== seed {one.seed} ({k + 1} of {seeds}) -> {folder}")
             rc_one = api.run_in(
                 one, folder, quiet=quiet, report=make_report, view_url=viewer[1] if viewer else None, auth=auth, tls=tls
             )
@@ -164,18 +165,18 @@ def run(
             if (folder / "summary.json").exists():
                 done.append(folder)
     except KeyboardInterrupt:
-        click.echo("\ninterrupted: stopping every process", err=True)
+        echo("\ninterrupted: stopping every process", err=True)
         rc = 130
     finally:
         signal.signal(signal.SIGTERM, previous)
     if seeds is not None and done:
-        click.echo(write_table(done, out_dir))
+        echo(write_table(done, out_dir))
         if make_report:
             from zswarm.cli.report import write_report
 
-            click.echo(f"report: {write_report(out_dir)}")
+            echo(f"report: {write_report(out_dir)}")
     if viewer is not None:
-        click.echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
+        echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
         try:
             viewer[0].wait()
         except KeyboardInterrupt:
@@ -195,7 +196,7 @@ def schema(output):
 
     text = json.dumps(scenario_schema(), indent=2, ensure_ascii=False) + "\n"
     if output is None:
-        click.echo(text, nl=False)
+        echo(text, nl=False)
     else:
         output.write_text(text)
 
@@ -222,10 +223,10 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
         raise click.UsageError(str(e)) from None
     data = to_json(sc)
     if output is None:
-        click.echo(data.decode())
+        echo(data.decode())
     else:
         output.write_bytes(data)
-        click.echo(f"wrote {output}", err=True)
+        echo(f"wrote {output}", err=True)
 
 
 @cli.command("compose")
@@ -273,7 +274,7 @@ def compose_cmd(
     )
     (out.parent / "scenario.json").write_bytes(to_json(sc))
     out.write_text(header + to_yaml(doc))
-    click.echo(f"wrote {output} and {output.parent / 'scenario.json'} (run {sc.run_id}, {sc.agents} agents)")
+    echo(f"wrote {output} and {output.parent / 'scenario.json'} (run {sc.run_id}, {sc.agents} agents)")
 
 
 @cli.command("kube")
@@ -298,7 +299,7 @@ def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_ca
     manifests = kube(sc)
     for name, docs in manifests.items():
         (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
-    click.echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
+    echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
 
 
 def _start_live_viewer():
@@ -323,7 +324,7 @@ def _start_live_viewer():
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
     if web:
-        click.echo(f"live view: {v.web_url(web_port, grpc_port)}")
+        echo(f"live view: {v.web_url(web_port, grpc_port)}")
     time.sleep(1.0)  # let it bind before the world connects
     return proc, v.grpc_sink_url(grpc_port)
 
@@ -352,7 +353,7 @@ def view(run_dir, web, port):
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
     if web:
-        click.echo(
+        echo(
             f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)",
         )
     # the viewer dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal).
@@ -400,7 +401,7 @@ def report(run_dir, fmt):
     from zswarm.cli.report import ReportError, write_report
 
     try:
-        click.echo(write_report(run_dir, fmt))
+        echo(write_report(run_dir, fmt))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
 
@@ -549,10 +550,10 @@ def main(argv=None) -> None:
     try:
         rc = cli.main(args=argv, prog_name="zswarm", standalone_mode=False)
     except click.exceptions.Abort:
-        click.echo("zswarm: aborted", err=True)
+        echo("zswarm: aborted", err=True)
         sys.exit(130)
     except click.ClickException as e:
-        click.echo(f"zswarm: error: {e.format_message()}", err=True)
+        echo(f"zswarm: error: {e.format_message()}", err=True)
         sys.exit(2)
     sys.exit(rc or 0)
 

@@ -674,8 +674,14 @@ class Scenario(_Section, frozen=True, kw_only=True):
             _check_groups(self.wifi.partitions, n)
         except ValueError as e:
             raise ValueError(f"wifi.partitions: {e}") from None
+        last_t = self.takeoff_timeout_s + self.hover_s + self.duration_s  # the latest a run can still be flying
         for k, f in enumerate(self.faults):
             where = f"faults[{k}]"
+            if f.t >= last_t:
+                raise ValueError(
+                    f"{where}.t: {f.describe()} at t={f.t:g} s would never happen: the run ends by t={last_t:g} s "
+                    f"(take-off at most takeoff_timeout_s={self.takeoff_timeout_s:g} + hover_s={self.hover_s:g} + duration_s={self.duration_s:g})"
+                )
             agent = getattr(f, "agent", None)
             if agent is not None and not (-1 if isinstance(f, Degrade) else 0) <= agent < n:
                 raise ValueError(f"{where}.agent: expected an agent id in 0..{n - 1}, got {agent}")

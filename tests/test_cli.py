@@ -1,8 +1,11 @@
 """Command-line contract: help, one-line errors with exit code 2."""
 
+import subprocess
+import sys
+
 import pytest
 
-from conftest import zswarm
+from conftest import read_summary, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -143,3 +146,92 @@ def test_set_reaches_scenario_json(tmp_path):
     # every agent left its exit record, and the launcher read them
     assert set(s["agent_max_rss_mb"]) == {"agent-0", "agent-1", "agent-2"}
     assert s["rejected_by_process"] == {"world": 0, "agent-0": 0, "agent-1": 0, "agent-2": 0}
+
+
+def test_a_fault_after_the_end_of_the_run_is_refused_or_reported(tmp_path):
+    r = zswarm("run", "-n", "3", "--fault", "t=300 kill agent=2", "--out", str(tmp_path / "never"))
+    assert r.returncode == 2 and "would never happen" in r.stderr and "t=200 s" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "never").exists()
+    # possible in principle (a slow take-off), but this run ends first: done, and said so
+    out = tmp_path / "late"
+    r = zswarm(
+        "run",
+        "-n",
+        "2",
+        "--duration",
+        "2",
+        "--hover",
+        "1",
+        "--no-record",
+        "-q",
+        "--out",
+        str(out),
+        "--fault",
+        "t=30 kill agent=1",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "before 1 scripted fault(s): t=30 kill agent=1" in r.stderr
+    s = read_summary(out)
+    assert s["faults_not_done"] == ["t=30 kill agent=1"] and s["agent_exit_codes"]["agent-1"] == 0
+
+
+def _progress_on_a_terminal(args: list[str], columns: int) -> str:
+    """What `zswarm ARGS` shows on a pseudo-terminal ``columns`` wide (escape codes removed)."""
+    import fcntl
+    import os
+    import re
+    import struct
+    import subprocess
+    import sys
+    import termios
+
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
+    proc = subprocess.Popen([sys.executable, "-m", "zswarm.cli.main", *args], stdin=slave, stdout=slave, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the terminal's other end is closed
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert proc.wait(timeout=120) == 0
+    return re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", b"".join(chunks).decode(errors="replace"))
+
+
+def test_progress_bar_on_a_terminal_fits_80_columns_with_an_eta(tmp_path):
+    out = tmp_path / "run"
+    text = _progress_on_a_terminal(["run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out)], 120)
+    bars = [p for line in text.split("\n") for p in line.split("\r") if "%|" in p]
+    assert bars and max(len(b) for b in bars) <= 80
+    assert all(" left" in b and "sim " in b for b in bars)
+    rtf = read_summary(out)["real_time_factor"]
+    assert bars[-1].startswith("100%") and f"x{rtf:.1f}" in bars[-1]  # the last figure is the summary's
+
+
+def test_progress_off_a_terminal_is_a_line_every_10_percent(tmp_path):
+    out = tmp_path / "run"
+    r = zswarm("run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stdout.splitlines() if line.startswith("progress")]
+    deciles = [int(line.split()[1]) for line in lines]
+    # one per 10 % of the sim time estimated at the start; the run may end a little before
+    # the estimate (a quick take-off): then its end is the 100 % line
+    assert deciles == sorted(set(deciles)) and set(deciles) <= set(range(10, 101, 10)) and deciles[-1] == 100
+    assert len(deciles) >= 8
+    assert f"x{read_summary(out)['real_time_factor']:.1f} real time" in lines[-1]
+    assert "\r" not in r.stdout and "\r" not in r.stderr
+
+
+def test_a_closed_stdout_does_not_stop_the_run(tmp_path):
+    out = tmp_path / "run"
+    cmd = f"{sys.executable} -m zswarm.cli.main run -n 2 --duration 4 --hover 1 --no-record --out {out} | head -n 1"
+    r = subprocess.run(["bash", "-c", f"set -o pipefail; {cmd}"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr  # the launcher's own exit code, through pipefail
+    assert len(r.stdout.splitlines()) == 1
+    s = read_summary(out)
+    assert s["complete"] and (out / "metrics.csv").stat().st_size > 0 and (out / "trajectory.csv").exists()
