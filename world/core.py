@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -81,6 +82,25 @@ class AgentLink(Protocol):
     def pace(self, sim_t: float) -> None:
         """realtime: sleep until the wall clock reaches sim time ``sim_t`` [s]."""
         ...
+
+
+@dataclass(frozen=True)
+class TickView:
+    """What one control tick looked like, for the recorder (arrays are the core's own: read
+    them before the next tick). Positions [m] world frame, times [s] sim time."""
+
+    t: float  # the end of the tick, when ``position`` holds
+    position: np.ndarray  # (n, 3) true
+    heading: np.ndarray  # (n,) true [rad]
+    flying: np.ndarray  # (n,) bool: neither crashed nor landed
+    control: list[str]  # (n,) who flies each UAV (Control values, or "crashed")
+    believed: np.ndarray  # (n, 3) the GNSS fix each agent was sent this tick; NaN: none (outage)
+    reference: np.ndarray  # (n, 3) the last reference each agent sent; NaN: none yet
+    links: np.ndarray  # (m, 2) int (receiver, sender): whose packets each radio received this tick
+    rays: np.ndarray | None  # UVDAR: (m, 2, 3) observer → where it believes the neighbour is
+    ray_observers: np.ndarray | None  # (m,) int: the observer of each ray
+    metrics: dict  # the tick's metrics row (zswarm.world.metrics.METRIC_COLUMNS)
+    events: list[Event]  # what happened during the tick, each at its own sim time
 
 
 def start_layout(n: int, spacing: float, jitter: float, heading: float | None, spread_deg: float, seed: int):
@@ -166,6 +186,10 @@ class WorldCore:
         self.ages = AgeHistogram()  # the age of every neighbour's data at every control instant
         self.arena = Arena(sc.arena.polygon_m)
         self.arena_exit: list[int] = []
+        # for the recorder: what the agents were told and asked, and who heard whom
+        self.believed = np.full((n, 3), np.nan)
+        self.reference = np.full((n, 3), np.nan)
+        self._links: list[tuple[int, int]] = []
 
     # -- time ---------------------------------------------------------------------------
 
@@ -193,6 +217,7 @@ class WorldCore:
         events += self.failsafe.advance(t, self.phase, sw)
         self.events += events
         self.sensors.advance(k, self.control_dt)
+        self._links = []
         t_tick = time.perf_counter()
         for step in range(self.substeps):
             if self.uvdar_on and self.uvdar.frame_due(k * self.substeps + step):
@@ -233,6 +258,8 @@ class WorldCore:
         frames = self.sensors.read(
             due, k, t_now, sw, [self.failsafe.phase_of(i, self.phase, bool(sw.crashed[i])) for i in due], slots
         )
+        for f in frames:
+            self.believed[f.agent] = f.position if f.fix_valid else np.nan
         radio = self._radio_for(due, t_now) if self.radio_on else None
         link.send(frames, radio, self.uvdar.detections(due, k, t_now, sw) if self.uvdar_on else None)
         if not link.lockstep:
@@ -256,6 +283,7 @@ class WorldCore:
             self._rx[i] = []
             if len(rx):
                 np.maximum.at(self._heard[i], rx["sender"], rx["t"])
+                self._links += [(i, int(j)) for j in np.unique(rx["sender"])]
             self.ages.add(t_now - np.delete(self._heard[i], i))
             out.append(RadioDelivery(i, self.tick_count, t_now, rx))
         return out
@@ -285,6 +313,7 @@ class WorldCore:
         """Take a flight-stack reference; True if the flight stack now flies to it."""
         i = ref.sender
         self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
+        self.reference[i] = ref.position  # what it asked for, taken or not (for the recorder)
         if self.phase != Phase.FLOCK or self.swarm.crashed[i] or not self.failsafe.flown_by_agent(i) or self.sensors.outage[i]:
             return False
         target = self.gate.target(ref, self.sensors.error[i])
@@ -327,14 +356,26 @@ class WorldCore:
             self._control_labels(),
         )
 
-    def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(positions (n, 3) [m], headings (n,) [rad], flying (n,) bool) now, for the recorder."""
-        st = self.swarm.state
-        return st.position, st.heading, ~self.swarm.crashed & ~self.swarm.landed
-
-    def uvdar_rays(self) -> np.ndarray:
-        """(m, 2, 3) [m]: each observer to each neighbour it tracks, where it believes it is."""
-        return self.uvdar.rays(self.swarm)
+    def view(self, metrics: dict) -> TickView:
+        """The tick just done (its metrics row ``metrics``), for the recorder."""
+        st, sw = self.swarm.state, self.swarm
+        rays = owners = None
+        if self.uvdar_on:
+            rays, owners = self.uvdar.rays(sw)
+        return TickView(
+            t=self.t,
+            position=st.position,
+            heading=st.heading,
+            flying=~sw.crashed & ~sw.landed,
+            control=self._control_labels(),
+            believed=self.believed,
+            reference=self.reference,
+            links=np.array(self._links, dtype=int).reshape(-1, 2),
+            rays=rays,
+            ray_observers=owners,
+            metrics=metrics,
+            events=self.last_events,
+        )
 
     def final_frames(self) -> list[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""

@@ -274,16 +274,9 @@ def run_world(
             while not core.done and not stop.is_set():
                 m = core.tick(link)
                 if recorder is not None:
-                    pos, heading, flying = core.truth()
-                    recorder.tick(
-                        core.t,
-                        pos,
-                        heading,
-                        flying,
-                        m,
-                        core.uvdar_rays() if core.uvdar_on else None,
-                        [(str(e.kind), e.detail) for e in core.last_events],
-                    )
+                    t_rec = time.perf_counter()
+                    recorder.tick(core.view(m))
+                    core.wall["recording_s"] += time.perf_counter() - t_rec  # the recorder's share of the loop
                 if core.tick_count % 25 == 0:
                     log.info(
                         "t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"]

@@ -1,21 +1,37 @@
 """The rerun recording of a run: ``recording.rrd`` in the run folder, optionally live.
 
 Imported only by the world (never by an agent: rerun-sdk is large). On a ``sim_time``
-timeline it logs the terrain as a static mesh, every UAV's position and heading arrow as
-one batch per tick, trails through a visible time range (nothing is re-logged), UVDAR
-detections as rays from observer to detected position, the order ψ, subgroups and the
-closest pair as scalars, and events (crash, agent lost, fault) as text.
+timeline it logs the terrain as a static mesh and, per UAV ``i`` in its own colour (the
+report's, :func:`zswarm.palette.uav_colours`), its airframe at ``world/uav/<i>`` (a box
+along its heading, a few metres long so that it shows at flock scale, the only place its
+true position is logged), the GNSS fix its agent was sent (``world/uav/<i>/gnss``) and the
+reference its agent sent (``world/uav/<i>/reference``); the radio link graph of the tick
+(GNSS) or the UVDAR rays (UVDAR); the flock's extent (``world/flock``, which the 3-D views
+follow); every metric of metrics.csv as a scalar; who flies each UAV when it changes
+(``failsafe``); and the events at their own sim time. The file is compacted when the
+recorder closes.
 """
 
 from __future__ import annotations
 
+import logging
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from zswarm.palette import uav_colours
+from zswarm.world.core import TickView
 from zswarm.world.terrain import Terrain
 
-#: Entity paths, a contract for readers of recording.rrd.
+log = logging.getLogger(__name__)
+
+#: Entity paths, a contract for readers of recording.rrd. ``world/uav`` is the parent of
+#: the per-UAV entities :func:`uav_path`; the heading is the airframe's orientation and the
+#: trails are the airframes' own history (nothing is logged twice): ``world/uav_heading``
+#: and ``world/trail`` are no longer logged.
 TERRAIN, UAVS, HEADINGS, TRAIL, UVDAR_RAYS, EVENTS = (
     "world/terrain",
     "world/uav",
@@ -24,8 +40,92 @@ TERRAIN, UAVS, HEADINGS, TRAIL, UVDAR_RAYS, EVENTS = (
     "world/uvdar",
     "events",
 )
-SCALARS = ("metrics/order", "metrics/groups", "metrics/min_pair_distance")
+LINKS, FLOCK, FAILSAFE = "world/links", "world/flock", "failsafe"
+#: one scalar per metric of metrics.csv (the first three are the older contract)
+SCALARS = (
+    "metrics/order",
+    "metrics/groups",
+    "metrics/min_pair_distance",
+    "metrics/mean_nn_distance",
+    "metrics/speed",
+    "metrics/min_clearance",
+    "metrics/alive",
+)
 TRAIL_S = 30.0  # the trail shows the last 30 s
+AIRFRAME_HALF = (1.4, 0.8, 0.3)  # [m] drawn larger than the 0.5 m frame: visible among UAVs ~6–10 m apart
+FLOCK_MARGIN_M = 3.0  # the flock box reaches this far beyond the outermost UAV
+SEND_EVERY = 25  # ticks buffered before they are sent to the file (5 s of sim time at 5 Hz)
+SEND_EVERY_LIVE = 5  # ... when a viewer watches live (1 s)
+DOWN = np.array([200, 40, 40], dtype=np.uint8)  # a crashed or landed UAV
+
+
+def uav_path(i: int) -> str:
+    """``world/uav/<i>``: UAV i's airframe (true pose)."""
+    return f"{UAVS}/{i}"
+
+
+def gnss_path(i: int) -> str:
+    """``world/uav/<i>/gnss``: the GNSS fix agent i was sent (what it believed)."""
+    return f"{UAVS}/{i}/gnss"
+
+
+def reference_path(i: int) -> str:
+    """``world/uav/<i>/reference``: the last position reference agent i sent."""
+    return f"{UAVS}/{i}/reference"
+
+
+def yaw_quaternions(heading) -> np.ndarray:
+    """(n, 4) xyzw quaternions of yaw ``heading`` (n,) [rad] about +z."""
+    h = np.asarray(heading, dtype=float) / 2
+    z = np.zeros_like(h)
+    return np.stack([z, z, np.sin(h), np.cos(h)], axis=1).astype(np.float32)
+
+
+def link_segments(position, links) -> np.ndarray:
+    """(m, 2, 3) [m]: for each (receiver, sender) link, a segment from the sender half way
+    to the receiver (drawn as an arrow in the sender's colour); a link heard both ways
+    draws as two arrows meeting in the middle."""
+    pos = np.asarray(position, dtype=np.float32)
+    lk = np.asarray(links, dtype=int).reshape(-1, 2)
+    rx, tx = pos[lk[:, 0]], pos[lk[:, 1]]
+    return np.stack([tx, (rx + tx) / 2], axis=1)
+
+
+def flock_box(position, flying) -> tuple[np.ndarray, np.ndarray] | None:
+    """(centre = centroid of the flying UAVs, half size) [m] of the flock's box, or None."""
+    pos = np.asarray(position, dtype=float)[np.asarray(flying, dtype=bool)]
+    if len(pos) == 0:
+        return None
+    c = pos.mean(axis=0)
+    half = np.abs(pos - c).max(axis=0) + FLOCK_MARGIN_M
+    half[:2] = half[:2].max()  # square in plan: the box does not turn with the flock
+    return c, half
+
+
+def compact(path: Path, timeout: float = 300.0) -> bool:
+    """Rewrite ``path`` with its chunks merged (``rerun rrd optimize``); True if it was.
+
+    The optimised copy replaces the original only once it is complete: if anything fails,
+    the original stays as it was."""
+    tmp = path.with_name(path.name + ".compacting")
+    try:
+        res = subprocess.run(
+            [sys.executable, "-m", "rerun", "rrd", "optimize", str(path), "-o", str(tmp)],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+        if res.returncode != 0 or not tmp.exists() or tmp.stat().st_size == 0:
+            log.warning("could not compact %s (kept as written): %s", path, res.stderr.strip()[-500:])
+            return False
+        os.replace(tmp, path)  # atomic: the reader sees the old file or the new one
+        return True
+    except (OSError, subprocess.SubprocessError) as e:
+        log.warning("could not compact %s (kept as written): %r", path, e)
+        return False
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _terrain_mesh(terrain: Terrain, step: int):
@@ -44,71 +144,197 @@ def _terrain_mesh(terrain: Terrain, step: int):
 
 
 class Recorder:
+    """Writes ``path`` (and streams to ``live``, a gRPC URL) for ``n`` UAVs.
+
+    The per-tick state is buffered and sent in columns every :data:`SEND_EVERY` ticks (:data:`SEND_EVERY_LIVE`
+    when streaming live) and at close: one call per entity instead of one per entity and tick keeps the world's loop
+    fast and the chunks few. Changes of colour or label and the events go out at once."""
+
     def __init__(self, path: Path, terrain: Terrain, n: int, run_id: str, live: str | None = None):
         import rerun as rr
-        import rerun.blueprint as rrb
 
         self.rr = rr
         self.n = n
+        self.path = Path(path)
         self.rec = rr.RecordingStream("zswarm", recording_id=run_id)
         sinks: list = [rr.FileSink(str(path))]
         if live:
             sinks.append(rr.GrpcSink(live))
         self.rec.set_sinks(*sinks)
-        trail_range = rrb.VisibleTimeRange(
-            "sim_time",
-            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_S),
-            end=rrb.TimeRangeBoundary.cursor_relative(),
-        )
-        blueprint = rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Vertical(
-                    rrb.Spatial3DView(name="flock", origin="/world", contents=["/world/**", "- /world/trail"]),
-                    rrb.Spatial3DView(
-                        name=f"trails (last {TRAIL_S:.0f} s)",
-                        origin="/world",
-                        contents=["/world/terrain", "/world/trail"],
-                        time_ranges=[trail_range],
-                    ),
-                ),
-                rrb.Vertical(
-                    rrb.TimeSeriesView(name="order ψ", origin="/metrics/order"),
-                    rrb.TimeSeriesView(name="subgroups", origin="/metrics/groups"),
-                    rrb.TimeSeriesView(name="closest pair [m]", origin="/metrics/min_pair_distance"),
-                    rrb.TextLogView(name="events", origin="/events"),
-                ),
-                column_shares=[3, 2],
-            ),
-            collapse_panels=True,
-        )
-        self.rec.send_blueprint(blueprint)
+        self.rec.send_blueprint(blueprint(n))
         step = max(1, int(round(2.0 / terrain.resolution)))  # a 2 m mesh is plenty to look at
         verts, tris, colors = _terrain_mesh(terrain, step)
         self.rec.log(TERRAIN, rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors), static=True)
-        self.labels = [str(i) for i in range(n)]
-        self.colors = (np.array([[31, 119, 180]] * n)).astype(np.uint8)
+        self.colours = uav_colours(n)
+        # what does not change is logged once, statically; the state of each UAV per tick
+        light = (self.colours.astype(int) + 255) // 2  # the belief: the UAV's colour, paler
+        for i in range(n):
+            self.rec.log(uav_path(i), rr.Boxes3D.from_fields(half_sizes=[AIRFRAME_HALF], fill_mode="solid"), static=True)
+            self.rec.log(gnss_path(i), rr.Points3D.from_fields(radii=0.5, colors=light[i : i + 1]), static=True)
+            self.rec.log(reference_path(i), rr.Points3D.from_fields(radii=0.25, colors=self.colours[i : i + 1]), static=True)
+        self.rec.log(FLOCK, rr.Boxes3D.from_fields(colors=[[120, 120, 120]], radii=0.04), static=True)
+        self._shown: list[tuple[str, bool] | None] = [None] * n  # (control, flying) last drawn
+        self._rows: list[TickView] = []  # buffered ticks (copies of their arrays)
+        self.send_every = SEND_EVERY_LIVE if live else SEND_EVERY
 
-    def tick(self, t: float, positions, headings, flying, metrics: dict, rays=None, events=()) -> None:
-        """One control tick: positions (N,3) [m], headings (N,) [rad], flying (N,) bool,
-        metrics (order, groups, min_pair_distance), rays: (m, 2, 3) observer→detection [m]."""
+    def tick(self, v: TickView) -> None:
+        """One control tick, at the end of it (``v.t``); its events at their own times."""
         rr, rec = self.rr, self.rec
-        rec.set_time("sim_time", duration=float(t))
-        pos = np.asarray(positions, dtype=np.float32)
-        colors = np.where(np.asarray(flying)[:, None], self.colors, np.array([[200, 40, 40]], dtype=np.uint8))
-        rec.log(UAVS, rr.Points3D(pos, radii=0.3, colors=colors, labels=self.labels))
-        vec = np.stack([np.cos(headings), np.sin(headings), np.zeros(len(headings))], axis=1) * 1.5
-        rec.log(HEADINGS, rr.Arrows3D(origins=pos, vectors=vec.astype(np.float32), colors=colors))
-        rec.log(TRAIL, rr.Points3D(pos, radii=0.06, colors=colors))
-        if rays is not None:
-            rec.log(UVDAR_RAYS, rr.LineStrips3D(np.asarray(rays, dtype=np.float32), radii=0.02, colors=[255, 0, 255]))
-        for name, key in zip(SCALARS, ("order", "groups", "min_pair_distance")):
-            v = metrics.get(key)
-            if v is not None and np.isfinite(v):
-                rec.log(name, rr.Scalars(float(v)))
-        for kind, detail in events:
+        for i in range(self.n):
+            shown = (v.control[i], bool(v.flying[i]))
+            if shown != self._shown[i]:  # colour and label only when they change
+                self._shown[i] = shown
+                rec.set_time("sim_time", duration=float(v.t))
+                label = str(i) if v.control[i] == "agent" else f"{i} {v.control[i]}"
+                colour = self.colours[i] if v.flying[i] else DOWN
+                rec.log(uav_path(i), rr.Boxes3D.from_fields(colors=[colour], labels=[label]))
+                level = "INFO" if v.control[i] == "agent" else "WARN"
+                rec.log(FAILSAFE, rr.TextLog(f"agent {i}: {v.control[i]}", level=level))
+        for e in v.events:  # at the sim time it happened (a crash: its physics step)
+            rec.set_time("sim_time", duration=float(e.t))
+            kind = str(e.kind)
             level = "ERROR" if kind == "crash" else "WARN" if kind.startswith(("fault", "failsafe", "agent_lost")) else "INFO"
-            rec.log(EVENTS, rr.TextLog(f"{kind}: {detail}", level=level))
+            rec.log(EVENTS, rr.TextLog(f"{kind}: {e.detail}", level=level))
+        self._rows.append(
+            TickView(
+                t=v.t,
+                position=np.array(v.position, dtype=np.float32),
+                heading=np.array(v.heading, dtype=float),
+                flying=np.array(v.flying, dtype=bool),
+                control=v.control,
+                believed=np.array(v.believed, dtype=np.float32),
+                reference=np.array(v.reference, dtype=np.float32),
+                links=np.array(v.links, dtype=int),
+                rays=None if v.rays is None else np.array(v.rays, dtype=np.float32),
+                ray_observers=None if v.ray_observers is None else np.array(v.ray_observers, dtype=int),
+                metrics=v.metrics,
+                events=[],
+            )
+        )
+        if len(self._rows) >= self.send_every:
+            self.send()
 
-    def close(self) -> None:
+    def send(self) -> None:
+        """Send the buffered ticks, one column batch per entity."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        rr, rec = self.rr, self.rec
+        times = [rr.TimeColumn("sim_time", duration=np.array([r.t for r in rows]))]
+        pos = np.stack([r.position for r in rows])  # (k, n, 3)
+        quats = np.stack([yaw_quaternions(r.heading) for r in rows])
+        believed = np.stack([r.believed for r in rows])
+        reference = np.stack([r.reference for r in rows])
+        for i in range(self.n):
+            rec.send_columns(uav_path(i), times, rr.Boxes3D.columns(centers=pos[:, i], quaternions=quats[:, i]))
+            for path, p in ((gnss_path(i), believed[:, i]), (reference_path(i), reference[:, i])):
+                ok = np.isfinite(p).all(axis=1)  # an outage, or no reference yet: an empty row
+                rec.send_columns(path, times, rr.Points3D.columns(positions=p[ok]).partition(ok.astype(int)))
+        boxes = [flock_box(r.position, r.flying) for r in rows]
+        have = np.array([b is not None for b in boxes])
+        if have.any():
+            c = np.array([b[0] for b in boxes if b is not None])
+            h = np.array([b[1] for b in boxes if b is not None])
+            rec.send_columns(FLOCK, times, rr.Boxes3D.columns(centers=c, half_sizes=h).partition(have.astype(int)))
+        if rows[0].rays is None:  # GNSS: who heard whom
+            segs = [link_segments(r.position, r.links) for r in rows]
+            seg = np.concatenate(segs).reshape(-1, 2, 3)
+            rec.send_columns(
+                LINKS,
+                times,
+                rr.Arrows3D.columns(
+                    origins=seg[:, 0],
+                    vectors=seg[:, 1] - seg[:, 0],
+                    colors=np.concatenate([self.colours[r.links[:, 1]] for r in rows]).reshape(-1, 3),
+                    radii=np.full(len(seg), 0.08, dtype=np.float32),
+                ).partition([len(x) for x in segs]),
+            )
+        else:
+            rays = [r.rays for r in rows]
+            cols = [self.colours[r.ray_observers] for r in rows]
+            rec.send_columns(
+                UVDAR_RAYS,
+                times,
+                rr.LineStrips3D.columns(
+                    strips=list(np.concatenate(rays)), colors=np.concatenate(cols), radii=np.full(sum(map(len, rays)), 0.05)
+                ).partition([len(x) for x in rays]),
+            )
+        for name in SCALARS:
+            key = name.split("/", 1)[1]
+            val = np.array([float(r.metrics.get(key, np.nan)) for r in rows])
+            ok = np.isfinite(val)
+            if ok.any():
+                t_ok = [rr.TimeColumn("sim_time", duration=np.array([r.t for r in rows])[ok])]
+                rec.send_columns(name, t_ok, rr.Scalars.columns(scalars=val[ok]))
+
+    def close(self, compact_file: bool = True) -> None:
+        """Send what is buffered, close the file and compact it (kept as written if that fails)."""
+        self.send()
         self.rec.flush()
         self.rec.disconnect()
+        if compact_file and self.path.exists():
+            compact(self.path)
+
+
+def blueprint(n: int):
+    """The default layout: two 3-D views following the flock (an oblique one, a top-down
+    one with the last 30 s of trails) and the metrics, failsafes and events."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    trail_range = rrb.VisibleTimeRange(
+        "sim_time",
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_S),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    # the trail view draws every airframe's history as dots in its colour: a Points3D
+    # visualizer that reads the airframe's own centres (nothing is logged twice)
+    centres = [
+        rrb.encodings.VisualizerComponentMapping("Points3D:positions", "SourceComponent", source_component="Boxes3D:centers")
+    ]
+    colours = uav_colours(n)
+    now = rrb.VisibleTimeRange(
+        "sim_time", start=rrb.TimeRangeBoundary.cursor_relative(), end=rrb.TimeRangeBoundary.cursor_relative()
+    )
+    trail_overrides: dict = {
+        uav_path(i): rr.Points3D.from_fields(radii=0.3, colors=colours[i : i + 1], show_labels=False).visualizer(mappings=centres)
+        for i in range(n)
+    }
+    trail_overrides[FLOCK] = rrb.VisibleTimeRanges([now])  # the box it follows: only the current one
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(
+                    name="flock",
+                    origin="/world",
+                    contents=["/world/**"],
+                    eye_controls=rrb.EyeControls3D(
+                        position=[-24.0, -24.0, 20.0], look_target=[0.0, 0.0, 0.0], tracking_entity=FLOCK
+                    ),
+                ),
+                rrb.Spatial3DView(
+                    name=f"trails (last {TRAIL_S:.0f} s, from above)",
+                    origin="/world",
+                    contents=["/world/terrain", FLOCK, *[uav_path(i) for i in range(n)]],
+                    time_ranges=[trail_range],
+                    overrides=trail_overrides,
+                    eye_controls=rrb.EyeControls3D(
+                        position=[0.0, -0.5, 38.0], look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 1.0, 0.0], tracking_entity=FLOCK
+                    ),
+                ),
+                row_shares=[3, 2],
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="order ψ", origin="/metrics/order"),
+                rrb.TimeSeriesView(name="subgroups, alive", contents=["/metrics/groups", "/metrics/alive"]),
+                rrb.TimeSeriesView(
+                    name="distances [m]",
+                    contents=["/metrics/min_pair_distance", "/metrics/mean_nn_distance", "/metrics/min_clearance"],
+                ),
+                rrb.TimeSeriesView(name="speed [m/s]", origin="/metrics/speed"),
+                rrb.TextLogView(name="events, failsafes", contents=["/events", "/failsafe"]),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )

@@ -188,12 +188,14 @@ class UvdarSensing:
             out.append(Detections(i, tick, t, recs))
         return out
 
-    def rays(self, swarm: Swarm) -> np.ndarray:
-        """(m, 2, 3) [m]: from each observer to where it last measured each tracked neighbour."""
+    def rays(self, swarm: Swarm) -> tuple[np.ndarray, np.ndarray]:
+        """((m, 2, 3) [m], (m,) int): from each observer to where it last measured each
+        tracked neighbour, and the observer of each ray."""
         pos = swarm.state.position
-        rays = []
+        rays, owners = [], []
         for i in range(self.n):
             _, off, _, _ = self.tracker.tracks(i, swarm.t)
             for o in off:
                 rays.append((pos[i], pos[i] + o))
-        return np.array(rays, dtype=float).reshape(-1, 2, 3)
+                owners.append(i)
+        return np.array(rays, dtype=float).reshape(-1, 2, 3), np.array(owners, dtype=int)

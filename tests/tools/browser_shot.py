@@ -20,7 +20,9 @@ import urllib.request
 import websocket  # websocket-client
 
 
-def shot(url: str, out: str, wait: float = 25.0, size=(1280, 800)) -> None:
+def shot(
+    url: str, out: str, wait: float = 25.0, size=(1280, 800), hover: tuple[int, int] | None = None, click: bool = False
+) -> None:
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         raise SystemExit("chromium is not installed (apt-get install chromium)")
@@ -73,6 +75,12 @@ def shot(url: str, out: str, wait: float = 25.0, size=(1280, 800)) -> None:
         call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
         call("Page.navigate", url=url)
         time.sleep(wait)  # the web viewer is WebAssembly: give it real time to start and draw
+        if hover is not None:  # e.g. over a warning icon, to read its tooltip
+            call("Input.dispatchMouseEvent", type="mouseMoved", x=hover[0], y=hover[1])
+            if click:
+                for kind in ("mousePressed", "mouseReleased"):
+                    call("Input.dispatchMouseEvent", type=kind, x=hover[0], y=hover[1], button="left", clickCount=1)
+            time.sleep(5)
         data = call("Page.captureScreenshot", format="png")["data"]
         with open(out, "wb") as f:
             f.write(base64.b64decode(data))
@@ -91,5 +99,7 @@ if __name__ == "__main__":
     ap.add_argument("url")
     ap.add_argument("out")
     ap.add_argument("--wait", type=float, default=25.0)
+    ap.add_argument("--hover", type=int, nargs=2, metavar=("X", "Y"), help="move the mouse here before the shot")
+    ap.add_argument("--click", action="store_true", help="and click there")
     a = ap.parse_args()
-    shot(a.url, a.out, a.wait)
+    shot(a.url, a.out, a.wait, hover=tuple(a.hover) if a.hover else None, click=a.click)
