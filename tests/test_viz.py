@@ -1,7 +1,6 @@
 """Recording, reports and the web viewer, on a real run."""
 
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -38,38 +37,126 @@ def recorded(tmp_path_factory):
     return run_dir
 
 
+def _rows(rrd: Path) -> dict[str, list[tuple[float | None, dict]]]:
+    """Every entity's rows, each as (sim time [s] or None when static, {column: value})."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for chunk in RrdReader(rrd).store().stream().to_chunks():
+        rb = chunk.to_record_batch()
+        names = [c for c in rb.schema.names if ":" in c]  # the components (Archetype:field)
+        times = [None] * rb.num_rows if chunk.is_static else [t.value / 1e9 for t in rb.column("sim_time")]
+        cols = {c: rb.column(c).to_pylist() for c in names}
+        for k, t in enumerate(times):
+            out.setdefault(chunk.entity_path, []).append((t, {c: v[k] for c, v in cols.items() if v[k] is not None}))
+    return out
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255  # rerun packs RGBA as u32
+
+
 def test_recording_reads_back(recorded):
     from rerun.chunk import RrdReader
 
+    from zswarm.palette import uav_colours
+
     s = read_summary(recorded)
-    store = RrdReader(recorded / "recording.rrd").store()
-    paths = set(store.schema().entity_paths())
-    assert {
-        "/world/terrain",
-        "/world/uav",
-        "/world/uav_heading",
-        "/world/trail",
-        "/metrics/order",
-        "/metrics/groups",
-        "/metrics/min_pair_distance",
-        "/events",
-    } <= paths
-    times, counts, texts, terrain_static = [], set(), [], None
-    for chunk in store.stream().to_chunks():
-        rb = chunk.to_record_batch()
-        if chunk.entity_path == "/world/terrain":
-            terrain_static = chunk.is_static
-        if chunk.entity_path == "/world/uav":
-            times += [t.value / 1e9 for t in rb.column("sim_time")]
-            counts |= {len(p) for p in rb.column("Points3D:positions").to_pylist()}
-        if chunk.entity_path == "/events":
-            texts += rb.column("TextLog:text").to_pylist()
-    assert terrain_static is True
-    assert counts == {3}  # three UAVs in every tick's batch
-    assert min(times) == pytest.approx(0.2) and max(times) == pytest.approx(s["sim_time_s"])
-    assert len(times) == s["ticks"]
-    flat = " ".join(str(t) for t in texts)
-    assert "takeoff_complete" in flat and "fault: gust" in flat
+    rows = _rows(recorded / "recording.rrd")
+    paths = set(RrdReader(recorded / "recording.rrd").store().schema().entity_paths())
+    per_uav = {f"/world/uav/{i}{sub}" for i in range(3) for sub in ("", "/gnss", "/reference")}
+    metrics = {f"/metrics/{k}" for k in ("order", "groups", "min_pair_distance", "mean_nn_distance", "speed")}
+    metrics |= {"/metrics/min_clearance", "/metrics/alive"}
+    assert {"/world/terrain", "/world/flock", "/world/links", "/events", "/failsafe"} | per_uav | metrics <= paths
+    assert "/world/uvdar" not in paths  # GNSS mode: the link graph instead
+    assert [r[0] for r in rows["/world/terrain"]] == [None]  # static
+    ticks = s["ticks"]
+    true = {}
+    for i in range(3):
+        temporal = [(t, c) for t, c in rows[f"/world/uav/{i}"] if t is not None]
+        centres = [(t, c["Boxes3D:centers"][0]) for t, c in temporal if "Boxes3D:centers" in c]
+        # the true position: once per tick, in one place
+        assert len(centres) == ticks and len({t for t, _ in centres}) == ticks
+        assert min(t for t, _ in centres) == pytest.approx(0.2) and max(t for t, _ in centres) == pytest.approx(s["sim_time_s"])
+        true[i] = dict(centres)
+        colours = {_rgb(c["Boxes3D:colors"][0]) for _, c in temporal if "Boxes3D:colors" in c}
+        assert colours == {tuple(int(x) for x in uav_colours(3)[i])}, f"UAV {i} is not drawn in its palette colour"
+        # what the agent believed: a GNSS fix every tick, metres (not tens of metres) off the truth
+        believed = {t: c["Points3D:positions"][0] for t, c in rows[f"/world/uav/{i}/gnss"] if c.get("Points3D:positions")}
+        assert len(believed) == ticks
+        off = [np.linalg.norm(np.subtract(believed[t], true[i][t])) for t in true[i]]
+        assert 0.01 < np.median(off) < 10, "the believed position should sit beside the true one"
+        refs = [c for t, c in rows[f"/world/uav/{i}/reference"] if c.get("Points3D:positions")]
+        assert len(refs) > ticks / 3  # the agent's references while flocking
+    # no position logged twice: no other entity carries per-tick copies of the airframes
+    assert not {"/world/uav_heading", "/world/trail"} & paths
+    # the link graph: arrows from sender half way to receiver, in the sender's colour
+    links = [c for t, c in rows["/world/links"] if t is not None]
+    assert len(links) == ticks  # a graph every tick (often empty: each agent transmits at 1 Hz)
+    senders = {_rgb(x) for c in links for x in c.get("Arrows3D:colors", [])}
+    assert senders == {tuple(int(x) for x in rgb) for rgb in uav_colours(3)}  # every UAV was heard
+    for c in links:  # each arrow reaches half way from its sender towards a receiver
+        for v in c.get("Arrows3D:vectors", []):
+            assert 0.5 < np.linalg.norm(v) < 60
+    # events at their exact sim time (not at the end of the tick that saw them)
+    logged = {(c["TextLog:text"][0], round(t, 3)) for t, c in rows["/events"]}
+    expected = {(f"{e['kind']}: {e['detail']}", e["t"]) for e in s["events"]}
+    assert expected == logged
+    kinds = " ".join(k for k, _ in logged)
+    assert "takeoff_complete" in kinds and "fault: gust" in kinds
+    # compacted at close: about one chunk per entity and kind of row, not one per send
+    n_chunks = sum(1 for _ in RrdReader(recorded / "recording.rrd").store().stream().to_chunks())
+    assert n_chunks <= 2 * len(paths), n_chunks
+
+
+@pytest.fixture(scope="module")
+def recorded_uvdar(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("viz-uvdar") / "run"
+    res = zswarm("run", "-n", 3, "--sensing", "uvdar", "--duration", 4, "--hover", 1, "--out", run_dir, "-q")
+    assert res.returncode == 0, res.stderr
+    return run_dir
+
+
+def test_recording_of_a_uvdar_run_has_the_rays(recorded_uvdar):
+    from zswarm.palette import uav_colours
+
+    rows = _rows(recorded_uvdar / "recording.rrd")
+    assert "/world/links" not in rows  # no radio in UVDAR mode
+    rays = [c for t, c in rows["/world/uvdar"] if c.get("LineStrips3D:strips")]
+    assert rays, "no UVDAR ray in the recording"
+    colours = {_rgb(x) for c in rays for x in c["LineStrips3D:colors"]}
+    assert colours <= {tuple(int(x) for x in rgb) for rgb in uav_colours(3)}  # each in its observer's colour
+    assert len(colours) >= 2
+
+
+def test_compaction_merges_chunks_and_keeps_the_original_when_it_fails(tmp_path):
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from zswarm.world.recording import compact
+
+    path = tmp_path / "many.rrd"
+    rec = rr.RecordingStream("zswarm-test", recording_id="compaction")
+    rec.set_sinks(rr.FileSink(str(path)))
+    for k in range(200):
+        rec.set_time("sim_time", duration=0.2 * k)
+        rec.log("metrics/order", rr.Scalars(float(k)))
+        rec.flush()  # a chunk per row, as a long live run produces
+    rec.disconnect()
+
+    def chunks(p):
+        return sum(1 for _ in RrdReader(p).store().stream().to_chunks())
+
+    before = chunks(path)
+    assert before > 50
+    assert compact(path)
+    assert chunks(path) <= 2 and not list(tmp_path.glob("*.compacting"))
+    rows = _rows(path)["/metrics/order"]
+    assert sorted(r[1]["Scalars:scalars"][0] for r in rows) == [float(k) for k in range(200)]  # nothing lost
+    broken = tmp_path / "broken.rrd"
+    broken.write_bytes(b"not an rrd file")
+    assert not compact(broken)
+    assert broken.read_bytes() == b"not an rrd file" and not list(tmp_path.glob("*.compacting"))
 
 
 def test_report_figures_and_markdown(recorded):
@@ -106,31 +193,41 @@ def test_report_and_view_reject_a_folder_that_is_no_run(tmp_path):
         assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
+def _palette_pixels(img, colour) -> int:
+    """Pixels of ``img`` with the hue of ``colour`` and most of its saturation (shading changes the rest)."""
+    from PIL import Image
+
+    hsv = np.asarray(img.convert("HSV"), dtype=float)
+    h = np.asarray(Image.fromarray(np.uint8([[colour]])).convert("HSV"), dtype=float)[0, 0]
+    dh = np.abs((hsv[..., 0] - h[0] + 128) % 256 - 128)
+    return int(((dh < 12) & (hsv[..., 1] > 0.6 * h[1]) & (hsv[..., 2] > 60)).sum())
+
+
 def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     """The web viewer on 127.0.0.1 in a network namespace with only loopback; one command:
-    unshare -n sh -c 'ip link set lo up; zswarm view RUN --web --port 9290 & ...'"""
+    unshare -n sh -c 'ip link set lo up; zswarm view RUN --web --port 9290 & ...'
+    (tests/tools/viewer_shot.py, which also makes docs/figures/viewer.png)."""
     assert shutil.which("chromium"), "chromium is not installed (.ci/run installs Debian's package)"
+    sys.path.insert(0, str(TOOLS))
+    from viewer_shot import viewer_shot
+
     shot = tmp_path / "viewer.png"
-    script = f"""
-set -e
-ip link set lo up
-{sys.executable} -m zswarm.cli.main view {recorded} --web --port 9290 > {tmp_path}/view.out 2>&1 &
-VIEWER=$!
-for i in $(seq 1 100); do curl -s -o /dev/null http://127.0.0.1:9290/ && break; sleep 0.2; done
-URL=$(grep -o 'http://127.0.0.1:9290[^ ]*' {tmp_path}/view.out)
-{sys.executable} {TOOLS / "browser_shot.py"} "$URL" {shot} --wait 30
-kill $VIEWER 2>/dev/null || true
-"""
-    res = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True, text=True, timeout=600)
+    res = viewer_shot(recorded, shot, port=9290, wait=30)
     assert res.returncode == 0, res.stderr
     # the viewer binary (a child of `python -m rerun`) went with `zswarm view`
     assert wait_for(lambda: not processes_mentioning("--bind 127.0.0.1 --web-viewer-port 9290"), 15), "rerun viewer left running"
     from PIL import Image
 
-    img = Image.open(shot)
+    from zswarm.palette import uav_colours
+
+    img = Image.open(shot).convert("RGB")
     assert img.size == (1280, 800)
-    px = np.asarray(img.convert("RGB"), dtype=float)
+    px = np.asarray(img, dtype=float)
     # not blank: the viewer's panels, the sand-coloured terrain and the plots are drawn
     assert px.std() > 15 and len(np.unique(px.reshape(-1, 3), axis=0)) > 500
     sand = (px[..., 0] > 150) & (px[..., 1] > 110) & (px[..., 2] < 150) & (px[..., 0] > px[..., 2] + 40)
     assert sand.mean() > 0.02, "the terrain mesh is not in the picture"
+    # the UAVs in their own colours, large enough to be seen (the 3-D views, left)
+    views = img.crop((0, 40, 765, 770))
+    for i, rgb in enumerate(uav_colours(3)):
+        assert _palette_pixels(views, rgb) > 50, f"UAV {i}'s colour is not in the 3-D views"
