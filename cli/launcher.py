@@ -422,26 +422,41 @@ class _Progress:
 
     def __init__(self, metrics: Path, sc: Scenario, quiet: bool):
         self.path = metrics
+        # the run's sim time: estimated at the start, known once the hover starts (take-off
+        # takes what it takes), exact once flocking starts
         self.total = sc.takeoff_altitude_m / sc.tracker.vertical_speed_mps + 3.0 + sc.hover_s + sc.duration_s
+        self.hover_s, self.duration_s = sc.hover_s, sc.duration_s
+        self.phases_seen: set[str] = set()
         self.tty = sys.stderr.isatty()
         self.quiet = quiet
         self.first: tuple[float, float] | None = None  # (sim t, wall) of the first row seen
         self.next_decile = 1
         self.bar = None
+        self._offset = 0  # how far metrics.csv has been read [bytes]
+        self.row: dict | None = None  # the last row read
 
-    def _tail(self) -> dict | None:
+    def _new_rows(self) -> list[dict]:
+        """The complete rows appended to metrics.csv since the last call (each a dict by column)."""
         try:
             with open(self.path, "rb") as f:
-                f.seek(0, os.SEEK_END)
-                size = f.tell()
-                f.seek(max(0, size - 4096))
-                lines = f.read().decode(errors="replace").strip().splitlines()
+                f.seek(self._offset)
+                chunk = f.read()
         except OSError:
-            return None
-        if len(lines) < 2 or lines[-1].startswith("t,"):
-            return None
-        vals = lines[-1].split(",")
-        return dict(zip(METRIC_COLUMNS, vals)) if len(vals) >= len(METRIC_COLUMNS) - 1 else None
+            return []
+        end = chunk.rfind(b"\n") + 1  # a row being written is left for the next call
+        self._offset += end
+        rows = []
+        for line in chunk[:end].decode(errors="replace").splitlines():
+            vals = line.split(",")
+            if line.startswith("t,") or len(vals) < len(METRIC_COLUMNS) - 1:
+                continue
+            row = dict(zip(METRIC_COLUMNS, vals))
+            try:
+                row["t"], row["order"] = float(row["t"]), float(row["order"])
+            except ValueError:
+                continue
+            rows.append(row)
+        return rows
 
     def note(self, msg: str) -> None:
         if self.bar is not None:
@@ -460,51 +475,78 @@ class _Progress:
     def update(self, final: bool = False, rtf: float | None = None) -> float | None:
         """Show progress; return the sim time of the last metrics row (None before the first).
         ``rtf``: the real-time factor to show (at the end, the world's own)."""
-        row = self._tail()
+        rows = self._new_rows()
+        if rows and self.first is None:
+            self.first = (rows[0]["t"], time.monotonic())
+        # one real-time factor for the batch: the rows came in together, so their read times say nothing
+        batch_rtf = rtf if rtf is not None or not rows else self.rtf(rows[-1]["t"])
+        for row in rows:
+            self._follow_phase(row)
+            if not self.quiet and not self.tty:
+                self._lines(row, batch_rtf)
+        if rows:
+            self.row = rows[-1]
+        row = self.row
         if row is None:
             return None
-        try:
-            t = float(row["t"])
-            order = float(row["order"])
-        except (TypeError, ValueError):  # no row yet, or caught mid-write
-            return None
-        if self.first is None:
-            self.first = (t, time.monotonic())
+        t = row["t"]
         if self.quiet:
             return t
-        rtf = rtf if rtf is not None else self.rtf(t)
-        x = "" if rtf is None else f"x{rtf:.1f} "
         if self.tty:
-            if self.bar is None:
-                from tqdm import tqdm
-
-                size = shutil.get_terminal_size((80, 24))  # (0, 0) on a fresh pty: the fallback
-                self.bar = tqdm(
-                    total=round(self.total, 1),
-                    initial=round(t, 1),
-                    unit="s",
-                    ncols=min(80, size.columns),
-                    nrows=max(size.lines, 2),  # tqdm hides a bar beyond the screen's height
-                    bar_format="{percentage:3.0f}%|{bar}| sim {n:.0f}/{total:.0f} s, {remaining} left{postfix}",
-                    dynamic_ncols=False,
-                    leave=True,
-                )
-            self.bar.total = max(self.bar.total, round(t, 1))
-            self.bar.n = round(self.bar.total if final else t, 1)
-            self.bar.set_postfix_str(f"{x}{row['phase']} ψ{order:.2f} g{row['groups']}", refresh=False)
-            self.bar.refresh()
-        else:
-            if final:  # the estimate of the total was short or long: say 100 % once, with the end
-                self.next_decile = 10
-            frac = 1.0 if final else t / self.total
-            while self.next_decile <= 10 and frac >= self.next_decile / 10 - 1e-9:
-                eta = "" if rtf is None or rtf <= 0 or final else f", about {max(0.0, self.total - t) / rtf:.0f} s left"
-                echo(
-                    f"progress {self.next_decile * 10:3d} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
-                    f"{x or 'x? '}real time, order {order:.3f}, groups {row['groups']}, alive {row['alive']}{eta}"
-                )
-                self.next_decile += 1
+            self._bar(row, final, rtf)
+        elif final:
+            self.next_decile = 10  # the run's end is the 100 % line, whatever the estimate said
+            self._lines(row, rtf, final=True)
         return t
+
+    def _follow_phase(self, row: dict) -> None:
+        phase, t = row["phase"], row["t"]
+        if phase not in self.phases_seen:
+            self.phases_seen.add(phase)
+            if phase == "hover" and "flock" not in self.phases_seen:
+                self.total = t + self.hover_s + self.duration_s
+            elif phase == "flock":
+                self.total = t + self.duration_s
+
+    def _text(self, row: dict, rtf: float | None) -> tuple[str, float | None]:
+        rtf = rtf if rtf is not None else self.rtf(row["t"])
+        return ("" if rtf is None else f"x{rtf:.1f} "), rtf
+
+    def _lines(self, row: dict, rtf: float | None, final: bool = False) -> None:
+        """Off a terminal: a line for each 10 % of sim time this row reaches."""
+        t = row["t"]
+        frac = 1.0 if final else t / self.total
+        while self.next_decile <= 10 and frac >= self.next_decile / 10 - 1e-9:
+            x, r = self._text(row, rtf)
+            eta = "" if r is None or r <= 0 or final else f", about {max(0.0, self.total - t) / r:.0f} s left"
+            echo(
+                f"progress {self.next_decile * 10:3d} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
+                f"{x or 'x? '}real time, order {row['order']:.3f}, groups {row['groups']}, alive {row['alive']}{eta}"
+            )
+            self.next_decile += 1
+
+    def _bar(self, row: dict, final: bool, rtf: float | None) -> None:
+        """On a terminal: a tqdm bar, at most 80 columns, with the time left."""
+        t = row["t"]
+        if self.bar is None:
+            from tqdm import tqdm
+
+            size = shutil.get_terminal_size((80, 24))  # (0, 0) on a fresh pty: the fallback
+            self.bar = tqdm(
+                total=round(self.total, 1),
+                initial=round(t, 1),
+                unit="s",
+                ncols=min(80, size.columns),
+                nrows=max(size.lines, 2),  # tqdm hides a bar beyond the screen's height
+                bar_format="{percentage:3.0f}%|{bar}| sim {n:.0f}/{total:.0f} s, {remaining} left{postfix}",
+                dynamic_ncols=False,
+                leave=True,
+            )
+        self.bar.total = max(round(self.total, 1), round(t, 1))
+        self.bar.n = round(self.bar.total if final else t, 1)
+        x, _ = self._text(row, rtf)
+        self.bar.set_postfix_str(f"{x}{row['phase']} ψ{row['order']:.2f} g{row['groups']}", refresh=False)
+        self.bar.refresh()
 
     def close(self) -> None:
         if self.bar is not None:

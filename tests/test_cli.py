@@ -219,10 +219,10 @@ def test_progress_off_a_terminal_is_a_line_every_10_percent(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = [line for line in r.stdout.splitlines() if line.startswith("progress")]
     deciles = [int(line.split()[1]) for line in lines]
-    # one per 10 % of the sim time estimated at the start; the run may end a little before
-    # the estimate (a quick take-off): then its end is the 100 % line
-    assert deciles == sorted(set(deciles)) and set(deciles) <= set(range(10, 101, 10)) and deciles[-1] == 100
-    assert len(deciles) >= 8
+    # every row of metrics.csv is read (not only the last at each poll): each 10 % gets its line
+    assert deciles == list(range(10, 101, 10))
+    sim = [float(line.split("sim ")[1].split()[0]) for line in lines]
+    assert sim == sorted(sim) and sim[-1] == read_summary(out)["sim_time_s"]
     assert f"x{read_summary(out)['real_time_factor']:.1f} real time" in lines[-1]
     assert "\r" not in r.stdout and "\r" not in r.stderr
 
