@@ -169,7 +169,7 @@ def run_in(
         from zswarm.cli.report import write_report
 
         path = write_report(folder)
-        if not quiet:
+        if show_summary:
             echo(f"report: {path}")
     return rc
 
