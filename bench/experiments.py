@@ -340,13 +340,17 @@ def main() -> int:
             )
     lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
     text = "\n".join(lines) + "\n"
-    (ROOT / "bench" / "EXPERIMENTS.md").write_text("# Experiments\n\n" + text)
-    print(text)
+    # the experiments' tables are rewritten only when one of their parts ran now (a run of
+    # "main" or "laws" alone leaves them, and their "this invocation" line, as they were)
+    experiments_ran = any(p not in ("main", "laws") for p in parts)
+    if experiments_ran:
+        (ROOT / "bench" / "EXPERIMENTS.md").write_text("# Experiments\n\n" + text)
+        print(text)
     if not args.no_readme:
         readme = ROOT / "README.md"
         s = readme.read_text()
         a, b = "<!-- experiments:begin -->", "<!-- experiments:end -->"
-        if a in s and b in s:
+        if experiments_ran and a in s and b in s:
             s = s[: s.index(a) + len(a)] + "\n" + text + s[s.index(b) :]
         laws = cached.get("laws")
         a, b = "<!-- laws:begin -->", "<!-- laws:end -->"
