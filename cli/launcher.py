@@ -25,6 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import msgspec
 
@@ -450,7 +451,7 @@ class _Progress:
             vals = line.split(",")
             if line.startswith("t,") or len(vals) < len(METRIC_COLUMNS) - 1:
                 continue
-            row = dict(zip(METRIC_COLUMNS, vals))
+            row: dict[str, Any] = dict(zip(METRIC_COLUMNS, vals))
             try:
                 row["t"], row["order"] = float(row["t"]), float(row["order"])
             except ValueError:

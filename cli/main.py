@@ -401,7 +401,7 @@ def report(run_dir, fmt):
     from zswarm.cli.report import ReportError, write_report
 
     try:
-        echo(write_report(run_dir, fmt))
+        echo(str(write_report(run_dir, fmt)))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
 

@@ -5,9 +5,10 @@ import re
 
 import pytest
 
-from conftest import ROOT_DIR
 from zswarm.cli.inprocess import run_inprocess
 from zswarm.scenario import Scenario
+
+from conftest import ROOT_DIR
 
 README = (ROOT_DIR / "README.md").read_text()
 
@@ -39,7 +40,9 @@ def test_the_quick_start_is_two_commands_from_a_venv_on_linux():
 
 
 def test_the_readme_controller_flies(tmp_path):
-    code = re.search(r"```python\n(import numpy as np\nfrom zswarm.agent.controller import Command, Controller\n.*?)```", README, re.S)
+    code = re.search(
+        r"```python\n(import numpy as np\nfrom zswarm.agent.controller import Command, Controller\n.*?)```", README, re.S
+    )
     assert code is not None
     lines = [line for line in code.group(1).splitlines() if line.strip()]
     assert len(lines) <= 11  # "ten lines" (and a docstring)

@@ -250,8 +250,9 @@ class Recorder:
                 ).partition([len(x) for x in segs]),
             )
         else:
-            rays = [r.rays for r in rows]
-            cols = [self.colours[r.ray_observers] for r in rows]
+            # UVDAR: every buffered tick has its rays (an empty array when nothing was seen)
+            rays = [r.rays if r.rays is not None else np.zeros((0, 2, 3), np.float32) for r in rows]
+            cols = [self.colours[r.ray_observers if r.ray_observers is not None else np.zeros(0, int)] for r in rows]
             rec.send_columns(
                 UVDAR_RAYS,
                 times,
@@ -281,6 +282,7 @@ def blueprint(n: int):
     one with the last 30 s of trails) and the metrics, failsafes and events."""
     import rerun as rr
     import rerun.blueprint as rrb
+    import rerun.blueprint.encodings as rrb_encodings
 
     trail_range = rrb.VisibleTimeRange(
         "sim_time",
@@ -290,7 +292,7 @@ def blueprint(n: int):
     # the trail view draws every airframe's history as dots in its colour: a Points3D
     # visualizer that reads the airframe's own centres (nothing is logged twice)
     centres = [
-        rrb.encodings.VisualizerComponentMapping("Points3D:positions", "SourceComponent", source_component="Boxes3D:centers")
+        rrb_encodings.VisualizerComponentMapping("Points3D:positions", "SourceComponent", source_component="Boxes3D:centers")
     ]
     colours = uav_colours(n)
     now = rrb.VisibleTimeRange(
