@@ -51,3 +51,18 @@ def test_the_readme_controller_flies(tmp_path):
     sc = Scenario.load(agents=3, duration_s=3.0, hover_s=1.0, record=False)
     _, s = run_inprocess(sc.replace(controller=f"{law}:Centroid"))
     assert s.complete and s.controller_errors == 0 and s.collisions == 0
+
+
+@pytest.mark.integration
+def test_the_quick_start_summary_is_what_the_main_job_prints():
+    """The README's quick-start summary (bench/experiments.py --parts main) against the
+    main job flown now, in process (lockstep in process flies what the process graph flies)."""
+    block = README[README.index("<!-- main-job:begin -->") : README.index("<!-- main-job:end -->")]
+    shown = {
+        k: re.search(rf"^{k}\s+(\S+)", block, re.M).group(1)
+        for k in ("order \\(steady\\)", "subgroups \\(final\\)", "min pair distance")
+    }  # type: ignore[union-attr]
+    _, s = run_inprocess(Scenario.load(agents=9, seed=1, record=False))
+    assert shown["order \\(steady\\)"] == f"{s.order_steady_state:.4f}"
+    assert shown["subgroups \\(final\\)"] == str(s.groups_final)
+    assert shown["min pair distance"] == f"{s.min_pair_distance_m:.2f}"
