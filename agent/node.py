@@ -141,7 +141,9 @@ class Brain:
             return Reference(self.id, f.tick, f.t, f.position, f.heading)
         try:
             if not self.flocking:
-                self.controller.reset()
+                reset = getattr(self.controller, "reset", None)  # optional for a class not derived from Controller
+                if reset is not None:
+                    reset()
                 self.flocking = True
             target = self.controller.decide(self.observe(f)).finite()
         except Exception:

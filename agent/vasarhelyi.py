@@ -20,11 +20,13 @@ Parameters: the evolutionary-optimised set for a flocking speed of 4 m/s, as Swa
 (E. Soria, F. Schiano, D. Floreano, "SwarmLab: a MATLAB drone swarm simulator", IROS 2020,
 ``param_vasarhelyi.m``) carries it: ``p_rep`` 0.03 1/s, ``r0_frict`` 85.3 m, ``C_frict``
 0.05, ``v_frict`` 0.63 m/s, ``p_frict`` 3.2 1/s, ``a_frict`` 4.16 m/s², ``r0_shill`` 0.3 m,
-``v_shill`` 13.6 m/s, ``p_shill`` 3.55 1/s, ``a_shill`` 3.02 m/s²; ``r0_rep`` = the
-desired distance (SwarmLab: ``d_ref``; here ``[flocking] d_des``). The UAVs of the seed
-paper fly at 1 m/s (the tracker's limit), so the set is *time-scaled* to ``v_flock`` =
-the tracker's speed: with s = v_flock / 4 m/s every speed is multiplied by s, every gain
-(1/s) by s and every acceleration by s², distances unchanged — the same law, slower.
+``v_shill`` 13.6 m/s, ``p_shill`` 3.55 1/s, ``a_shill`` 3.02 m/s², with ``r0_rep`` =
+``d_ref`` = 25 m. The UAVs here flock at d_des = 6 m and 1 m/s (the tracker's limit), so
+the set is *scaled* to r0_rep = ``[flocking] d_des`` and v_flock = the tracker's speed:
+lengths by k = r0_rep / 25 m, speeds by s = v_flock / 4 m/s (times by k/s), i.e.
+distances × k, speeds × s, gains (1/s) × s/k, accelerations × s²/k — the same law,
+smaller and slower (:func:`scaled`). Taking p_rep = 0.03 1/s unscaled with r0_rep = 6 m
+made the repulsion 4× too weak for the spacing: UAVs came within 0.3 m and collided.
 
 The velocity becomes a position reference ``lookahead_s`` ahead (the tracker brakes to
 stop at its reference: a reference 0.2 s ahead would never let it reach cruise speed),
@@ -47,6 +49,8 @@ if TYPE_CHECKING:
 
 #: The flocking speed the published parameters were optimised for [m/s].
 V_PAPER = 4.0
+#: The repulsion range the published set goes with [m] (SwarmLab: r0_rep = d_ref = 25 m).
+R0_REP_PAPER = 25.0
 
 #: The published parameters at V_PAPER (see the module docstring): speeds [m/s], gains
 #: [1/s], accelerations [m/s²], distances [m].
@@ -63,6 +67,7 @@ PAPER = {
     "a_shill": 3.02,
 }
 _SPEEDS, _GAINS, _ACCELS = ("v_frict", "v_shill"), ("p_rep", "p_frict", "p_shill"), ("a_frict", "a_shill")
+_DISTANCES = ("r0_frict", "r0_shill")
 
 
 def braking(r, a: float, p: float):
@@ -74,14 +79,22 @@ def braking(r, a: float, p: float):
     return np.where(r <= 0.0, 0.0, np.where(linear < a / p, linear, smooth))
 
 
-def scaled(v_flock: float) -> dict[str, float]:
-    """The published parameters time-scaled from V_PAPER to ``v_flock`` [m/s]."""
-    s = v_flock / V_PAPER
+def scaled(v_flock: float, r0_rep: float = R0_REP_PAPER) -> dict[str, float]:
+    """The published parameters carried from (V_PAPER, R0_REP_PAPER) to a flock that flies
+    at ``v_flock`` [m/s] with repulsion range ``r0_rep`` [m]: the same law, smaller and slower.
+
+    Lengths scale by k = r0_rep / 25 m, speeds by s = v_flock / 4 m/s, so times by k/s:
+    distances × k, speeds × s, gains [1/s] × s/k, accelerations [m/s²] × s²/k."""
+    s, k = v_flock / V_PAPER, r0_rep / R0_REP_PAPER
     out = dict(PAPER)
-    for k in _SPEEDS + _GAINS:
-        out[k] *= s
-    for k in _ACCELS:
-        out[k] *= s * s
+    for key in _DISTANCES:
+        out[key] *= k
+    for key in _SPEEDS:
+        out[key] *= s
+    for key in _GAINS:
+        out[key] *= s / k
+    for key in _ACCELS:
+        out[key] *= s * s / k
     return out
 
 
@@ -139,7 +152,7 @@ class Vasarhelyi(Controller):
 
     Parameters (``[controller.params]``, all optional): ``v_flock`` [m/s] (default: the
     tracker's speed limit), ``v_max`` [m/s] (default: v_flock), ``r0_rep`` [m] (default:
-    ``flocking.d_des``), ``h_limit`` [m] (default: ``flocking.h_limit``), ``lookahead_s``
+    ``flocking.d_des``; with v_flock it sets the scaling of the published set), ``h_limit`` [m] (default: ``flocking.h_limit``), ``lookahead_s``
     [s] (2), ``arena`` (corners [m], default ``[arena] polygon_m``), and any key of
     :data:`PAPER` to override its scaled value.
     """
@@ -152,9 +165,10 @@ class Vasarhelyi(Controller):
         if unknown:
             raise ControllerError(f"Vasarhelyi: unknown parameter(s) {', '.join(unknown)} (allowed: {', '.join(sorted(known))})")
         v_flock = float(prm.pop("v_flock", 1.0))
-        if not v_flock > 0:
-            raise ControllerError(f"Vasarhelyi: v_flock must be > 0, got {v_flock}")
-        self.prm: dict[str, float] = {**scaled(v_flock), "v_flock": v_flock, "v_max": v_flock, "r0_rep": 6.0}
+        r0_rep = float(prm.pop("r0_rep", 6.0))
+        if not (v_flock > 0 and r0_rep > 0):
+            raise ControllerError(f"Vasarhelyi: v_flock and r0_rep must be > 0, got {v_flock}, {r0_rep}")
+        self.prm: dict[str, float] = {**scaled(v_flock, r0_rep), "v_flock": v_flock, "v_max": v_flock, "r0_rep": r0_rep}
         self.h_limit = float(prm.pop("h_limit", 2.0))
         self.lookahead_s = float(prm.pop("lookahead_s", 2.0))
         self.arena = np.asarray(prm.pop("arena", ()), dtype=float).reshape(-1, 2)

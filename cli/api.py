@@ -45,11 +45,17 @@ class RunError(RuntimeError):
         self.result = result
 
 
+#: metrics.csv columns that hold text, not numbers (the phase, the tick's events)
+TEXT_COLUMNS = ("phase", "events")
+
+
 def read_metrics(path: Path | str) -> np.ndarray:
     """``metrics.csv`` as a numpy structured array, one field per column (``t`` [s],
     ``order``, ``groups``, …; ``phase`` as text). Empty (zero rows) when there is no data."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    text = Path(path).read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # a row caught mid-write (a run still going, or killed)
+    rows = list(csv.reader(text.splitlines()))
     if not rows:
         return np.zeros(0, dtype=[("t", float)])
     header, data = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
@@ -58,9 +64,11 @@ def read_metrics(path: Path | str) -> np.ndarray:
     for k, name in enumerate(header):
         col = [r[k] for r in data]
         try:
+            if name in TEXT_COLUMNS:
+                raise ValueError(name)
             arr = np.array([float(v) if v != "" else np.nan for v in col], dtype=float)
         except ValueError:
-            arr = np.array(col, dtype=str)
+            arr = np.array(col, dtype="U64" if not col else str)
         cols.append((name, arr.dtype))
         values.append(arr)
     out = np.zeros(len(data), dtype=cols)
@@ -102,10 +110,12 @@ class SeedsResult:
     out: Path
     runs: list[Result]
     table: str
+    exit_codes: dict[int, int] = field(default_factory=dict)  # seed -> exit code, every seed flown
 
     @property
     def exit_code(self) -> int:
-        return max((r.exit_code for r in self.runs), default=1)
+        """0 when every seed completed, else the first failure's code (as ``zswarm run --seeds``)."""
+        return next((rc for rc in self.exit_codes.values() if rc != 0), 0) if self.exit_codes else 1
 
 
 def new_run_dir(agents: int, seed: int, name: str | None = None, root: Path | str = "runs") -> Path:
@@ -120,16 +130,16 @@ def new_run_dir(agents: int, seed: int, name: str | None = None, root: Path | st
 
 
 def prepare(sc: Scenario) -> Scenario:
-    """``sc`` ready to launch: its controller imported once here (a bad one is a
-    ScenarioError now, not N agent failures later) and a controller file given by a
+    """``sc`` ready to launch: its controller imported and built once here (a bad one, or
+    bad parameters, is a ScenarioError now, not N agent failures later) and a controller file given by a
     relative path made absolute (the agents may run elsewhere)."""
     from zswarm.agent import controller
 
     spec = sc.controller.name
     try:
-        controller.load(spec)
+        controller.build(0, sc)  # imports the class and checks its parameters, as each agent will
     except controller.ControllerError as e:
-        raise ScenarioError(str(e), "controller.name") from None
+        raise ScenarioError(str(e), "controller") from None
     if controller.is_file_spec(spec):
         where, _, name = spec.rpartition(":")
         absolute = f"{Path(where).resolve()}:{name}"
@@ -206,25 +216,32 @@ def run_seeds(
     out: Path | str | None = None,
     quiet: bool = False,
     report: bool = False,
+    auth: bool = False,
+    tls: bool = False,
 ) -> SeedsResult:
     """Fly ``sc`` once per seed (``seed-N/`` folders under ``out``) and tabulate them
-    (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``. A run that fails is left out
-    of the table (and has exit code ≠ 0 in its folder); RunError if none completed."""
+    (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``: every run that wrote a summary
+    is in the table (an incomplete one too, as on the command line); a run that left none is
+    not, and ``exit_codes``/``exit_code`` say so. RunError if no run left a summary."""
     from zswarm.cli.seeds import write_table
 
-    seeds = list(seeds)
+    seeds = [int(s) for s in seeds]
     if not seeds:
         raise ScenarioError("run_seeds: no seeds given")
+    if len(set(seeds)) != len(seeds):
+        raise ScenarioError(f"run_seeds: a seed is given twice ({seeds})")
     sc = prepare(sc)
     folder = _folder(out, sc)
     results = []
+    codes: dict[int, int] = {}
     for k, seed in enumerate(seeds):
         one = sc.replace(seed=int(seed))
         sub = folder / f"seed-{one.seed}"
         sub.mkdir(parents=True, exist_ok=True)
         if not quiet:
             echo(f"== seed {one.seed} ({k + 1} of {len(seeds)}) -> {sub}")
-        rc = run_in(one, sub, quiet=quiet, report=report, show_summary=not quiet)
+        rc = run_in(one, sub, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet)
+        codes[one.seed] = rc
         if (sub / "summary.json").exists():
             results.append(Result.read(sub, rc))
     if not results:
@@ -234,4 +251,4 @@ def run_seeds(
         from zswarm.cli.report import write_report
 
         write_report(folder)
-    return SeedsResult(folder, results, table)
+    return SeedsResult(folder, results, table, codes)

@@ -48,6 +48,19 @@ def git_commit(path: Path | None = None) -> tuple[str | None, bool | None]:
         )
         if head.returncode != 0:
             return None, None
+        if path is None:
+            # zswarm installed (not editable) into a venv that sits inside some other
+            # checkout: that checkout's commit is not zswarm's. Ours tracks this very file.
+            ours = subprocess.run(
+                ["git", "ls-files", "--error-unmatch", "__init__.py"],
+                cwd=cwd,
+                capture_output=True,
+                text=True,
+                timeout=GIT_TIMEOUT_S,
+                check=False,
+            )
+            if ours.returncode != 0:
+                return None, None
         status = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
             cwd=cwd,

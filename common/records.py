@@ -93,10 +93,8 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agent_uss_mb: dict[str, float] | None = None  # private memory per agent at exit [MB]
     agent_radio_sent: dict[str, int] | None = None  # radio packets each agent put on air
     agent_radio_heard: dict[str, dict[str, int]] | None = None  # direct radio: what each agent received, by sender
-    agent_controller_errors: dict[str, int] | None = None
-    faults_not_done: list[str] | None = (
-        None  # scripted faults timed after the run ended ("t=190 kill agent=3")  # controller_errors of each agent that had any
-    )
+    agent_controller_errors: dict[str, int] | None = None  # controller_errors of each agent that had any
+    faults_not_done: list[str] | None = None  # scripted faults timed after the run ended ("t=190 kill agent=3")
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):

@@ -718,6 +718,11 @@ class Scenario(_Section, frozen=True, kw_only=True):
         if self.mode == ("2d" if self.sensing == "uvdar" else "3d"):
             tables["mode"] = None
         for key, value in changes.items():
+            section, _, leaf = key.rpartition(".")
+            if leaf in ALIASES.get(section, {}):  # flocking.lambda -> flocking.lam
+                key = f"{section}.{ALIASES[section][leaf]}"
+            if isinstance(value, dict) and key in ALIASES:
+                value = {ALIASES[key].get(k, k): v for k, v in value.items()}
             if "." in key:
                 tables = set_path(tables, key, value)
             elif isinstance(value, dict) and isinstance(tables.get(key), dict):

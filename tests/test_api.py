@@ -53,7 +53,10 @@ def test_run_seeds_tabulates_like_the_flag(tmp_path):
     lines = (tmp_path / "seeds" / "seeds.csv").read_text().splitlines()
     assert len(lines) == 3 and lines[0].startswith("seed,order_steady_state")
     # a seed changes the terrain too (a derived default follows its source)
-    assert table.runs[0].summary["seed"] != table.runs[1].summary["seed"]
+    import json
+
+    terrain = [json.loads((r.out / "scenario.json").read_text())["terrain"]["seed"] for r in table.runs]
+    assert terrain == [3, 4] and table.exit_codes == {3: 0, 4: 0}
 
 
 def test_controller_from_a_file_on_the_command_line(tmp_path):
@@ -124,3 +127,11 @@ def test_the_examples_run(tmp_path, script, args, expect):
     if script == "custom_controller.py":
         s = read_summary(out)
         assert s["controller"].endswith("custom_controller.py:Cohesion") and s["controller_errors"] == 0
+
+
+def test_bad_controller_parameters_stop_the_run_before_it_starts(tmp_path):
+    with pytest.raises(zswarm.ScenarioError, match="unknown parameter"):
+        zswarm.run(tiny(controller={"name": "zswarm.agent.vasarhelyi:Vasarhelyi", "params": {"vflock": 1.0}}), out=tmp_path / "x")
+    assert not (tmp_path / "x").exists()
+    r = zswarm_cli("run", "-n", "2", "--set", "controller.params.mode=4d", "--out", str(tmp_path / "y"))
+    assert r.returncode == 2 and "mode must be one of" in r.stderr and "Traceback" not in r.stderr

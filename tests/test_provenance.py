@@ -45,6 +45,41 @@ def test_outside_a_checkout_there_is_no_commit(tmp_path):
     assert git_commit(tmp_path) == (None, None)
 
 
+def test_a_copy_inside_another_checkout_does_not_take_its_commit(tmp_path):
+    """zswarm installed (not editable) into a venv that sits inside someone else's git
+    checkout: that checkout's commit is not zswarm's."""
+    import shutil
+    import sys
+
+    from conftest import ROOT_DIR
+
+    repo = tmp_path / "their-project"
+    site = repo / ".venv" / "site"
+    shutil.copytree(ROOT_DIR / "common", site / "zswarm")
+    for sub in ("wire", "agent", "world", "sensors", "cli"):
+        shutil.copytree(ROOT_DIR / sub, site / "zswarm" / sub)
+    env = {
+        **os.environ,
+        "GIT_AUTHOR_NAME": "t",
+        "GIT_AUTHOR_EMAIL": "t@t",
+        "GIT_COMMITTER_NAME": "t",
+        "GIT_COMMITTER_EMAIL": "t@t",
+    }
+    for cmd in (["git", "init", "-q"], ["git", "commit", "-q", "--allow-empty", "-m", "theirs"]):
+        subprocess.run(cmd, cwd=repo, check=True, env=env)
+    code = "import zswarm, json; from zswarm.provenance import git_commit; print(json.dumps([zswarm.__file__, git_commit()]))"
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**env, "PYTHONPATH": str(site)},
+        cwd=tmp_path,
+        check=True,
+    )
+    where, (commit, dirty) = json.loads(out.stdout)
+    assert where.startswith(str(site)) and commit is None and dirty is None
+
+
 def test_a_library_that_is_not_installed_is_none():
     from zswarm import provenance as prov
 

@@ -300,7 +300,8 @@ def run_world(
             records.write(record_path or out_dir / "summary.json", summary)
             core.close()
             if recorder is not None:
-                recorder.close()
+                # stopped (SIGTERM, Ctrl-C): the launcher's grace is 5 s, too short to compact safely
+                recorder.close(compact_file=not stop.is_set())
             for s in subs:
                 s.undeclare()
             token.undeclare()
