@@ -37,38 +37,25 @@ def source_dir() -> Path:
     return Path(zswarm.__file__).resolve().parent
 
 
+def _git(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    """``git ARGS`` in ``cwd``, bounded by GIT_TIMEOUT_S (OSError/SubprocessError if git is missing or slow)."""
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=GIT_TIMEOUT_S, check=False)
+
+
 def git_commit(path: Path | None = None) -> tuple[str | None, bool | None]:
     """(commit, dirty) of the git checkout holding ``path`` (default: zswarm's source);
     (None, None) when it is not in a checkout, git is missing or too slow. ``dirty``:
     tracked files differ from the commit (untracked files do not count)."""
     cwd = path or source_dir()
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=GIT_TIMEOUT_S, check=False
-        )
+        head = _git(cwd, "rev-parse", "HEAD")
         if head.returncode != 0:
             return None, None
-        if path is None:
-            # zswarm installed (not editable) into a venv that sits inside some other
-            # checkout: that checkout's commit is not zswarm's. Ours tracks this very file.
-            ours = subprocess.run(
-                ["git", "ls-files", "--error-unmatch", "__init__.py"],
-                cwd=cwd,
-                capture_output=True,
-                text=True,
-                timeout=GIT_TIMEOUT_S,
-                check=False,
-            )
-            if ours.returncode != 0:
-                return None, None
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=cwd,
-            capture_output=True,
-            text=True,
-            timeout=GIT_TIMEOUT_S,
-            check=False,
-        )
+        # zswarm installed (not editable) into a venv that sits inside some other checkout:
+        # that checkout's commit is not zswarm's. Ours tracks this very file.
+        if path is None and _git(cwd, "ls-files", "--error-unmatch", "__init__.py").returncode != 0:
+            return None, None
+        status = _git(cwd, "status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return None, None
     dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
