@@ -45,35 +45,44 @@ class RunError(RuntimeError):
         self.result = result
 
 
-#: metrics.csv columns that hold text, not numbers (the phase, the tick's events)
-TEXT_COLUMNS = ("phase", "events")
+#: run-folder CSV columns that hold text, not numbers (metrics.csv: the phase and the
+#: tick's events; trajectory.csv: who flies each UAV)
+TEXT_COLUMNS = ("phase", "events", "control")
+
+
+def read_columns(path: Path | str) -> tuple[list[str], dict[str, np.ndarray]]:
+    """(header, columns) of a run folder's CSV file (metrics.csv, trajectory.csv, seeds.csv):
+    each column a float array ("" and "nan" are NaN) unless it is one of TEXT_COLUMNS or
+    does not parse, then text. A last row caught mid-write (the run still going, or
+    killed) and rows with the wrong number of fields are left out."""
+    text = Path(path).read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        return [], {}
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    cols: dict[str, np.ndarray] = {}
+    for k, name in enumerate(header):
+        vals = [r[k] for r in body]
+        try:
+            if name in TEXT_COLUMNS:
+                raise ValueError(name)
+            cols[name] = np.array([float(v) if v != "" else np.nan for v in vals], dtype=float)
+        except ValueError:
+            cols[name] = np.array(vals, dtype="U64" if not vals else str)
+    return header, cols
 
 
 def read_metrics(path: Path | str) -> np.ndarray:
     """``metrics.csv`` as a numpy structured array, one field per column (``t`` [s],
     ``order``, ``groups``, …; ``phase`` as text). Empty (zero rows) when there is no data."""
-    text = Path(path).read_text()
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]  # a row caught mid-write (a run still going, or killed)
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
+    header, cols = read_columns(path)
+    if not header:
         return np.zeros(0, dtype=[("t", float)])
-    header, data = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
-    cols: list[tuple[str, Any]] = []
-    values = []
-    for k, name in enumerate(header):
-        col = [r[k] for r in data]
-        try:
-            if name in TEXT_COLUMNS:
-                raise ValueError(name)
-            arr = np.array([float(v) if v != "" else np.nan for v in col], dtype=float)
-        except ValueError:
-            arr = np.array(col, dtype="U64" if not col else str)
-        cols.append((name, arr.dtype))
-        values.append(arr)
-    out = np.zeros(len(data), dtype=cols)
-    for (name, _), arr in zip(cols, values):
-        out[name] = arr
+    out = np.zeros(len(cols[header[0]]), dtype=[(name, cols[name].dtype) for name in header])
+    for name in header:
+        out[name] = cols[name]
     return out
 
 

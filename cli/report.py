@@ -15,7 +15,6 @@ For a multi-seed folder (seeds.csv), a plot of μ̄ per seed.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from zswarm.cli.api import read_columns
 from zswarm.palette import uav_colours_float
 from zswarm.scenario import Scenario, ScenarioError, from_json
 
@@ -66,26 +66,12 @@ def _plt():
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray] | None:
-    """Columns of a CSV file, numeric where every value parses; None without data rows.
-
-    Rows with the wrong number of fields are dropped (a killed run may leave half a line)."""
+    """Columns of a run folder's CSV file (:func:`zswarm.cli.api.read_columns`); None
+    when it is missing or has no data rows."""
     if not path.exists():
         return None
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return None
-    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
-    if not body:
-        return None
-    cols = {}
-    for k, name in enumerate(header):
-        vals = [r[k] for r in body]
-        try:
-            cols[name] = np.array([float(v) if v not in ("", "nan") else np.nan for v in vals])
-        except ValueError:
-            cols[name] = np.array(vals)
-    return cols
+    header, cols = read_columns(path)
+    return cols if header and len(cols[header[0]]) else None
 
 
 # -- pure helpers (numpy in, numpy out) --------------------------------------------------
