@@ -214,9 +214,7 @@ class ProximalFlocking(Controller):
     def from_scenario(cls, agent_id: int, sc: Scenario) -> ProximalFlocking:
         base = msgspec.to_builtins(sc.flocking)
         over = dict(sc.controller.params)
-        f = sc.flocking
-        derived = f.d_lim is not None and math.isclose(f.d_lim, f.lam * f.d_des)
-        if derived and "d_lim" not in over and {"d_des", "lam", "lambda"} & set(over):
+        if sc.flocking.d_lim_derived and "d_lim" not in over and {"d_des", "lam", "lambda"} & set(over):
             del base["d_lim"]  # derived from λ·d_des: derive it again from the overridden ones
         return cls(agent_id, {**base, "mode": sc.resolved_mode, **over})
 

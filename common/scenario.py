@@ -177,6 +177,11 @@ class FlockingParams(_Section, frozen=True, kw_only=True):
             msgspec.structs.force_setattr(self, "d_lim", self.lam * self.d_des)
 
     @property
+    def d_lim_derived(self) -> bool:
+        """Whether d_lim is λ·d_des (derived, or set by hand to that same value)."""
+        return self.d_lim is not None and math.isclose(self.d_lim, self.lam * self.d_des)
+
+    @property
     def sigma(self) -> float:
         """σ = d_des / 2^{1/α} [m]: the LJ zero crossing that puts equilibrium at d_des."""
         return self.d_des / 2.0 ** (1.0 / self.alpha)
@@ -713,7 +718,7 @@ class Scenario(_Section, frozen=True, kw_only=True):
             tables["terrain"]["seed"] = None
         if self.start.spacing_m == self.flocking.d_des:
             tables["start"]["spacing_m"] = None
-        if self.flocking.d_lim is not None and math.isclose(self.flocking.d_lim, self.flocking.lam * self.flocking.d_des):
+        if self.flocking.d_lim_derived:
             tables["flocking"]["d_lim"] = None
         if self.mode == ("2d" if self.sensing == "uvdar" else "3d"):
             tables["mode"] = None
