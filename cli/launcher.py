@@ -219,8 +219,9 @@ class Launcher:
                 if t_sim is not None:
                     self.faults.step(t_sim)
                 time.sleep(0.05 if self.faults.pending else 0.25)
-            final_rtf = records.read_summary(world_record).real_time_factor if world_record.exists() else None
-            progress.update(final=True, rtf=final_rtf)  # the last figure shown is the summary's
+            # the world has exited: its record (if it wrote one) is final, read once here
+            world_summary = records.read_summary(world_record) if world_record.exists() else None
+            progress.update(final=True, rtf=world_summary and world_summary.real_time_factor)  # the summary's, last
         finally:
             progress.close()
             self.faults.release()
@@ -229,8 +230,8 @@ class Launcher:
         if rc != 0:
             what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
             echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
-            if world_record.exists():  # it stopped, but wrote what it had
-                records.write(self.out / "summary.json", self._summary(records.read_summary(world_record), t0))
+            if world_summary is not None:  # it stopped, but wrote what it had
+                records.write(self.out / "summary.json", self._summary(world_summary, t0))
             return 1
         # let the agents see the end-of-run frame and leave on their own
         deadline = time.monotonic() + STOP_GRACE_S
@@ -239,7 +240,7 @@ class Launcher:
                 a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
-        summary = self._summary(records.read_summary(world_record), t0)
+        summary = self._summary(world_summary if world_summary is not None else records.read_summary(world_record), t0)
         if summary.faults_not_done:
             echo(
                 f"warning: the run ended at t={summary.sim_time_s:.1f} s, before {len(summary.faults_not_done)} scripted fault(s): "
