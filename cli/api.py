@@ -21,7 +21,7 @@ import csv
 import json
 import secrets
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -157,7 +157,8 @@ def prepare(sc: Scenario) -> Scenario:
     return sc
 
 
-def _folder(out: Path | str | None, sc: Scenario) -> Path:
+def run_folder(out: Path | str | None, sc: Scenario) -> Path:
+    """The run folder ``out`` made (new or empty, else ScenarioError), or a new one under ``runs/``."""
     folder = Path(out) if out is not None else new_run_dir(sc.agents, sc.seed, sc.name or None)
     if folder.exists() and any(folder.iterdir()):
         raise ScenarioError(f"run folder {folder} exists and is not empty")
@@ -209,7 +210,7 @@ def run(
     as the flags. Returns the :class:`Result`; raises :class:`RunError` if the run did not
     complete (unless ``check=False``) and ScenarioError on bad input."""
     sc = prepare(sc)
-    folder = _folder(out, sc)
+    folder = run_folder(out, sc)
     rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet)
     if not (folder / "summary.json").exists():
         raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
@@ -217,6 +218,42 @@ def run(
     if check and rc != 0:
         raise RunError(f"the run in {folder} did not complete (exit code {rc}); see {folder / 'logs'}", rc, res)
     return res
+
+
+def fly_seeds(
+    runs: list[Scenario],
+    folder: Path,
+    quiet: bool = False,
+    report: bool = False,
+    view_url: str | None = None,
+    auth: bool = False,
+    tls: bool = False,
+    show_summary: bool = True,
+    announce: bool = True,
+) -> Iterator[tuple[int, int, Path]]:
+    """Fly each of ``runs`` (prepared, one seed each) into ``folder/seed-N``, yielding
+    (seed, exit code, its folder) after each: the caller keeps what finished if it is
+    interrupted. ``announce``: say which seed starts."""
+    for k, one in enumerate(runs):
+        sub = folder / f"seed-{one.seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        if announce:
+            echo(f"== seed {one.seed} ({k + 1} of {len(runs)}) -> {sub}")
+        rc = run_in(one, sub, quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls, show_summary=show_summary)
+        yield one.seed, rc, sub
+
+
+def tabulate_seeds(done: list[Path], folder: Path, report: bool = False) -> tuple[str, Path | None]:
+    """``seeds.csv``/``seeds.md`` in ``folder`` from the seed folders ``done`` (and the
+    seeds' report.md with ``report``): (the markdown table, the report's path or None)."""
+    from zswarm.cli.seeds import write_table
+
+    table = write_table(done, folder)
+    if not report:
+        return table, None
+    from zswarm.cli.report import write_report
+
+    return table, write_report(folder)
 
 
 def run_seeds(
@@ -232,32 +269,23 @@ def run_seeds(
     (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``: every run that wrote a summary
     is in the table (an incomplete one too, as on the command line); a run that left none is
     not, and ``exit_codes``/``exit_code`` say so. RunError if no run left a summary."""
-    from zswarm.cli.seeds import write_table
-
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ScenarioError("run_seeds: no seeds given")
     if len(set(seeds)) != len(seeds):
         raise ScenarioError(f"run_seeds: a seed is given twice ({seeds})")
     sc = prepare(sc)
-    folder = _folder(out, sc)
+    runs = [sc.replace(seed=seed) for seed in seeds]
+    folder = run_folder(out, sc)
     results = []
     codes: dict[int, int] = {}
-    for k, seed in enumerate(seeds):
-        one = sc.replace(seed=int(seed))
-        sub = folder / f"seed-{one.seed}"
-        sub.mkdir(parents=True, exist_ok=True)
-        if not quiet:
-            echo(f"== seed {one.seed} ({k + 1} of {len(seeds)}) -> {sub}")
-        rc = run_in(one, sub, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet)
-        codes[one.seed] = rc
+    for seed, rc, sub in fly_seeds(
+        runs, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, announce=not quiet
+    ):
+        codes[seed] = rc
         if (sub / "summary.json").exists():
             results.append(Result.read(sub, rc))
     if not results:
         raise RunError(f"no run in {folder} left a summary; see the logs under it")
-    table = write_table([r.out for r in results], folder)
-    if report:
-        from zswarm.cli.report import write_report
-
-        write_report(folder)
+    table, _ = tabulate_seeds([r.out for r in results], folder, report)
     return SeedsResult(folder, results, table, codes)

@@ -143,38 +143,32 @@ def run(
         src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
         sc = api.prepare(src.resolve())
         runs = [sc] if seeds is None else [api.prepare(src.resolve(seed=sc.seed + k)) for k in range(seeds)]
-        out_dir = api._folder(out, sc)
+        out_dir = api.run_folder(out, sc)
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
 
-    from zswarm.cli.seeds import write_table
-
     viewer = _start_live_viewer() if view else None
+    view_url = viewer[1] if viewer else None
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     rc, done = 0, []
     try:
-        for k, one in enumerate(runs):
-            folder = out_dir if seeds is None else out_dir / f"seed-{one.seed}"
-            folder.mkdir(parents=True, exist_ok=True)
-            if seeds is not None:
-                echo(f"== seed {one.seed} ({k + 1} of {seeds}) -> {folder}")
-            rc_one = api.run_in(
-                one, folder, quiet=quiet, report=make_report, view_url=viewer[1] if viewer else None, auth=auth, tls=tls
-            )
-            rc = rc or rc_one
-            if (folder / "summary.json").exists():
-                done.append(folder)
+        if seeds is None:
+            rc = api.run_in(sc, out_dir, quiet=quiet, report=make_report, view_url=view_url, auth=auth, tls=tls)
+        else:
+            for _, rc_one, folder in api.fly_seeds(runs, out_dir, quiet, make_report, view_url, auth, tls):
+                rc = rc or rc_one
+                if (folder / "summary.json").exists():
+                    done.append(folder)
     except KeyboardInterrupt:
         echo("\ninterrupted: stopping every process", err=True)
         rc = 130
     finally:
         signal.signal(signal.SIGTERM, previous)
     if seeds is not None and done:
-        echo(write_table(done, out_dir))
-        if make_report:
-            from zswarm.cli.report import write_report
-
-            echo(f"report: {write_report(out_dir)}")
+        table, report_path = api.tabulate_seeds(done, out_dir, make_report)
+        echo(table)
+        if report_path is not None:
+            echo(f"report: {report_path}")
     if viewer is not None:
         echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
         try:
