@@ -42,12 +42,14 @@ import numpy as np
 from zswarm.geometry import heading_to_world
 
 if TYPE_CHECKING:
-    from zswarm.scenario import Scenario
+    from zswarm.config import Scenario
 
 __all__ = ["Command", "Controller", "ControllerError", "Observation", "build", "load"]
 
 #: The built-in default: the paper's proximal Lennard-Jones law.
 DEFAULT = "zswarm.agent.flocking:ProximalFlocking"
+#: Every law that ships with zswarm (the template included): one conformance test flies each.
+BUILT_INS = (DEFAULT, "zswarm.agent.vasarhelyi:Vasarhelyi", "zswarm.agent.controller_template:MyLaw")
 
 
 class ControllerError(ValueError):

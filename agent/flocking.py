@@ -20,11 +20,11 @@ import msgspec
 import numpy as np
 
 from zswarm.agent.controller import Command, Controller, ControllerError, Observation
+from zswarm.config import D_P_TABLE2_M, MODES, FlockingParams, derive_d_lim
 from zswarm.geometry import world_to_heading, wrap_angle
-from zswarm.scenario import D_P_TABLE2_M, MODES, FlockingParams, derive_d_lim
 
 if TYPE_CHECKING:
-    from zswarm.scenario import Scenario
+    from zswarm.config import Scenario
 
 __all__ = [
     "MODES",
@@ -216,7 +216,7 @@ class ProximalFlocking(Controller):
     """The paper's law (Amorim et al., JINT 2024) as a :class:`~zswarm.agent.controller.Controller`:
     the default controller of every agent.
 
-    Parameters: any ``[flocking]`` key (:class:`~zswarm.scenario.FlockingParams`: d_des,
+    Parameters: any ``[flocking]`` key (:class:`~zswarm.config.FlockingParams`: d_des,
     λ, ε, α, κ1–κ3, B_s, γ, h_limit, …) and ``mode`` ("3d"/"2d"). Built from a scenario,
     it takes the scenario's ``[flocking]`` table and mode, with ``[controller.params]``
     over them.

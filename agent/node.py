@@ -1,4 +1,4 @@
-"""The agent process: one UAV's brain, wired to Zenoh and nothing else.
+"""The agent process: one UAV's brain (:mod:`zswarm.agent.brain`), wired to Zenoh and nothing else.
 
 It hears only its own sensor key (own GNSS fix, rangefinder, what its radio received),
 transmits its own GNSS state on the radio key, and publishes a position + heading
@@ -15,7 +15,6 @@ only in whether the world waits for the answer.
 from __future__ import annotations
 
 import logging
-import math
 import resource
 import signal
 import sys
@@ -28,18 +27,15 @@ import numpy as np
 import zenoh
 
 from zswarm import records
-from zswarm.agent.controller import Controller, ControllerError, Observation
-from zswarm.agent.controller import build as build_controller
-from zswarm.agent.perception import NeighbourTable, to_body_frame
-from zswarm.agent.uvdar_filter import UvdarFilter
-from zswarm.scenario import Scenario, ScenarioError, for_run, from_json
+from zswarm.agent.brain import Brain
+from zswarm.agent.controller import ControllerError
+from zswarm.config import Scenario, ScenarioError, for_run, from_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     RX_DTYPE,
     DecodeError,
     Phase,
     RadioPacket,
-    Reference,
     SensorFrame,
     decode_delivery,
     decode_detections,
@@ -59,109 +55,6 @@ ROUTER_GRACE_S = 120.0
 RADIO_LEASE_MS = 10000
 #: How long an agent waits for the world to appear at all [s].
 WORLD_STARTUP_S = 180.0
-
-
-class Brain:
-    """The agent's pure core: what it hears in, radio packet and reference out.
-
-    It keeps what the UAV knows (the neighbour table, the UVDAR filter) and asks its
-    :class:`~zswarm.agent.controller.Controller` for a reference at each flocking instant.
-    A controller that raises or answers with a non-finite command gets the UAV held where
-    it is; the error is logged once (with its traceback) and counted in ``controller_errors``."""
-
-    def __init__(self, agent_id: int, controller: Controller, mode: str, uvdar_filter: str = "kalman", control_hz: float = 5.0):
-        self.id = agent_id
-        self.controller = controller
-        self.mode = mode
-        self.dt = 1.0 / control_hz
-        self.table = NeighbourTable(agent_id)
-        self.flocking = False  # whether the controller flew the last instant (else reset it at the next)
-        self.uvdar: UvdarFilter | None = None  # UVDAR sensing: the onboard filter; None with GNSS + radio
-        self._uvdar_kalman = uvdar_filter == "kalman"
-        self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
-        self.controller_errors = 0
-
-    @classmethod
-    def for_scenario(cls, agent_id: int, sc: Scenario) -> Brain:
-        """UAV ``agent_id``'s brain with the scenario's controller (:func:`zswarm.agent.controller.build`)."""
-        return cls(agent_id, build_controller(agent_id, sc), sc.resolved_mode, sc.uvdar.filter, sc.control_hz)
-
-    def transmit(self, f: SensorFrame) -> RadioPacket:
-        """The packet that broadcasts our own GNSS fix and rangefinder height."""
-        return RadioPacket(self.id, f.tick, f.t, f.position, f.velocity, f.heading, f.height_above_ground)
-
-    def hear(self, packets) -> None:
-        self.table.update(packets)
-
-    def see(self, dets) -> None:
-        """UVDAR measurements (``DET_DTYPE``) into the onboard filter."""
-        if self.uvdar is None:
-            self.uvdar = UvdarFilter(self._uvdar_kalman)
-        self.uvdar.update(dets)
-
-    def observe(self, f: SensorFrame) -> Observation:
-        """What the controller may know at the frame's instant."""
-        pos = np.asarray(f.position, dtype=float)
-        if self.uvdar is not None:
-            ids, positions = self.uvdar.positions(f.t)
-            m = len(ids)
-            nan = np.full(m, np.nan)
-            vel, heights, ages = np.full((m, 3), np.nan), nan, self.uvdar.ages(ids, f.t)
-            sensing = "uvdar"
-        else:
-            ids, positions, vel, heights, ages = self.table.fresh(f.t)
-            sensing = "gnss"
-        return Observation(
-            agent=self.id,
-            t=f.t,
-            position=pos,
-            velocity=np.asarray(f.velocity, dtype=float),
-            heading=f.heading,
-            height_above_ground=f.height_above_ground,
-            neighbour_ids=ids,
-            neighbours=to_body_frame(pos, f.heading, positions),
-            neighbour_velocities=vel,
-            neighbour_heights=heights,
-            neighbour_ages=ages,
-            sensing=sensing,
-            mode=self.mode,
-            dt=self.dt,
-        )
-
-    def decide(self, f: SensorFrame) -> Reference:
-        """The flight-stack reference for the frame's tick."""
-        if not f.fix_valid:
-            # no GNSS fix: keep asking for the last reference (the world ignores it anyway)
-            pos, heading = self.last_target or ((0.0, 0.0, 0.0), f.heading)
-            return Reference(self.id, f.tick, f.t, pos, heading)
-        if f.phase != Phase.FLOCK:
-            # the world (take-off, hover, a failsafe) flies the UAV: hold where we are, and
-            # start the law afresh from wherever the UAV is when flocking resumes
-            self.flocking = False
-            self.last_target = (f.position, f.heading)
-            return Reference(self.id, f.tick, f.t, f.position, f.heading)
-        try:
-            if not self.flocking:
-                reset = getattr(self.controller, "reset", None)  # optional for a class not derived from Controller
-                if reset is not None:
-                    reset()
-                self.flocking = True
-            cmd = self.controller.decide(self.observe(f))
-            target = cmd.finite()
-            motion = getattr(cmd, "motion_heading", None)
-            motion = float(motion) if motion is not None and math.isfinite(motion) else math.nan
-        except Exception:
-            self.controller_errors += 1
-            if self.controller_errors == 1:
-                log.exception(
-                    "agent %d: controller %s failed at t=%.2f s; holding the UAV (logged once, counted in controller_errors)",
-                    self.id,
-                    type(self.controller).__name__,
-                    f.t,
-                )
-            target, motion = (f.position, f.heading), math.nan
-        self.last_target = target
-        return Reference(self.id, f.tick, f.t, target[0], target[1], motion)
 
 
 class _World:

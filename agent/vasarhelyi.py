@@ -45,7 +45,7 @@ import numpy as np
 from zswarm.agent.controller import Command, Controller, ControllerError, Observation
 
 if TYPE_CHECKING:
-    from zswarm.scenario import Scenario
+    from zswarm.config import Scenario
 
 #: The flocking speed the published parameters were optimised for [m/s].
 V_PAPER = 4.0

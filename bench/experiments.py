@@ -8,7 +8,7 @@
 2. desert-gnss in real time over the same seeds (two runs at a time: a real-time run
    uses well under a core), and how far its μ̄ is from lockstep's;
 3. the sensitivity sweep over ``--sweep-seeds`` seeds, one setting changed per row,
-   with the world core and every agent's brain in one process (``cli/inprocess.py``,
+   with the world core and every agent's brain in one process (``launch/inprocess.py``,
    which flies exactly what the process graph flies in lockstep; two at a time).
 
 Writes ``bench/EXPERIMENTS.md`` (tables with provenance: commit, package versions,
@@ -130,8 +130,8 @@ def one_inprocess(scenario: str, seed: int, setting: str, value) -> dict:
     """Worker (run in its own process): one in-process run, its summary as a dict."""
     import msgspec
 
-    from zswarm.cli.inprocess import run_inprocess
-    from zswarm.scenario import load_file, resolve, set_path
+    from zswarm.config import load_file, resolve, set_path
+    from zswarm.launch.inprocess import run_inprocess
 
     tables = set_path(load_file(SCEN / f"{scenario}.toml"), setting, value)
     tables["seed"] = seed
@@ -141,7 +141,7 @@ def one_inprocess(scenario: str, seed: int, setting: str, value) -> dict:
 
 def _config(sc: str, key: str, v, seed: int) -> bytes:
     """The resolved scenario of one sweep run: rows whose value is the scenario's own share runs."""
-    from zswarm.scenario import load_file, resolve, set_path, to_json
+    from zswarm.config import load_file, resolve, set_path, to_json
 
     tables = set_path(load_file(SCEN / f"{sc}.toml"), key, v)
     tables["seed"] = seed

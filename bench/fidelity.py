@@ -1,6 +1,6 @@
 """The fidelity bench: every flown configuration beside the paper, and what each disputed
 or assumed parameter does, in lockstep with every agent's brain in one process
-(``cli/inprocess.py`` flies exactly what the process graph flies in lockstep).
+(``launch/inprocess.py`` flies exactly what the process graph flies in lockstep).
 
     python bench/fidelity.py                        # 20 seeds per preset, 10 per sensitivity row (about 40 min on 2 cores)
     python bench/fidelity.py --seeds 4 --sweep-seeds 2   # a quick look
@@ -65,8 +65,8 @@ def fly(job: tuple) -> dict:
     """One flight in process (a worker process): the summary as a dict."""
     import msgspec
 
-    from zswarm.cli.inprocess import run_inprocess
-    from zswarm.scenario import Scenario
+    from zswarm.config import Scenario
+    from zswarm.launch.inprocess import run_inprocess
 
     preset, seed, changes = job
     sc = Scenario.load(SCEN / f"{preset}.toml", seed=seed, record=False, **changes)

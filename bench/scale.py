@@ -9,7 +9,7 @@ process graph; the medians over the repetitions go in the table. Beside them, in
 invocation:
 
 * **in process**: the same resolved scenario with the world core and every agent's
-  brain in one process (``cli/inprocess.py``: the same world, flight stack and law, no
+  brain in one process (``launch/inprocess.py``: the same world, flight stack and law, no
   agents, no Zenoh) — what process isolation is measured against;
 * **PyFlyt** (jjshoots/PyFlyt 0.29, ``Aviary`` with N ``quadx`` drones, flight mode 7,
   position setpoints, no rendering) over the same simulated window. PyFlyt pins
@@ -68,8 +68,8 @@ print(json.dumps({"n": n, "sim_s": sim, "loop_s": loop, "build_s": built, "steps
 INPROCESS_SNIPPET = r"""
 import json, sys, time
 from pathlib import Path
-from zswarm.scenario import from_json
-from zswarm.cli.inprocess import run_inprocess
+from zswarm.config import from_json
+from zswarm.launch.inprocess import run_inprocess
 import msgspec
 sc = msgspec.structs.replace(from_json(Path(sys.argv[1]).read_bytes()), record=False)
 t0 = time.perf_counter()

@@ -1,0 +1,1 @@
+"""The command line: the click commands and nothing else (cli/README.md)."""

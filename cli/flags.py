@@ -1,6 +1,6 @@
 """``zswarm run``'s scenario flags, generated from the scenario tree.
 
-Each flag names one setting of :mod:`zswarm.scenario`; its help text and default come
+Each flag names one setting of :mod:`zswarm.config`; its help text and default come
 from the tree, and its value is checked only there (so a bad value reads the same from a
 flag, a file or ``--set``, and the error names the flag it came from). A few flags take a
 compact form that maps onto a table (``--wifi-burst``, ``--wifi-partition``,
@@ -15,7 +15,7 @@ from typing import Any
 import click
 import msgspec
 
-from zswarm.scenario import (
+from zswarm.config import (
     Scenario,
     ScenarioError,
     field_info,

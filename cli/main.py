@@ -13,10 +13,10 @@ from pathlib import Path
 import click
 import msgspec
 
-from zswarm.cli.console import echo
 from zswarm.cli.flags import Sources, _csv_floats, _groups, tree_options
-from zswarm.cli.processes import die_with_parent, free_port, signal_group
-from zswarm.scenario import ScenarioError
+from zswarm.config import ScenarioError
+from zswarm.launch.console import echo
+from zswarm.launch.processes import free_port, signal_group
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -137,7 +137,7 @@ def run(
     folder per seed and a table (seeds.md, seeds.csv). Exit code 0 when every run
     completed, 1 when a process failed, 2 for bad input, 130 when interrupted.
     """
-    from zswarm.cli import api  # import late: --help stays fast
+    from zswarm.launch import api  # import late: --help stays fast
 
     try:
         src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
@@ -186,7 +186,7 @@ def run(
 )
 def schema(output):
     """Print the JSON Schema of a scenario file (every setting, its default, unit and range)."""
-    from zswarm.scenario import schema as scenario_schema
+    from zswarm.config import schema as scenario_schema
 
     text = json.dumps(scenario_schema(), indent=2, ensure_ascii=False) + "\n"
     if output is None:
@@ -206,7 +206,7 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
 
     The same SCENARIO_FILE, flags, --set and --fault as zswarm run; every default filled
     in, every value checked."""
-    from zswarm.scenario import to_json
+    from zswarm.config import to_json
     from zswarm.wire.keys import check_run_id
 
     try:
@@ -246,8 +246,8 @@ def compose_cmd(
     stack deploy."""
     import os
 
-    from zswarm.cli.deploy import compose, to_yaml
-    from zswarm.scenario import to_json
+    from zswarm.compose.deploy import compose, to_yaml
+    from zswarm.config import to_json
     from zswarm.wire.keys import check_run_id
 
     try:
@@ -279,7 +279,7 @@ def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_ca
     """Write Kubernetes manifests for a swarm: the scenario as a ConfigMap, a router
     Deployment + Service, the world as a Job, the agents as one StatefulSet (pod agent-<i>
     is agent i). Apply them with kubectl apply -f DIR."""
-    from zswarm.cli.deploy import kube, to_yaml
+    from zswarm.compose.deploy import kube, to_yaml
     from zswarm.wire.keys import check_run_id
 
     try:
@@ -298,23 +298,12 @@ def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_ca
 
 def _start_live_viewer():
     """Start a viewer waiting for the live stream: (process, gRPC url for the world)."""
-    import subprocess
-
     from zswarm.cli import viewer as v
 
     try:
-        v.disable_analytics()
         web = not v.has_display()
         web_port, grpc_port = free_port(), free_port()
-
-        proc = subprocess.Popen(
-            v.viewer_command(None, web, web_port, grpc_port),
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-            preexec_fn=die_with_parent,
-        )
+        proc = v.start(None, web, web_port, grpc_port)
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
     if web:
@@ -333,34 +322,18 @@ def _raise_interrupt(*_):
 @click.option("--port", type=click.IntRange(0, 65535), default=0, help="web viewer port (0: a free one)")
 def view(run_dir, web, port):
     """Open RUN_DIR/recording.rrd in the rerun viewer (analytics off)."""
-    import subprocess
-
     from zswarm.cli import viewer as v
 
     rrd = run_dir / "recording.rrd"
     if not rrd.exists():
         raise click.UsageError(f"{run_dir}: no recording.rrd")
     try:
-        v.disable_analytics()
         web_port, grpc_port = port or free_port(), free_port()
-        cmd = v.viewer_command(rrd, web, web_port, grpc_port)
+        proc = v.start(rrd, web, web_port, grpc_port)
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
     if web:
-        echo(
-            f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)",
-        )
-    # the viewer dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal).
-    # `python -m rerun` starts the viewer binary as its own child: it runs in a process
-    # group of its own, and the whole group goes, or the binary outlives us
-    proc = subprocess.Popen(
-        cmd,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-        preexec_fn=die_with_parent,
-    )
+        echo(f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)")
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         sys.exit(proc.wait())
@@ -392,7 +365,7 @@ def report(run_dir, fmt):
 
     A run that did not finish (no summary.json) is reported from metrics.csv,
     trajectory.csv and the logs, and report.md says so at the top."""
-    from zswarm.cli.report import ReportError, write_report
+    from zswarm.results.report import ReportError, write_report
 
     try:
         echo(str(write_report(run_dir, fmt)))
@@ -444,7 +417,7 @@ def _endpoints(values, flag: str, required: bool = True) -> list[str]:
 )
 def router(listen, connect, auth_config):
     """Run a Zenoh router (multicast scouting off) on explicit endpoints, optionally linked to other routers."""
-    from zswarm.cli.router import main as router_main
+    from zswarm.launch.router import main as router_main
 
     sys.exit(
         router_main(
@@ -465,7 +438,7 @@ def health(connect, run_id, role, agent_id, timeout):
     """Exit 0 when the process's liveliness token is visible (a container health check), else 1."""
     import socket
 
-    from zswarm.cli.readiness import health as health_main
+    from zswarm.launch.readiness import health as health_main
     from zswarm.wire.session import agent_id_from_hostname
 
     if role == "world":
@@ -483,7 +456,7 @@ def health(connect, run_id, role, agent_id, timeout):
 @click.option("--run", "run_id", required=True, envvar="ZSWARM_RUN", help="run id (env ZSWARM_RUN)")
 def watch(connect, run_id):
     """Print a run's liveliness changes, one line each (+ agent 3, - world 0); the launcher reads them."""
-    from zswarm.cli.readiness import watch as watch_main
+    from zswarm.launch.readiness import watch as watch_main
 
     sys.exit(watch_main(_endpoints(connect, "--connect"), run_id))
 

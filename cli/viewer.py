@@ -12,6 +12,8 @@ import sys
 import urllib.parse
 from pathlib import Path
 
+from zswarm.launch.processes import die_with_parent
+
 
 class ViewerError(RuntimeError):
     pass
@@ -51,3 +53,21 @@ def viewer_command(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -
 
 def grpc_sink_url(grpc_port: int) -> str:
     return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+
+
+def start(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> subprocess.Popen:
+    """Start the viewer (analytics off) on ``rrd``, or waiting for a live stream when None.
+
+    It dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal). ``python -m
+    rerun`` starts the viewer binary as its own child, so it runs in a process group of its
+    own and the caller stops the whole group, or the binary outlives us. ViewerError when
+    the viewer is not installed."""
+    disable_analytics()
+    return subprocess.Popen(
+        viewer_command(rrd, web, web_port, grpc_port),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=die_with_parent,
+    )

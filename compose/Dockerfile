@@ -12,11 +12,16 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     OPENBLAS_NUM_THREADS=1
 WORKDIR /src
 COPY pyproject.toml README.md ./
-COPY common common
+# every folder pyproject.toml's package-dir maps into zswarm (tests/test_deploy.py checks)
+COPY base base
 COPY wire wire
-COPY agent agent
-COPY world world
+COPY config config
 COPY sensors sensors
+COPY world world
+COPY agent agent
+COPY results results
+COPY launch launch
+COPY compose compose
 COPY cli cli
 RUN useradd --create-home --uid 10001 zswarm && mkdir /runs && chown zswarm /runs
 

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from zswarm.scenario import GnssParams
+from zswarm.config import GnssParams
 
 __all__ = ["GnssParams", "Gnss", "ou_step"]
 

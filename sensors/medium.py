@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from zswarm.scenario import Burst, WifiParams
+from zswarm.config import Burst, WifiParams
 
 __all__ = ["Burst", "WifiParams", "Medium"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from zswarm.scenario import RangefinderParams
+from zswarm.config import RangefinderParams
 
 __all__ = ["RangefinderParams", "measure"]
 

@@ -38,8 +38,8 @@ import math
 
 import numpy as np
 
+from zswarm.config import UvdarParams
 from zswarm.geometry import atan2, cos_sin, wrap_angle
-from zswarm.scenario import UvdarParams
 
 __all__ = [
     "UvdarParams",

@@ -1,8 +1,6 @@
 """The Python API and the examples, with real processes: zswarm.run / run_seeds as
 ``zswarm run`` does it, --controller with a file and the built-ins, the example scripts."""
 
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -105,28 +103,6 @@ def test_the_second_builtin_law_flies(tmp_path):
     # it flies on: the flock's speed once flocking rises towards the tracker's 1 m/s
     flocking = res.metrics["phase"] == "flock"
     assert np.nanmax(res.metrics["speed"][flocking]) > 0.3
-
-
-@pytest.mark.parametrize(
-    "script, args, expect",
-    [
-        ("sweep.py", ["--agents", "3", "--duration", "3", "--values", "4,8"], ["sweep.png", "sweep.csv"]),
-        ("custom_controller.py", ["--agents", "3", "--duration", "3"], []),
-    ],
-)
-def test_the_examples_run(tmp_path, script, args, expect):
-    out = tmp_path / "out"
-    r = subprocess.run(
-        [sys.executable, str(ROOT_DIR / "examples" / script), *args, "--out", str(out)],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "order μ̄" in r.stdout
-    for name in expect:
-        assert (out / name).stat().st_size > 0
-    if script == "custom_controller.py":
-        s = read_summary(out)
-        assert s["controller"].endswith("custom_controller.py:Cohesion") and s["controller_errors"] == 0
 
 
 def test_bad_controller_parameters_stop_the_run_before_it_starts(tmp_path):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from zswarm.agent.brain import Brain
 from zswarm.agent.flocking import ProximalFlocking
-from zswarm.agent.node import Brain
-from zswarm.scenario import FlockingParams
+from zswarm.config import FlockingParams
 from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RX_DTYPE, Phase, SensorFrame
 
 P = FlockingParams()

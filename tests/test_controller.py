@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from zswarm.agent import controller
+from zswarm.agent.brain import Brain
 from zswarm.agent.controller import Command, Controller, ControllerError, Observation
 from zswarm.agent.flocking import ProximalFlocking
-from zswarm.agent.node import Brain
-from zswarm.cli.inprocess import run_inprocess
-from zswarm.scenario import Scenario, ScenarioError, decode
+from zswarm.config import Scenario, ScenarioError, decode
+from zswarm.launch.inprocess import run_inprocess
 from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase, SensorFrame
 
 
@@ -266,7 +266,7 @@ def test_replace_follows_derived_defaults_and_takes_aliases():
 
 
 def test_read_metrics_drops_a_row_caught_mid_write_and_types_text_columns(tmp_path):
-    from zswarm.cli.api import read_metrics
+    from zswarm.launch.api import read_metrics
 
     f = tmp_path / "metrics.csv"
     f.write_text("t,order,groups,phase,events\n0.2,0.9,1,hover,\n0.4,0.95,1,flock,x:y\n0.6,0.9,1,fl")
@@ -283,7 +283,52 @@ def test_an_agent_process_imports_no_heavy_library():
 
     code = (
         "import sys, zswarm, zswarm.agent.__main__, zswarm.agent.node, zswarm.agent.vasarhelyi; "
-        "print([m for m in ('rerun', 'matplotlib', 'tqdm', 'click', 'pybullet', 'zswarm.cli.api') if m in sys.modules])"
+        "print([m for m in ('rerun', 'matplotlib', 'tqdm', 'click', 'pybullet', 'zswarm.launch.api') if m in sys.modules])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _observation(m: int, sensing: str = "gnss", seed: int = 0) -> Observation:
+    rng = np.random.default_rng(seed)
+    rel = rng.uniform(-8.0, 8.0, (m, 3))
+    nan = np.full(m, np.nan)
+    return Observation(
+        agent=0,
+        t=12.0,
+        position=np.array([1.0, 2.0, 5.0]),
+        velocity=np.array([0.3, 0.0, 0.0]),
+        heading=0.4,
+        height_above_ground=4.5,
+        neighbour_ids=np.arange(1, m + 1),
+        neighbours=rel,
+        neighbour_velocities=np.full((m, 3), np.nan) if sensing == "uvdar" else rng.normal(0, 0.3, (m, 3)),
+        neighbour_heights=nan if sensing == "uvdar" else np.full(m, 4.0),
+        neighbour_ages=np.full(m, 0.4),
+        sensing=sensing,
+    )
+
+
+@pytest.mark.parametrize("spec", controller.BUILT_INS)
+def test_every_built_in_law_conforms(spec):
+    """One check over every law that ships (as PyFlyt's check_env over every env): it loads
+    by its spec, builds from the default scenario, answers a finite command alone, among
+    neighbours and with UVDAR's NaN velocities, the same on the same input, without
+    touching its input; and three UAVs fly it to the end with no error and no collision."""
+    sc = Scenario.load(agents=3, duration_s=4.0, hover_s=1.0, record=False).replace(controller=spec)
+    law, twin = controller.build(0, sc), controller.build(0, sc)
+    assert callable(law.decide)
+    for m, sensing in ((0, "gnss"), (5, "gnss"), (4, "uvdar")):
+        obs = _observation(m, sensing)
+        before = obs.neighbours.copy()
+        for c in (law, twin):
+            if hasattr(c, "reset"):
+                c.reset()
+        cmd, again = law.decide(obs), twin.decide(obs)
+        position, heading = cmd.finite()
+        assert (position, heading) == again.finite()
+        assert np.array_equal(obs.neighbours, before)
+        assert np.linalg.norm(np.subtract(position, obs.position)) < 50.0  # a reference near the UAV
+    _, s = run_inprocess(sc)
+    assert s.complete and s.controller_errors == 0 and s.collisions == 0 and s.crashed_agents == []
+    assert s.controller == spec

@@ -224,8 +224,8 @@ def counts():
 a = np.arange(16.0).reshape(4, 4)
 a @ a, np.linalg.inv(a + 10 * np.eye(4)), np.linalg.norm(a[0])  # the counter works: BLAS, LAPACK
 out = {"check": counts()}
-from zswarm.cli.inprocess import run_inprocess
-from zswarm.scenario import Scenario
+from zswarm.launch.inprocess import run_inprocess
+from zswarm.config import Scenario
 for path in sys.argv[2:]:
     c.zs_reset()
     run_inprocess(Scenario.load(path, agents=9, duration_s=6.0, hover_s=2.0, record=False))

@@ -4,6 +4,7 @@ generator writes; the Dockerfile passes hadolint. (Containers cannot run on this
 the files and the commands in them are what is tested.)"""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import zswarm
+from conftest import ROOT_DIR, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -118,7 +119,7 @@ def test_the_stock_zenohd_config_routes_as_zswarm_router_does(tmp_path):
 
     import zenoh
 
-    from zswarm.cli.processes import free_port
+    from zswarm.launch.processes import free_port
     from zswarm.wire.session import LEASE_MS, open_client
 
     conf = zenoh.Config.from_file(str(ROOT / "compose" / "zenohd.json5"))
@@ -140,3 +141,11 @@ def test_the_stock_zenohd_config_routes_as_zswarm_router_does(tmp_path):
                 continue
         sub.undeclare()
         assert deadline < 50
+
+
+def test_the_dockerfile_copies_every_package_folder():
+    import tomllib
+
+    mapping = tomllib.loads((ROOT_DIR / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    copied = set(re.findall(r"^COPY (\S+) \1$", (ROOT_DIR / "compose" / "Dockerfile").read_text(), re.M))
+    assert copied == set(mapping.values())

@@ -315,3 +315,30 @@ def test_bad_fault_specs_are_one_line_exit_2(tmp_path):
         res = zswarm("run", "-n", 4, "--fault", spec, "--out", tmp_path / "never")
         assert res.returncode == 2, spec
         assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr, res.stderr
+
+
+def test_every_fault_kind_is_carried_out_by_exactly_the_side_it_names():
+    """Each kind of the tagged union: exactly one of the world and the launcher handles it,
+    and it is the one its ``by`` names (a kind neither knows would do nothing, silently)."""
+    from zswarm.config import FAULT_TYPES
+    from zswarm.launch import process_faults
+    from zswarm.world import faults as world_faults
+
+    for cls in FAULT_TYPES:
+        tag = cls.__struct_config__.tag
+        sides = {
+            side for side, handled in (("world", world_faults.HANDLED), ("launcher", process_faults.HANDLED)) if tag in handled
+        }
+        assert sides == {cls.by}, f"{tag}: carried out by {sides or 'nobody'}, names {cls.by}"
+    assert world_faults.HANDLED | process_faults.HANDLED == {c.__struct_config__.tag for c in FAULT_TYPES}
+
+
+def test_a_fault_given_to_the_side_that_does_not_carry_it_out_is_a_scenario_error():
+    from zswarm.config import Gust, Kill, ScenarioError
+    from zswarm.launch import process_faults
+    from zswarm.world import faults as world_faults
+
+    with pytest.raises(ScenarioError, match="the world does not carry out 'kill agent=1'"):
+        world_faults.check_handled([Kill(t=1.0, agent=1)])
+    with pytest.raises(ScenarioError, match="the launcher does not carry out 'gust"):
+        process_faults.check_handled([Gust(t=1.0, speed=3.0)])

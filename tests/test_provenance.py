@@ -9,8 +9,8 @@ import msgspec
 import pytest
 
 import zswarm
+from zswarm.config import ScenarioError, from_json, resolve, to_json
 from zswarm.provenance import LIBRARIES, format_provenance, git_commit, provenance, source_dir
-from zswarm.scenario import ScenarioError, from_json, resolve, to_json
 
 from conftest import zswarm as zswarm_cli
 
@@ -55,9 +55,12 @@ def test_a_copy_inside_another_checkout_does_not_take_its_commit(tmp_path):
 
     repo = tmp_path / "their-project"
     site = repo / ".venv" / "site"
-    shutil.copytree(ROOT_DIR / "common", site / "zswarm")
-    for sub in ("wire", "agent", "world", "sensors", "cli"):
-        shutil.copytree(ROOT_DIR / sub, site / "zswarm" / sub)
+    import tomllib
+
+    # lay the package out as an install does: the mapping pyproject's package-dir gives
+    mapping = tomllib.loads((ROOT_DIR / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    for name, folder in sorted(mapping.items()):
+        shutil.copytree(ROOT_DIR / folder, site / name.replace(".", "/"), dirs_exist_ok=True)
     env = {
         **os.environ,
         "GIT_AUTHOR_NAME": "t",

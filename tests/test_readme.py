@@ -1,12 +1,12 @@
-"""The README as a new user reads it: the code map names every module, the quick start
+"""The README as a new user reads it: a front door whose links resolve, the quick start
 is two commands with the venv step, the ten-line controller runs as shown."""
 
 import re
 
 import pytest
 
-from zswarm.cli.inprocess import run_inprocess
-from zswarm.scenario import Scenario
+from zswarm.config import Scenario
+from zswarm.launch.inprocess import run_inprocess
 
 from conftest import ROOT_DIR, read_summary, zswarm
 
@@ -19,13 +19,36 @@ def _section(title: str) -> str:
     return README[start : end if end > 0 else None]
 
 
-@pytest.mark.parametrize("folder", ["common", "agent", "world", "sensors", "wire", "cli", "examples"])
-def test_the_code_map_names_every_module(folder):
-    rows = [line for line in _section("Code map").splitlines() if line.startswith(f"| `{folder}/`")]
-    assert len(rows) == 1, f"no code-map row for {folder}/"
-    modules = sorted(p.name for p in (ROOT_DIR / folder).glob("*.py") if p.name != "__init__.py")
-    missing = [m for m in modules if f"`{m}`" not in rows[0]]
-    assert not missing, f"the code map's {folder}/ row misses {missing}"
+def _anchor(title: str) -> str:
+    """GitHub's anchor for a heading: lower case, punctuation dropped, spaces to hyphens."""
+    return re.sub(r"[^\w\- ]", "", title.strip().lower()).replace(" ", "-")
+
+
+def test_the_readme_is_a_front_door():
+    assert len(README.splitlines()) <= 300
+    assert "**Contents**" in README and "docs/figures/viewer.png" in README
+
+
+def test_every_link_in_the_readme_resolves():
+    """Relative links name files that exist, and #anchors headings that exist (in the README
+    or in the linked markdown file); outside links are only the few named here."""
+    wrong = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", README):
+        if target.startswith(("http://", "https://")):
+            continue
+        path, _, anchor = target.partition("#")
+        doc = README if not path else None
+        if path:
+            file = ROOT_DIR / path
+            if not file.exists():
+                wrong.append(f"{target}: no such file")
+                continue
+            doc = file.read_text() if file.is_file() and file.suffix == ".md" else None
+        if anchor and doc is not None:
+            anchors = {_anchor(h) for h in re.findall(r"^#+ (.+)$", doc, re.M)}
+            if anchor not in anchors:
+                wrong.append(f"{target}: no heading with anchor #{anchor}")
+    assert not wrong, "\n".join(wrong)
 
 
 def test_the_quick_start_is_two_commands_from_a_venv_on_linux():

@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 
 from zswarm import records
-from zswarm.cli.inprocess import run_inprocess
-from zswarm.cli.report import (
+from zswarm.config import resolve, to_json
+from zswarm.launch.inprocess import run_inprocess
+from zswarm.palette import uav_colours
+from zswarm.provenance import provenance
+from zswarm.results.report import (
     FIGURES,
     FORMATS,
     figure_names,
@@ -24,9 +27,6 @@ from zswarm.cli.report import (
     steady_state,
     write_report,
 )
-from zswarm.palette import uav_colours
-from zswarm.provenance import provenance
-from zswarm.scenario import resolve, to_json
 
 from conftest import zswarm
 

@@ -7,7 +7,7 @@ import jsonschema
 import msgspec
 import pytest
 
-from zswarm.scenario import (
+from zswarm.config import (
     FlockingParams,
     GnssParams,
     Scenario,
@@ -143,7 +143,7 @@ def test_scenario_files_ship_and_resolve():
 def test_a_scenario_for_a_run():
     import msgspec
 
-    from zswarm.scenario import Scenario, ScenarioError, for_run
+    from zswarm.config import Scenario, ScenarioError, for_run
 
     sc = Scenario()
     assert for_run(sc, "r1").run_id == "r1"

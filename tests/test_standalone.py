@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from zswarm.cli.processes import free_port
+from zswarm.launch.processes import free_port
 
 from conftest import read_summary, wait_for, zswarm
 

@@ -7,30 +7,19 @@ import signal
 import subprocess
 import sys
 
+import msgspec
 import numpy as np
 import pytest
+
+from zswarm import records
 
 from conftest import processes_mentioning, read_summary, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
-REQUIRED_KEYS = {
-    "agents",
-    "sensing",
-    "mode",
-    "pace",
-    "duration_s",
-    "seed",
-    "order_steady_state",
-    "order_final",
-    "groups_final",
-    "min_pair_distance_m",
-    "collisions",
-    "crashed_agents",
-    "min_terrain_clearance_m",
-    "wall_time_s",
-    "real_time_factor",
-}
+#: the headline keys every summary.json has (a field with a default is omitted while it keeps it)
+_REQUIRED_FIELDS = {f.name for f in msgspec.structs.fields(records.Summary) if f.required}
+REQUIRED_KEYS = {k for k in records.HEADLINE_KEYS if k in _REQUIRED_FIELDS}
 # measurements of the machine, not of the flight
 WALL_CLOCK_KEYS = {
     "wall_time_s",
@@ -97,7 +86,7 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert '"d_lim": 7.2' in sc and '"run_id"' in sc
     # who made the run: the world's provenance in the summary, the launcher's in scenario.json (which still loads)
     from zswarm import __version__
-    from zswarm.scenario import from_json
+    from zswarm.config import from_json
 
     prov = s["provenance"]
     assert prov["zswarm"] == __version__ and prov["numpy"] == np.__version__ and prov["machine"]["cpu_count"] == os.cpu_count()
@@ -124,8 +113,8 @@ def test_same_seed_twice_gives_the_same_summary(tmp_path):
     assert other["min_pair_distance_m"] != summaries[0]["min_pair_distance_m"]
     assert other["radio_delivered"] != summaries[0]["radio_delivered"]
     # the process graph flies exactly what the core flies with the brains in process
-    from zswarm.cli.inprocess import run_inprocess
-    from zswarm.scenario import from_json
+    from zswarm.config import from_json
+    from zswarm.launch.inprocess import run_inprocess
 
     inproc = tmp_path / "inprocess"
     inproc.mkdir()

@@ -7,8 +7,8 @@ import msgspec
 import numpy as np
 import pytest
 
-from zswarm.cli.inprocess import InProcessLink, run_inprocess
-from zswarm.scenario import Scenario, resolve
+from zswarm.config import Scenario, resolve
+from zswarm.launch.inprocess import InProcessLink, run_inprocess
 from zswarm.wire.messages import Phase, Reference
 from zswarm.world.core import WorldCore
 from zswarm.world.events import EventKind
@@ -373,7 +373,7 @@ def test_uvdar_measurements_reach_the_agent_after_the_processing_latency():
 def test_one_uav_left_flying_gives_no_order_value():
     """ψ of one UAV is always 1: with fewer than two flying in μ̄'s window there is no
     order value, the summary says why, and the terminal summary warns."""
-    from zswarm.cli.launcher import format_summary
+    from zswarm.launch.launcher import format_summary
 
     sc = Scenario.load(agents=3, duration_s=20.0, hover_s=1.0, record=False)
 

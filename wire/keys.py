@@ -63,6 +63,11 @@ def alive(run: str, role: str, i: int | str) -> str:
     return f"zswarm/{run}/alive/{role}/{i}"
 
 
+def alive_any(run: str) -> str:
+    """Every liveliness token of the run (the launcher's ``watch`` counts them)."""
+    return f"zswarm/{run}/alive/**"
+
+
 def agent_id_of(key) -> int | None:
     """The agent id a key is about: ``.../agent/<i>/...``, ``.../tx/<i>``, ``.../alive/<role>/<i>``.
 

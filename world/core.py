@@ -3,8 +3,14 @@
 :meth:`WorldCore.tick` is one control tick (0.2 s at 5 Hz) and reads as the control loop
 it emulates::
 
-    liveliness → phases → faults → failsafe supervisor → sensor suite → radio medium
-               → references → physics sub-steps → metrics log
+    liveliness → phases → faults → failsafe supervisor → sensor errors
+      → for each physics sub-step (10 per tick):
+            UVDAR camera frame (when due)
+            → control instant of the agents due now (seeded phases): sensor frames and
+              what the radio medium delivered out, their references in (lockstep: waited for)
+            → physics + flight stack step
+            → (realtime) references that arrived
+      → arena border → metrics log
 
 Its parts each own their state and their step: :class:`~zswarm.world.phases.FlightPhases`,
 :class:`~zswarm.world.faults.FaultSchedule`, :class:`~zswarm.world.failsafe.Supervisor`,
@@ -14,7 +20,7 @@ the :class:`~zswarm.sensors.medium.Medium`, the
 (bodies and flight stack) with the wind, and the :class:`~zswarm.world.runlog.RunLog`.
 
 The agents are reached through an :class:`AgentLink`, which the world node implements
-over Zenoh (lockstep or realtime) and ``zswarm.cli.inprocess`` with agents' brains in
+over Zenoh (lockstep or realtime) and ``zswarm.launch.inprocess`` with agents' brains in
 the same process. The core never touches the network.
 """
 
@@ -29,9 +35,9 @@ from typing import Protocol
 
 import numpy as np
 
+from zswarm.config import Scenario
 from zswarm.geometry import wrap_angle
 from zswarm.records import EventRecord, Summary
-from zswarm.scenario import Scenario
 from zswarm.sensors.medium import Medium
 from zswarm.wire.messages import RX_DTYPE, Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.airframe import Airframe
@@ -39,7 +45,6 @@ from zswarm.world.arena import Arena
 from zswarm.world.events import Event, EventKind
 from zswarm.world.failsafe import Control, Supervisor
 from zswarm.world.faults import FaultSchedule, FaultTargets
-from zswarm.world.flightstack import TrackerLimits
 from zswarm.world.phases import FlightPhases
 from zswarm.world.references import ReferenceGate
 from zswarm.world.runlog import STEADY_WINDOW_S, AgeHistogram, RunLog, rounded
@@ -136,28 +141,12 @@ class WorldCore:
         foot = np.array([[0, 0], [1, 1], [1, -1], [-1, 1], [-1, -1]]) * af.half_extents[0]
         ground = np.array([height_at(self.terrain, xy[i] + foot).max() for i in range(n)])
         starts = np.column_stack([xy, ground + af.half_extents[2] + 0.005])
-        tr = sc.tracker
         self.swarm = Swarm(
             self.terrain,
             starts,
             headings,
             airframe=af,
-            limits=TrackerLimits(
-                speed=tr.speed_mps,
-                accel=tr.accel_mps2,
-                heading_rate=tr.heading_rate_radps,
-                vertical_speed=tr.vertical_speed_mps,
-                vertical_accel=tr.vertical_accel_mps2,
-                heading_accel=tr.heading_accel_radps2,
-                response=tr.response,
-                position_gain=tr.position_gain_per_s,
-                velocity_gain=4.0 * tr.position_gain_per_s,
-                heading_gain=tr.heading_gain_per_s,
-                heading_velocity_gain=4.0 * tr.heading_gain_per_s,
-                jerk=tr.jerk_mps3,
-                vertical_jerk=tr.vertical_jerk_mps3,
-                heading_jerk=tr.heading_jerk_radps3,
-            ),
+            limits=sc.tracker,
             dt=self.control_dt / self.substeps,
         )
         self.takeoff_z = float(ground.max() + sc.takeoff_altitude_m)

@@ -13,7 +13,7 @@ import enum
 
 import numpy as np
 
-from zswarm.scenario import FailsafeParams
+from zswarm.config import FailsafeParams
 from zswarm.wire.messages import Phase
 from zswarm.world.events import Event, EventKind
 from zswarm.world.swarm import Swarm

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zswarm.config import TrackerParams
 from zswarm.geometry import atan2, cos_sin, matmul_t, matvec, matvec_t, wrap_angle
 from zswarm.world.airframe import GRAVITY, Airframe
 
@@ -35,33 +36,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 RESPONSES = ("mpc", "time_optimal")
 
 
-@dataclass(frozen=True)
-class TrackerLimits:
-    """Limits and response of the constrained tracker.
-
-    Limits: the MRS "slow" constraints by default where the scenario does not set them
-    (``[tracker]``); jerk limits per axis as ``constraint_manager.yaml`` states them.
-    Response ("mpc"): a position → velocity → acceleration cascade with the limits applied
-    at each stage. ``position_gain`` [1/s] is fitted to the MRS MpcTracker's measured
-    answer to references re-anchored at 5 Hz (0.3 m ahead → 0.29 m/s, docs/fidelity.md),
-    ``heading_gain`` [1/s] likewise (+0.1 rad → ≈ 0.10 rad/s); ``velocity_gain`` [1/s]
-    = 4 × the position gain damps the cascade critically (no overshoot on a step).
-    """
-
-    speed: float = 1.0  # horizontal [m/s]
-    accel: float = 1.0  # horizontal [m/s²]
-    heading_rate: float = 1.0  # [rad/s]
-    vertical_speed: float | None = None  # [m/s], default: as horizontal
-    vertical_accel: float | None = None  # [m/s²], default: as horizontal
-    heading_accel: float | None = None  # [rad/s²], default: unlimited
-    response: str = "mpc"
-    position_gain: float = 1.07  # [1/s]
-    velocity_gain: float = 4.0  # [1/s]
-    heading_gain: float = 1.1  # [1/s]
-    heading_velocity_gain: float = 4.0  # [1/s]
-    jerk: float = 20.0  # horizontal [m/s³]
-    vertical_jerk: float = 2.0  # [m/s³]
-    heading_jerk: float = 10.0  # [rad/s³]
+#: velocity gain of the tracker's cascade over its position gain (and heading rate over
+#: heading): 4 damps the cascade critically (no overshoot on a step)
+CASCADE_DAMPING = 4.0
 
 
 def _limited_motion(e, v, speed, accel, dt):
@@ -110,6 +87,8 @@ def cascade_step(e, v, a, gains: tuple[float, float], limits: tuple[float, float
 class ConstrainedTracker:
     """Turns a goal position + heading into a smooth, limited reference trajectory.
 
+    ``limits`` is the scenario's ``[tracker]`` (:class:`zswarm.config.TrackerParams`): the
+    MRS "slow" constraints, jerk limits per axis as ``constraint_manager.yaml`` states them.
     ``limits.response`` "mpc": responds like the MRS MPC tracker (:func:`cascade_step`:
     a velocity proportional to the distance to the goal, within the speed, acceleration
     and jerk limits), so a reference re-anchored 0.3 m ahead every 0.2 s moves the UAV
@@ -119,7 +98,7 @@ class ConstrainedTracker:
     motion have their own limits, as in the MRS constraint sets.
     """
 
-    def __init__(self, positions: np.ndarray, headings: np.ndarray, limits: TrackerLimits):
+    def __init__(self, positions: np.ndarray, headings: np.ndarray, limits: TrackerParams):
         if limits.response not in RESPONSES:
             raise ValueError(f"tracker response must be one of {RESPONSES}, got {limits.response!r}")
         self.limits = limits
@@ -156,22 +135,21 @@ class ConstrainedTracker:
     def _step_mpc(self, dt: float) -> None:
         lim = self.limits
         e = self.goal - self.p
-        vs = lim.speed if lim.vertical_speed is None else lim.vertical_speed
-        va = lim.accel if lim.vertical_accel is None else lim.vertical_accel
-        gains = (lim.position_gain, lim.velocity_gain)
+        gains = (lim.position_gain_per_s, CASCADE_DAMPING * lim.position_gain_per_s)
+        horizontal = (lim.speed_mps, lim.accel_mps2, lim.jerk_mps3)
+        vertical = (lim.vertical_speed_mps, lim.vertical_accel_mps2, lim.vertical_jerk_mps3)
         v, a = np.empty_like(self.v), np.empty_like(self.a)
-        v[:, :2], a[:, :2] = cascade_step(e[:, :2], self.v[:, :2], self.a[:, :2], gains, (lim.speed, lim.accel, lim.jerk), dt)
-        v[:, 2:], a[:, 2:] = cascade_step(e[:, 2:], self.v[:, 2:], self.a[:, 2:], gains, (vs, va, lim.vertical_jerk), dt)
+        v[:, :2], a[:, :2] = cascade_step(e[:, :2], self.v[:, :2], self.a[:, :2], gains, horizontal, dt)
+        v[:, 2:], a[:, 2:] = cascade_step(e[:, 2:], self.v[:, 2:], self.a[:, 2:], gains, vertical, dt)
         self.v, self.a = v, a
         self.p = self.p + v * dt
         dh = wrap_angle(self.goal_heading - self.heading)[:, None]
-        ha = math.inf if lim.heading_accel is None else lim.heading_accel
         r, ra = cascade_step(
             dh,
             self.heading_rate[:, None],
             self.heading_accel[:, None],
-            (lim.heading_gain, lim.heading_velocity_gain),
-            (lim.heading_rate, ha, lim.heading_jerk),
+            (lim.heading_gain_per_s, CASCADE_DAMPING * lim.heading_gain_per_s),
+            (lim.heading_rate_radps, lim.heading_accel_radps2, lim.heading_jerk_radps3),
             dt,
         )
         self.heading_rate, self.heading_accel = r[:, 0], ra[:, 0]
@@ -181,21 +159,16 @@ class ConstrainedTracker:
         lim = self.limits
         e = self.goal - self.p
         dv = np.empty_like(e)
-        dv[:, :2] = _limited_motion(e[:, :2], self.v[:, :2], lim.speed, lim.accel, dt)
-        vs = lim.speed if lim.vertical_speed is None else lim.vertical_speed
-        va = lim.accel if lim.vertical_accel is None else lim.vertical_accel
-        dv[:, 2:] = _limited_motion(e[:, 2:], self.v[:, 2:], vs, va, dt)
+        dv[:, :2] = _limited_motion(e[:, :2], self.v[:, :2], lim.speed_mps, lim.accel_mps2, dt)
+        dv[:, 2:] = _limited_motion(e[:, 2:], self.v[:, 2:], lim.vertical_speed_mps, lim.vertical_accel_mps2, dt)
         self.a = dv / dt
         self.v = self.v + dv
         self.p = self.p + self.v * dt
         dh = wrap_angle(self.goal_heading - self.heading)
-        if lim.heading_accel is None:
-            step = lim.heading_rate * dt
-            self.heading = wrap_angle(self.heading + np.minimum(np.maximum(dh, -step), step))
-        else:  # rate and acceleration limited, as the position (MRS limits both)
-            r = self.heading_rate[:, None]
-            self.heading_rate = (r + _limited_motion(dh[:, None], r, lim.heading_rate, lim.heading_accel, dt))[:, 0]
-            self.heading = wrap_angle(self.heading + self.heading_rate * dt)
+        # rate and acceleration limited, as the position (MRS limits both)
+        r = self.heading_rate[:, None]
+        self.heading_rate = (r + _limited_motion(dh[:, None], r, lim.heading_rate_radps, lim.heading_accel_radps2, dt))[:, 0]
+        self.heading = wrap_angle(self.heading + self.heading_rate * dt)
 
 
 @dataclass(frozen=True)

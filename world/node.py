@@ -26,8 +26,8 @@ import numpy as np
 import zenoh
 
 from zswarm import records
+from zswarm.config import Scenario, ScenarioError, for_run, from_json, to_json
 from zswarm.provenance import provenance
-from zswarm.scenario import Scenario, ScenarioError, for_run, from_json, to_json
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,

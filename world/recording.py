@@ -30,16 +30,8 @@ log = logging.getLogger(__name__)
 
 #: Entity paths, a contract for readers of recording.rrd. ``world/uav`` is the parent of
 #: the per-UAV entities :func:`uav_path`; the heading is the airframe's orientation and the
-#: trails are the airframes' own history (nothing is logged twice): ``world/uav_heading``
-#: and ``world/trail`` are no longer logged.
-TERRAIN, UAVS, HEADINGS, TRAIL, UVDAR_RAYS, EVENTS = (
-    "world/terrain",
-    "world/uav",
-    "world/uav_heading",
-    "world/trail",
-    "world/uvdar",
-    "events",
-)
+#: trails are the airframes' own history (nothing is logged twice).
+TERRAIN, UAVS, UVDAR_RAYS, EVENTS = ("world/terrain", "world/uav", "world/uvdar", "events")
 LINKS, FLOCK, FAILSAFE = "world/links", "world/flock", "failsafe"
 #: one scalar per metric of metrics.csv (the first three are the older contract)
 SCALARS = (

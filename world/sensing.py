@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from zswarm.config import GnssParams, RangefinderParams, UvdarParams
 from zswarm.geometry import atan2, matmul, matvec, world_to_heading, wrap_angle, yaw_matrix
-from zswarm.scenario import GnssParams, RangefinderParams, UvdarParams
 from zswarm.sensors import rangefinder, uvdar
 from zswarm.sensors.gnss import Gnss
 from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RADIO_SLOT, Detections, Phase, SensorFrame

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from zswarm.config import TrackerParams
 from zswarm.geometry import matvec_t
 from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
 from zswarm.world.bullet import Scene
@@ -19,7 +20,6 @@ from zswarm.world.flightstack import (
     ConstrainedTracker,
     SE3Controller,
     SE3Gains,
-    TrackerLimits,
     heading_of,
     quat_to_rot,
 )
@@ -50,7 +50,7 @@ class Swarm:
         starts: np.ndarray,
         headings: np.ndarray,
         airframe: Airframe | None = None,
-        limits: TrackerLimits | None = None,
+        limits: TrackerParams | None = None,
         gains: SE3Gains | None = None,
         dt: float = 0.01,
     ):
@@ -61,7 +61,7 @@ class Swarm:
         starts = np.asarray(starts, dtype=float)
         self.scene = Scene(terrain, self.af, starts, headings, dt)
         self.n = starts.shape[0]
-        self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerLimits())
+        self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerParams())
         self.rpm = np.full((self.n, 4), self.af.rpm_min)
         self.controller = SE3Controller(self.n, self.af, self.gains, dt)
         self.crashed = np.zeros(self.n, dtype=bool)

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from zswarm.scenario import WindParams
+from zswarm.config import WindParams
 
 __all__ = ["WindParams", "Wind"]
 

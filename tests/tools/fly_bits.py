@@ -23,8 +23,8 @@ WALL_FIELDS = ("wall_time_s", "real_time_factor", "wall_breakdown_s", "world_max
 
 
 def fly(scenario: Path, out: Path, agents: int, duration_s: float, hover_s: float) -> None:
-    from zswarm.cli.inprocess import run_inprocess
-    from zswarm.scenario import Scenario
+    from zswarm.config import Scenario
+    from zswarm.launch.inprocess import run_inprocess
 
     sc = Scenario.load(scenario, agents=agents, duration_s=duration_s, hover_s=hover_s, record=False)
     rows: dict[str, list[np.ndarray]] = {"t": [], "position": [], "velocity": [], "heading": [], "omega": []}

@@ -8,7 +8,7 @@
     res.summary["order_steady_state"]; res.metrics["order"]   # summary.json; metrics.csv as arrays
     table = zswarm.run_seeds(sc, seeds=range(1, 11))           # as --seeds: one folder per seed
 
-Bad input raises :class:`~zswarm.scenario.ScenarioError` (a ``ValueError``) with the
+Bad input raises :class:`~zswarm.config.ScenarioError` (a ``ValueError``) with the
 one-line message ``zswarm run`` prints (where it exits 2); a run that fails (a process
 died, the run did not complete: exit 1 on the command line) raises :class:`RunError`,
 which carries the exit code and the :class:`Result` when there is one (``check=False``
@@ -17,8 +17,6 @@ returns it instead). Ctrl-C raises ``KeyboardInterrupt`` after every process is 
 
 from __future__ import annotations
 
-import csv
-import json
 import secrets
 import time
 from collections.abc import Iterable, Iterator
@@ -29,8 +27,9 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from zswarm.cli.console import echo
-from zswarm.scenario import Scenario, ScenarioError
+from zswarm.config import Scenario, ScenarioError
+from zswarm.launch.console import echo
+from zswarm.results.reader import read_metrics, read_summary, summary_dict
 
 __all__ = ["Result", "RunError", "SeedsResult", "new_run_dir", "prepare", "read_metrics", "run", "run_seeds"]
 
@@ -43,47 +42,6 @@ class RunError(RuntimeError):
         super().__init__(message)
         self.exit_code = exit_code
         self.result = result
-
-
-#: run-folder CSV columns that hold text, not numbers (metrics.csv: the phase and the
-#: tick's events; trajectory.csv: who flies each UAV)
-TEXT_COLUMNS = ("phase", "events", "control")
-
-
-def read_columns(path: Path | str) -> tuple[list[str], dict[str, np.ndarray]]:
-    """(header, columns) of a run folder's CSV file (metrics.csv, trajectory.csv, seeds.csv):
-    each column a float array ("" and "nan" are NaN) unless it is one of TEXT_COLUMNS or
-    does not parse, then text. A last row caught mid-write (the run still going, or
-    killed) and rows with the wrong number of fields are left out."""
-    text = Path(path).read_text()
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
-        return [], {}
-    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
-    cols: dict[str, np.ndarray] = {}
-    for k, name in enumerate(header):
-        vals = [r[k] for r in body]
-        try:
-            if name in TEXT_COLUMNS:
-                raise ValueError(name)
-            cols[name] = np.array([float(v) if v != "" else np.nan for v in vals], dtype=float)
-        except ValueError:
-            cols[name] = np.array(vals, dtype="U64" if not vals else str)
-    return header, cols
-
-
-def read_metrics(path: Path | str) -> np.ndarray:
-    """``metrics.csv`` as a numpy structured array, one field per column (``t`` [s],
-    ``order``, ``groups``, …; ``phase`` as text). Empty (zero rows) when there is no data."""
-    header, cols = read_columns(path)
-    if not header:
-        return np.zeros(0, dtype=[("t", float)])
-    out = np.zeros(len(cols[header[0]]), dtype=[(name, cols[name].dtype) for name in header])
-    for name in header:
-        out[name] = cols[name]
-    return out
 
 
 @dataclass
@@ -104,7 +62,7 @@ class Result:
     def read(cls, out: Path | str, exit_code: int | None = None) -> Result:
         """A finished run folder, read back."""
         out = Path(out)
-        summary = json.loads((out / "summary.json").read_text())
+        summary = summary_dict(read_summary(out / "summary.json"))
         metrics_path = out / "metrics.csv"
         metrics = read_metrics(metrics_path) if metrics_path.exists() else np.zeros(0, dtype=[("t", float)])
         rc = exit_code if exit_code is not None else (0 if summary.get("complete") else 1)
@@ -143,7 +101,12 @@ def prepare(sc: Scenario) -> Scenario:
     bad parameters, is a ScenarioError now, not N agent failures later) and a controller file given by a
     relative path made absolute (the agents may run elsewhere)."""
     from zswarm.agent import controller
+    from zswarm.launch import process_faults
+    from zswarm.world import faults as world_faults
 
+    # every fault goes to the side that carries it out: one it does not know is bad input now
+    world_faults.check_handled(sc.world_faults())
+    process_faults.check_handled(sc.launcher_faults())
     spec = sc.controller.name
     try:
         controller.build(0, sc)  # imports the class and checks its parameters, as each agent will
@@ -177,7 +140,7 @@ def run_in(
     show_summary: bool = True,
 ) -> int:
     """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``."""
-    from zswarm.cli.launcher import Launcher
+    from zswarm.launch.launcher import Launcher
 
     one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
     launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary)
@@ -186,7 +149,7 @@ def run_in(
     finally:
         launcher.stop_all()
     if report and (folder / "metrics.csv").exists():  # a run that did not finish too: report.md says so
-        from zswarm.cli.report import write_report
+        from zswarm.results.report import write_report
 
         path = write_report(folder)
         if show_summary:
@@ -246,12 +209,12 @@ def fly_seeds(
 def tabulate_seeds(done: list[Path], folder: Path, report: bool = False) -> tuple[str, Path | None]:
     """``seeds.csv``/``seeds.md`` in ``folder`` from the seed folders ``done`` (and the
     seeds' report.md with ``report``): (the markdown table, the report's path or None)."""
-    from zswarm.cli.seeds import write_table
+    from zswarm.results.seeds import write_table
 
     table = write_table(done, folder)
     if not report:
         return table, None
-    from zswarm.cli.report import write_report
+    from zswarm.results.report import write_report
 
     return table, write_report(folder)
 

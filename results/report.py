@@ -21,11 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
-from zswarm.cli.api import read_columns
+from zswarm import records
+from zswarm.config import Scenario, ScenarioError, from_json
 from zswarm.palette import uav_colours_float
-from zswarm.scenario import Scenario, ScenarioError, from_json
+from zswarm.results.reader import read_columns, read_summary, summary_dict
 
 #: The report's figures (PNG names; with ``--format svg|pdf`` only the extension changes).
 #: The first four are the original contract; add names, never rename them.
@@ -66,7 +68,7 @@ def _plt():
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray] | None:
-    """Columns of a run folder's CSV file (:func:`zswarm.cli.api.read_columns`); None
+    """Columns of a run folder's CSV file (:func:`zswarm.results.reader.read_columns`); None
     when it is missing or has no data rows."""
     if not path.exists():
         return None
@@ -173,10 +175,12 @@ def read_run(run_dir: Path) -> Run:
     summary = source = None
     for name in ("summary.json", "logs/world.record.json"):  # the world's record: the launcher died before copying it
         try:
-            summary, source = json.loads((run_dir / name).read_text()), name
+            summary, source = summary_dict(read_summary(run_dir / name)), name
             break
-        except (OSError, ValueError):
+        except OSError:
             continue
+        except msgspec.DecodeError as e:  # ValidationError too: a key this version does not know
+            raise ReportError(f"{run_dir / name}: {e}") from None
     if source == "summary.json" and not (run_dir / "trajectory.csv").exists():
         raise ReportError(f"{run_dir}: no trajectory.csv (is this a zswarm run folder?)")
     prov = (summary or {}).get("provenance") or json.loads(data).get("provenance")
@@ -491,33 +495,7 @@ def _provenance_lines(p: dict | None) -> list[str]:
     return ["| | |", "|---|---|", *[f"| {k} | {v} |" for k, v in rows], ""]
 
 
-SUMMARY_KEYS = (
-    "agents",
-    "sensing",
-    "mode",
-    "pace",
-    "duration_s",
-    "seed",
-    "order_steady_state",
-    "order_steady_state_motion",
-    "order_steady_state_velocity",
-    "order_valid",
-    "order_window_s",
-    "order_final",
-    "ended_by",
-    "arena_exit_t_s",
-    "centre_displacement_m",
-    "centre_speed_mps",
-    "mean_nn_distance_m",
-    "groups_final",
-    "min_pair_distance_m",
-    "collisions",
-    "crashed_agents",
-    "min_terrain_clearance_m",
-    "radio_loss_measured",
-    "wall_time_s",
-    "real_time_factor",
-)
+SUMMARY_KEYS = records.HEADLINE_KEYS
 
 
 def write_report(run_dir: Path, fmt: str = "png") -> Path:
@@ -616,7 +594,7 @@ def _seeds_report(run_dir: Path, fmt: str = "png") -> Path:
     windows = set()
     for p in run_dir.glob("seed-*/summary.json"):
         try:
-            windows.add(float(json.loads(p.read_text())["order_window_s"]))
+            windows.add(float(read_summary(p).order_window_s))
         except (OSError, ValueError, KeyError):
             pass
     window = f"mean ψ over {_window_label(windows.pop())}" if len(windows) == 1 else "mean ψ, last ≤ 100 s of flocking"

@@ -16,6 +16,39 @@ from typing import Any
 import msgspec
 from msgspec import Struct
 
+#: The summary's headline, in the order it is shown: what a run is judged by. The report's
+#: summary table, the seeds table (less the keys every seed shares) and the tests read it.
+HEADLINE_KEYS: tuple[str, ...] = (
+    "agents",
+    "sensing",
+    "mode",
+    "pace",
+    "duration_s",
+    "seed",
+    "order_steady_state",
+    "order_steady_state_motion",
+    "order_steady_state_velocity",
+    "order_valid",
+    "order_window_s",
+    "order_final",
+    "ended_by",
+    "arena_exit_t_s",
+    "centre_displacement_m",
+    "centre_speed_mps",
+    "mean_nn_distance_m",
+    "groups_final",
+    "min_pair_distance_m",
+    "collisions",
+    "crashed_agents",
+    "min_terrain_clearance_m",
+    "radio_loss_measured",
+    "wall_time_s",
+    "real_time_factor",
+)
+
+#: headline keys that describe the run rather than its outcome (one value for all seeds)
+RUN_KEYS: tuple[str, ...] = ("agents", "sensing", "mode", "pace", "duration_s", "seed")
+
 
 class EventRecord(Struct, frozen=True, forbid_unknown_fields=True):
     t: float  # sim time [s]

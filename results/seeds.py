@@ -3,29 +3,16 @@
 from __future__ import annotations
 
 import csv
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-#: summary keys tabulated per seed, in order
-COLUMNS = (
-    "seed",
-    "order_steady_state",
-    "order_steady_state_motion",
-    "order_steady_state_velocity",
-    "order_final",
-    "groups_final",
-    "ended_by",
-    "centre_displacement_m",
-    "centre_speed_mps",
-    "min_pair_distance_m",
-    "collisions",
-    "min_terrain_clearance_m",
-    "radio_loss_measured",
-    "wall_time_s",
-)
+from zswarm import records
+from zswarm.results.reader import read_summary, summary_dict
+
+#: summary keys tabulated per seed, in order: the seed, then the headline's outcome keys
+COLUMNS = ("seed", *(k for k in records.HEADLINE_KEYS if k not in records.RUN_KEYS))
 
 
 def _num(v):
@@ -34,7 +21,7 @@ def _num(v):
 
 def write_table(run_dirs: list[Path], out_dir: Path) -> str:
     """Write seeds.csv and seeds.md in ``out_dir``; return the markdown."""
-    rows = [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs]
+    rows = [summary_dict(read_summary(Path(d) / "summary.json")) for d in run_dirs]
     with open(out_dir / "seeds.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)

@@ -5,7 +5,7 @@ Every child gets its own process group and log file, and a parent-death signal, 
 child outlives the launcher: Ctrl-C, SIGTERM, a crash of the world or of the launcher
 itself all end every child. The launcher opens no Zenoh session of its own (it never
 forks with one open): a small ``zswarm watch`` child reports the liveliness tokens it
-sees (:mod:`zswarm.cli.readiness`), and the launcher follows the flight through the
+sees (:mod:`zswarm.launch.readiness`), and the launcher follows the flight through the
 world's ``metrics.csv``.
 
 Start-up is measured, not waited for blindly: the world first (it declares its token
@@ -23,35 +23,23 @@ import socket
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import msgspec
 
 from zswarm import records
-from zswarm.cli.console import echo
-from zswarm.cli.processes import die_with_parent, free_port, signal_group
-from zswarm.cli.readiness import STARTING_PER_CORE, Readiness
+from zswarm.config import Scenario, to_json
+from zswarm.launch.console import echo
+from zswarm.launch.process_faults import Processes, ProcessFaults
+from zswarm.launch.processes import Child, die_with_parent, free_port, signal_group
+from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
-from zswarm.scenario import Freeze, Kill, Respawn, RouterRestart, Scenario, to_json
 from zswarm.world.metrics import METRIC_COLUMNS
 
 STOP_GRACE_S = 5.0
 #: How long the world may take to build its terrain and bodies before the run fails [s].
 WORLD_BUILD_TIMEOUT_S = 600.0
-
-
-@dataclass
-class Child:
-    name: str
-    proc: subprocess.Popen
-    log_path: Path
-    exit_reported: bool = field(default=False)
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
 
 
 def _child_env() -> dict:
@@ -157,7 +145,7 @@ class Launcher:
         port = free_port()
         endpoint = f"tls/localhost:{port}" if self.tls else f"tcp/127.0.0.1:{port}"
         if self.tls:
-            from zswarm.cli import auth as _auth
+            from zswarm.launch import auth as _auth
 
             self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
         self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
@@ -165,7 +153,7 @@ class Launcher:
         t0 = time.monotonic()
         auth_args = []
         if self.auth:
-            from zswarm.cli import auth
+            from zswarm.launch import auth
 
             self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
             auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
@@ -198,7 +186,16 @@ class Launcher:
                 f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
             )
         progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
-        self.faults = _LauncherFaults(self, sc.launcher_faults(), endpoint, port)
+        self.faults = ProcessFaults(
+            sc.launcher_faults(),
+            Processes(
+                agent=lambda i: self.agents[i],
+                respawn_agent=self._respawn_agent,
+                router=lambda: self.router,
+                restart_router=lambda: self._restart_router(endpoint),
+            ),
+            quiet=self.quiet,
+        )
         try:
             while world.proc.poll() is None:
                 if self.startup_s is None and len(self.ready.up("agent")) >= sc.agents:
@@ -340,79 +337,17 @@ class Launcher:
             module="zswarm.agent",  # the light entry point: no click, no scenario-tree CLI
         )
 
+    def _respawn_agent(self, i: int) -> Child:
+        self.agents[i] = self._spawn_agent(i)
+        return self.agents[i]
+
+    def _restart_router(self, endpoint: str) -> Child:
+        self.router = self.spawn("router", "router", "--listen", endpoint)
+        return self.router
+
     def _say(self, msg: str) -> None:
         if not self.quiet:
             echo(msg)
-
-
-class _LauncherFaults:
-    """The faults only the launcher can do, because it owns the processes: kill, freeze,
-    respawn an agent; kill or restart the router. Timed by the sim time in metrics.csv."""
-
-    def __init__(self, launcher: Launcher, faults: list, endpoint: str, port: int):
-        self.l = launcher
-        self.pending = list(faults)
-        self.endpoint = endpoint
-        self.port = port
-        self.events: list[dict] = []
-        self.killed: set[int] = set()
-        self.frozen: list[tuple[float, Child]] = []  # (thaw at sim time, child)
-        self.router_down = False
-        self._router_back_at: float | None = None  # sim time [s]
-
-    def _event(self, t: float, text: str) -> None:
-        self.events.append({"t": round(t, 3), "kind": "fault", "detail": text})
-        if not self.l.quiet:
-            echo(f"\nfault at t={t:.1f} s: {text}", err=True)
-
-    def step(self, t: float) -> None:
-        for thaw_t, child in list(self.frozen):
-            if t >= thaw_t:
-                signal_group(child.proc, signal.SIGCONT)
-                self.frozen.remove((thaw_t, child))
-                self._event(t, f"thaw {child.name} (pid {child.pid})")
-        if self._router_back_at is not None and t >= self._router_back_at:
-            self._router_back_at = None
-            self.l.router = self.l.spawn("router", "router", "--listen", self.endpoint)
-            self.router_down = False
-            self._event(t, f"router restarted (pid {self.l.router.pid})")
-        while self.pending and self.pending[0].t <= t:
-            f = self.pending.pop(0)
-            if isinstance(f, (Kill, Freeze, Respawn)):
-                i = f.agent
-                child = self.l.agents[i]
-                if isinstance(f, Kill):
-                    self.killed.add(child.pid)
-                    signal_group(child.proc, signal.SIGKILL)
-                    self._event(t, f"kill agent={i} (pid {child.pid}, SIGKILL)")
-                elif isinstance(f, Freeze):
-                    signal_group(child.proc, signal.SIGSTOP)
-                    self.frozen.append((t + f.duration, child))
-                    self._event(t, f"freeze agent={i} (pid {child.pid}, SIGSTOP for {f.duration} s)")
-                else:
-                    if child.proc.poll() is None:
-                        self.killed.add(child.pid)
-                        signal_group(child.proc, signal.SIGKILL)
-                        child.proc.wait()
-                    new = self.l._spawn_agent(i)
-                    self.l.agents[i] = new
-                    self._event(t, f"respawn agent={i} (pid {new.pid})")
-            else:  # router-kill, router-restart
-                self.router_down = True
-                signal_group(self.l.router.proc, signal.SIGKILL)
-                self.l.router.proc.wait()
-                self.l.router.exit_reported = True
-                if isinstance(f, RouterRestart):
-                    self._router_back_at = t + f.down
-                    self._event(t, f"kill router (SIGKILL), back in {f.down} s")
-                else:
-                    self._event(t, "kill router for good (SIGKILL)")
-
-    def release(self) -> None:
-        """Never leave a child stopped: stop_all's SIGTERM must reach it."""
-        for _, child in self.frozen:
-            signal_group(child.proc, signal.SIGCONT)
-        self.frozen.clear()
 
 
 class _Progress:

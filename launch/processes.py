@@ -7,8 +7,22 @@ import os
 import signal
 import socket
 import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
 
 PR_SET_PDEATHSIG = 1
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log_path: Path
+    exit_reported: bool = field(default=False)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
 
 
 def free_port() -> int:

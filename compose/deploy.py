@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from zswarm.scenario import Scenario
+from zswarm.config import Scenario
 
 ROUTER_PORT = 7447
 SCENARIO_IN_CONTAINER = "/etc/zswarm/scenario.json"
@@ -260,6 +260,6 @@ def kube(sc: Scenario, image_prefix: str = "zswarm") -> dict[str, list[dict[str,
 
 
 def to_json_text(sc: Scenario) -> str:
-    from zswarm.scenario import to_json
+    from zswarm.config import to_json
 
     return to_json(sc).decode()

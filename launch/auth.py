@@ -27,73 +27,7 @@ import os
 import secrets
 from pathlib import Path
 
-
-def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict:
-    return {"id": rid, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
-
-
-def access_control(run: str, n: int) -> dict:
-    """Zenoh's ``access_control`` section for run ``run`` with ``n`` agents (users
-    ``world``, ``watch``, ``agent-<i>``)."""
-    k = f"zswarm/{run}"
-    rules, subjects, policies = [], [], []
-
-    def grant(user: str, ingress: dict[str, list[str]], egress: dict[str, list[str]]) -> None:
-        ids = []
-        for flow, table in (("ingress", ingress), ("egress", egress)):
-            for msg, keys in table.items():
-                rid = f"{user}-{flow}-{msg}"
-                rules.append(_rule(rid, flow, [msg], keys))
-                ids.append(rid)
-        subjects.append({"id": user, "usernames": [user]})
-        policies.append({"rules": ids, "subjects": [user]})
-
-    grant(
-        "world",
-        ingress={
-            "put": [f"{k}/agent/*/sensors", f"{k}/agent/*/radio/rx", f"{k}/agent/*/uvdar"],
-            "declare_subscriber": [f"{k}/agent/*/reference", f"{k}/radio/tx/*"],
-            "liveliness_token": [f"{k}/alive/world/0"],
-            "declare_liveliness_subscriber": [f"{k}/alive/agent/*"],
-            "liveliness_query": [f"{k}/alive/agent/*"],
-            "declare_queryable": [f"{k}/scenario"],
-            "reply": [f"{k}/scenario"],
-        },
-        egress={
-            "put": [f"{k}/agent/*/reference", f"{k}/radio/tx/*"],
-            # a publisher sends only where it knows of a subscriber: the world must hear of the agents'
-            # (declarations are checked by the key they declare: an agent subscribes to agent/<i>/**)
-            "declare_subscriber": [f"{k}/agent/*/**"],
-            "liveliness_token": [f"{k}/alive/agent/*"],
-            "reply": [f"{k}/alive/agent/*"],
-            "query": [f"{k}/scenario"],
-        },
-    )
-    grant(
-        "watch",
-        ingress={"declare_liveliness_subscriber": [f"{k}/alive/**"], "liveliness_query": [f"{k}/alive/**"]},
-        egress={"liveliness_token": [f"{k}/alive/**"], "reply": [f"{k}/alive/**"]},
-    )
-    for i in range(n):
-        grant(
-            f"agent-{i}",
-            ingress={
-                "put": [f"{k}/agent/{i}/reference", f"{k}/radio/tx/{i}", f"{k}/radio/direct/{i}"],
-                "declare_subscriber": [f"{k}/agent/{i}/**", f"{k}/radio/direct/*"],
-                "liveliness_token": [f"{k}/alive/agent/{i}"],
-                "declare_liveliness_subscriber": [f"{k}/alive/world/0"],
-                "liveliness_query": [f"{k}/alive/world/0"],
-                "query": [f"{k}/scenario"],
-            },
-            egress={
-                "put": [f"{k}/agent/{i}/sensors", f"{k}/agent/{i}/radio/rx", f"{k}/agent/{i}/uvdar", f"{k}/radio/direct/*"],
-                "declare_subscriber": [f"{k}/agent/*/reference", f"{k}/radio/tx/*", f"{k}/radio/direct/*"],
-                "declare_queryable": [f"{k}/scenario"],
-                "liveliness_token": [f"{k}/alive/world/0"],
-                "reply": [f"{k}/scenario", f"{k}/alive/world/0"],
-            },
-        )
-    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+from zswarm.wire.access import access_control
 
 
 def make(folder: Path, run: str, n: int) -> dict[str, dict[str, str]]:

@@ -1,6 +1,6 @@
 """The world core and every agent's brain in one process: no Zenoh, no OS processes.
 
-The agents are the same :class:`~zswarm.agent.node.Brain` objects the agent processes
+The agents are the same :class:`~zswarm.agent.brain.Brain` objects the agent processes
 run, answering exactly as an agent process does in lockstep (what the radio received,
 then the frame; in its radio slot its state on air, then its reference), so a lockstep
 run in process gives the same metrics as the process graph. It is the reference for what process isolation
@@ -15,9 +15,9 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from zswarm.agent.node import Brain
+from zswarm.agent.brain import Brain
+from zswarm.config import Scenario
 from zswarm.records import Summary
-from zswarm.scenario import Scenario
 from zswarm.wire.messages import Detections, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.core import WorldCore
 

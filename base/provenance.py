@@ -18,8 +18,6 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-import zswarm
-
 #: Distributions whose versions are reported, by the key they get (None if not installed).
 LIBRARIES = {
     "zenoh": "eclipse-zenoh",
@@ -34,7 +32,7 @@ GIT_TIMEOUT_S = 2.0
 
 def source_dir() -> Path:
     """The folder zswarm is imported from (symlinks resolved: a symlink farm points into a checkout)."""
-    return Path(zswarm.__file__).resolve().parent
+    return Path(__file__).resolve().parent  # this file lives in the package root
 
 
 def _git(cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -89,7 +87,7 @@ def machine() -> dict:
 def _provenance() -> dict:
     commit, dirty = git_commit()
     return {
-        "zswarm": zswarm.__version__,
+        "zswarm": library_version("zswarm"),
         "git_commit": commit,
         "git_dirty": dirty,
         "python": platform.python_version(),

@@ -1,0 +1,3 @@
+"""Reading what a run left: the one run-folder reader, the report, the seeds table
+(results/README.md).
+"""

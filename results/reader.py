@@ -1,0 +1,73 @@
+"""The one reader of a run folder: summary.json typed by :class:`zswarm.records.Summary`,
+the CSV files as numpy columns.
+
+The report, the seeds table and the Python API's :class:`~zswarm.launch.api.Result` all
+read through here, so a key the summary gains or a column metrics.csv gains is read the
+same way everywhere.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from zswarm import records
+
+__all__ = ["TEXT_COLUMNS", "read_columns", "read_metrics", "read_summary", "summary_dict"]
+
+#: run-folder CSV columns that hold text, not numbers (metrics.csv: the phase and the
+#: tick's events; trajectory.csv: who flies each UAV)
+TEXT_COLUMNS = ("phase", "events", "control")
+
+
+def read_columns(path: Path | str) -> tuple[list[str], dict[str, np.ndarray]]:
+    """(header, columns) of a run folder's CSV file (metrics.csv, trajectory.csv, seeds.csv):
+    each column a float array ("" and "nan" are NaN) unless it is one of TEXT_COLUMNS or
+    does not parse, then text. A last row caught mid-write (the run still going, or
+    killed) and rows with the wrong number of fields are left out."""
+    text = Path(path).read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        return [], {}
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    cols: dict[str, np.ndarray] = {}
+    for k, name in enumerate(header):
+        vals = [r[k] for r in body]
+        try:
+            if name in TEXT_COLUMNS:
+                raise ValueError(name)
+            cols[name] = np.array([float(v) if v != "" else np.nan for v in vals], dtype=float)
+        except ValueError:
+            cols[name] = np.array(vals, dtype="U64" if not vals else str)
+    return header, cols
+
+
+def read_metrics(path: Path | str) -> np.ndarray:
+    """``metrics.csv`` as a numpy structured array, one field per column (``t`` [s],
+    ``order``, ``groups``, …; ``phase`` as text). Empty (zero rows) when there is no data."""
+    header, cols = read_columns(path)
+    if not header:
+        return np.zeros(0, dtype=[("t", float)])
+    out = np.zeros(len(cols[header[0]]), dtype=[(name, cols[name].dtype) for name in header])
+    for name in header:
+        out[name] = cols[name]
+    return out
+
+
+def read_summary(path: Path | str) -> records.Summary:
+    """A summary.json (or a world's exit record), decoded strictly: a key that
+    :class:`~zswarm.records.Summary` does not know, or a wrong type, raises
+    ``msgspec.ValidationError``; ``OSError`` if the file is missing."""
+    return records.read_summary(Path(path))
+
+
+def summary_dict(summary: records.Summary) -> dict[str, Any]:
+    """The summary as the plain dict summary.json holds (fields left at their default
+    omitted, as written)."""
+    return msgspec.to_builtins(summary)

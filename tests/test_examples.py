@@ -1,0 +1,45 @@
+"""Every file in examples/ runs, as its docstring's quick look says (a new example is
+tested by being there: its docstring must carry a ``python examples/NAME.py ARGS  # a quick
+look`` line)."""
+
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT_DIR, read_summary
+
+pytestmark = pytest.mark.integration
+
+EXAMPLES = sorted((ROOT_DIR / "examples").glob("*.py"))
+#: what an example leaves in its --out folder beyond the run itself
+EXPECT = {"sweep.py": ["sweep.png", "sweep.csv"]}
+
+
+def _quick_args(path) -> list[str]:
+    m = re.search(rf"python examples/{re.escape(path.name)} (.*?)\s+# a quick look", path.read_text())
+    assert m is not None, f"{path.name}: its docstring needs a 'python examples/{path.name} ARGS  # a quick look' line"
+    return m.group(1).split()
+
+
+def test_there_are_examples():
+    assert len(EXAMPLES) >= 2
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
+def test_the_example_runs(tmp_path, path):
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, str(path), *_quick_args(path), "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "order μ̄" in r.stdout
+    for name in EXPECT.get(path.name, []):
+        assert (out / name).stat().st_size > 0
+    if (out / "summary.json").exists():
+        s = read_summary(out)
+        assert s["complete"] and s["controller_errors"] == 0
+    if path.name == "custom_controller.py":
+        assert read_summary(out)["controller"].endswith("custom_controller.py:Cohesion")
