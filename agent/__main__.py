@@ -1,8 +1,9 @@
 """``python -m zswarm.agent`` (and ``zswarm agent``, the same options): one UAV's agent process.
 
 An agent stands alone: every option has an environment variable (``ZSWARM_AGENT_ID``,
-``ZSWARM_RUN``, ``ZSWARM_CONNECT``, ``ZSWARM_LISTEN``), the id may come from a host name
-ending in an ordinal (``agent-7`` → 7, as a Kubernetes StatefulSet names its pods), and
+``ZSWARM_RUN``, ``ZSWARM_CONNECT``, ``ZSWARM_LISTEN``), the id may come from a Kubernetes
+Indexed Job's ``JOB_COMPLETION_INDEX`` or from a host name ending in an ordinal
+(``agent-7`` → 7), and
 without ``--scenario`` it fetches the resolved scenario from the world of its run over
 Zenoh. The launcher starts agents this way: without click and the scenario-tree CLI an
 agent process imports ≈ 0.1 s less and holds ≈ 5 MB less.
@@ -27,6 +28,8 @@ from zswarm.wire.session import (
 )
 
 EXIT_BAD_INPUT = 2
+#: set by Kubernetes in every pod of an Indexed Job (0 … completions − 1)
+ENV_JOB_INDEX = "JOB_COMPLETION_INDEX"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,7 +44,12 @@ def parser() -> argparse.ArgumentParser:
         description="Run one UAV's agent process: sensors in, flocking reference out.",
         epilog="Every option also comes from its environment variable; the id from a host name ending in -<n>.",
     )
-    ap.add_argument("--id", dest="agent_id", default=None, help=f"this UAV's id, 0..N-1 (env {ENV_AGENT_ID}; host name ordinal)")
+    ap.add_argument(
+        "--id",
+        dest="agent_id",
+        default=None,
+        help=f"this UAV's id, 0..N-1 (env {ENV_AGENT_ID}, else {ENV_JOB_INDEX}, else the host name's ordinal)",
+    )
     ap.add_argument(
         "--scenario", dest="scenario_path", type=Path, default=None, help="resolved scenario.json (default: ask the world)"
     )
@@ -71,6 +79,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     a = ap.parse_args(argv)
     env = os.environ
     raw_id = a.agent_id if a.agent_id is not None else env.get(ENV_AGENT_ID)
+    if raw_id is None:  # a pod of a Kubernetes Indexed Job: its completion index is its id
+        raw_id = env.get(ENV_JOB_INDEX)
     if raw_id is None:
         from_host = agent_id_from_hostname(socket.gethostname())
         if from_host is None:

@@ -30,6 +30,7 @@ from zswarm import records
 from zswarm.agent.brain import Brain
 from zswarm.agent.controller import ControllerError
 from zswarm.config import Scenario, ScenarioError, for_run, from_json
+from zswarm.heartbeat import Heartbeat
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     RX_DTYPE,
@@ -212,6 +213,7 @@ def run_agent(
         ]
         # the token comes last: once the world sees it, everything above is in place
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
+        beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
         log.info("agent %d up (%s, %s)", agent_id, sc.pace, sc.resolved_mode)
         t_start = time.monotonic()
         router_lost_at: float | None = None
@@ -242,6 +244,7 @@ def run_agent(
                 rc = 1
         finally:
             done.set()  # callbacks still in flight do nothing more
+            beat.__exit__()
             token.undeclare()
             for s in subs:
                 s.undeclare()

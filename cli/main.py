@@ -234,16 +234,24 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
 )
 @click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
 @click.option("--context", default=None, help="build context relative to the compose file  [default: the current directory]")
+@click.option(
+    "--volume",
+    default=None,
+    metavar="NAME",
+    help="put the run folder in this named volume  [default: ./runs/<run> beside the compose file]",
+)
 @scenario_options
 def compose_cmd(
-    scenario_file, output, run_id, context, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
+    scenario_file, output, run_id, context, volume, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
 ):
     """Write a docker compose file for a swarm: a router, the world, N agents, a report job.
 
     The same SCENARIO_FILE, flags, --set and --fault as zswarm run (-n sets the number of
-    agent services). Health checks on liveliness tokens, restart policies, depends_on with
-    health conditions and deploy keys: the same file serves docker compose up and docker
-    stack deploy."""
+    agent services). scenario.json goes beside the file (bind-mounted into the world), the
+    run folder to ./runs/<run> beside it. `docker compose up` (or podman-compose) returns
+    once the report is written: the router leaves when the run is over. Health checks read
+    each process's heartbeat file; restart policies and deploy keys let the same file serve
+    docker stack deploy. docs/deploy.md has the whole story."""
     import os
 
     from zswarm.compose.deploy import compose, to_yaml
@@ -260,25 +268,43 @@ def compose_cmd(
     out = output.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     ctx = context or os.path.relpath(Path.cwd(), out.parent)
-    doc = compose(sc, context=ctx)
+    if volume is not None and not volume.replace("-", "").replace("_", "").isalnum():
+        raise click.BadParameter(f"{volume!r} is not a volume name (letters, digits, - and _)", param_hint="--volume")
+    doc = compose(sc, context=ctx, volume=volume)
     header = (
         f"# zswarm swarm of {sc.agents} UAVs, run {sc.run_id} ({sc.sensing}, {sc.resolved_mode}, {sc.pace}).\n"
         "# Written by zswarm compose, with scenario.json beside it (the world's config).\n"
-        "# docker compose -f THIS up    |    docker stack deploy -c THIS zswarm\n"
+        "# docker compose -f THIS up --exit-code-from report --abort-on-container-failure    (Compose >= 2.27)\n"
+        "# podman-compose -f THIS up    |    docker stack deploy -c THIS zswarm\n"
     )
     (out.parent / "scenario.json").write_bytes(to_json(sc))
+    where = f"volume {volume}"
+    if volume is None:
+        runs = out.parent / "runs"
+        runs.mkdir(exist_ok=True)
+        runs.chmod(0o1777)  # the containers' user (uid 10001) writes there; sticky, as /tmp
+        where = f"{runs}/{sc.run_id}"
     out.write_text(header + to_yaml(doc))
-    echo(f"wrote {output} and {output.parent / 'scenario.json'} (run {sc.run_id}, {sc.agents} agents)")
+    echo(f"wrote {output} and {output.parent / 'scenario.json'} (run {sc.run_id}, {sc.agents} agents); the run folder: {where}")
 
 
 @cli.command("kube")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True, help="folder for the manifests")
 @click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
+@click.option(
+    "--host-path",
+    default=None,
+    metavar="DIR",
+    help="the run folder on this node's DIR (a single-node cluster)  [default: a PersistentVolumeClaim]",
+)
 @scenario_options
-def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree):
-    """Write Kubernetes manifests for a swarm: the scenario as a ConfigMap, a router
-    Deployment + Service, the world as a Job, the agents as one StatefulSet (pod agent-<i>
-    is agent i). Apply them with kubectl apply -f DIR."""
+def kube_cmd(
+    scenario_file, output, run_id, host_path, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
+):
+    """Write Kubernetes manifests for a swarm that finishes: the scenario as a ConfigMap,
+    the run folder's claim, the router (a Job + Service that leaves when the run is over),
+    the world (a Job), the agents (one Indexed Job: the pod with completion index i is
+    agent i) and a report Job. Apply them with kubectl apply -f DIR."""
     from zswarm.compose.deploy import kube, to_yaml
     from zswarm.wire.keys import check_run_id
 
@@ -290,7 +316,9 @@ def kube_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvdar_ca
     if sc.launcher_faults():
         raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
     output.mkdir(parents=True, exist_ok=True)
-    manifests = kube(sc)
+    if host_path is not None and not host_path.startswith("/"):
+        raise click.BadParameter(f"{host_path!r} is not an absolute path", param_hint="--host-path")
+    manifests = kube(sc, host_path=host_path)
     for name, docs in manifests.items():
         (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
     echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
@@ -356,21 +384,48 @@ def _stop_group(proc: subprocess.Popen) -> None:
 
 
 @cli.command()
-@click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option(
     "--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True, help="the figures' file format"
 )
-def report(run_dir, fmt):
+@click.option(
+    "--wait",
+    "wait_s",
+    type=click.FloatRange(min=0),
+    default=0.0,
+    show_default=True,
+    help="wait up to this long [s] for the run to finish (a RUN_DIR/summary.json written after this command started): a report job started beside the world",
+)
+def report(run_dir, fmt, wait_s):
     """Write figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder).
 
     A run that did not finish (no summary.json) is reported from metrics.csv,
     trajectory.csv and the logs, and report.md says so at the top."""
     from zswarm.results.report import ReportError, write_report
 
+    if wait_s > 0:
+        # a summary written after we started: a re-run into the same folder must not be
+        # reported from the previous run's summary
+        started, deadline = time.time(), time.monotonic() + wait_s
+        echo(f"waiting for {run_dir}/summary.json (up to {wait_s:g} s)")
+        while not _written_since(run_dir / "summary.json", started):
+            if time.monotonic() > deadline:
+                echo(f"zswarm: error: {run_dir}: the run did not finish within {wait_s:g} s (no summary.json)", err=True)
+                sys.exit(1)
+            time.sleep(1.0)
+    if not run_dir.is_dir():
+        raise click.UsageError(f"{run_dir}: no such run folder")
     try:
         echo(str(write_report(run_dir, fmt)))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
+
+
+def _written_since(path: Path, t: float) -> bool:
+    try:
+        return path.stat().st_mtime >= t
+    except OSError:
+        return False
 
 
 _CONNECT = click.option(
@@ -415,13 +470,29 @@ def _endpoints(values, flag: str, required: bool = True) -> list[str]:
     default=None,
     help="JSON with Zenoh's transport/auth and access_control sections (zswarm run --auth writes one)",
 )
-def router(listen, connect, auth_config):
+@click.option(
+    "--exit-after-run",
+    "exit_after_run",
+    default=None,
+    metavar="RUN",
+    help="leave once run RUN is over (its world was seen, then no world and no agent token for 5 s): a compose swarm or a Job that finishes",
+)
+def router(listen, connect, auth_config, exit_after_run):
     """Run a Zenoh router (multicast scouting off) on explicit endpoints, optionally linked to other routers."""
     from zswarm.launch.router import main as router_main
+    from zswarm.wire.keys import check_run_id
 
+    if exit_after_run is not None:
+        try:
+            check_run_id(exit_after_run)
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="--exit-after-run") from None
     sys.exit(
         router_main(
-            _endpoints(listen, "--listen", False) or ["tcp/127.0.0.1:7447"], _endpoints(connect, "--connect", False), auth_config
+            _endpoints(listen, "--listen", False) or ["tcp/127.0.0.1:7447"],
+            _endpoints(connect, "--connect", False),
+            auth_config,
+            exit_after_run,
         )
     )
 

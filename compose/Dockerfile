@@ -1,46 +1,72 @@
 # zswarm images, one multi-stage file (build from the repository root):
 #   docker build -f compose/Dockerfile --target agent  -t zswarm-agent .
 #   docker build -f compose/Dockerfile --target world  -t zswarm-world .
-# agent: the flocking brain, the router and the health check, no PyBullet, no rerun (an
-# agent needs neither); world: physics, sensors, the radio medium, and the recorder of
-# the run (it writes recording.rrd, metrics.csv and the reports: it holds the truth).
-FROM python:3.11-slim AS base
+#   docker build -f compose/Dockerfile --target report -t zswarm-report .
+# agent: the flocking brain and the router, no PyBullet, no rerun, no matplotlib (an agent
+# needs none of them); world: physics, sensors, the radio medium and the recorder of the
+# run (rerun-sdk: it writes recording.rrd, metrics.csv, summary.json; no matplotlib);
+# report: the figures and report.md from a run folder (matplotlib; no PyBullet, no rerun).
+# Health checks are a shell test of the heartbeat file each process touches while its
+# Zenoh session is linked and its token declared (zswarm.heartbeat): no interpreter per probe.
+# the source alone: every folder pyproject.toml's package-dir maps into zswarm (tests/test_deploy.py checks)
+FROM scratch AS source
+COPY pyproject.toml README.md /src/
+COPY base /src/base
+COPY wire /src/wire
+COPY config /src/config
+COPY sensors /src/sensors
+COPY world /src/world
+COPY agent /src/agent
+COPY results /src/results
+COPY launch /src/launch
+COPY compose /src/compose
+COPY cli /src/cli
+
+# dependencies first, from pyproject.toml alone: a change of the source reuses their layers
+FROM python:3.11-slim AS deps
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    OPENBLAS_NUM_THREADS=1
-WORKDIR /src
-COPY pyproject.toml README.md ./
-# every folder pyproject.toml's package-dir maps into zswarm (tests/test_deploy.py checks)
-COPY base base
-COPY wire wire
-COPY config config
-COPY sensors sensors
-COPY world world
-COPY agent agent
-COPY results results
-COPY launch launch
-COPY compose compose
-COPY cli cli
+    OPENBLAS_NUM_THREADS=1 \
+    ZSWARM_HEARTBEAT=/tmp/zswarm.heartbeat
 RUN useradd --create-home --uid 10001 zswarm && mkdir /runs && chown zswarm /runs
+WORKDIR /deps
+COPY pyproject.toml ./
+# deps.py [all|nobullet] EXTRA...: pip install the project's dependencies as pyproject.toml
+# lists them, with or without PyBullet, plus the extras named
+RUN printf '%s\n' \
+    'import subprocess, sys, tomllib' \
+    'p = tomllib.load(open("/deps/pyproject.toml", "rb"))["project"]' \
+    'keep_bullet, extras = sys.argv[1] == "all", sys.argv[2:]' \
+    'deps = [d for d in p["dependencies"] if keep_bullet or not d.lower().startswith("pybullet")]' \
+    'deps += [d for e in extras for d in p["optional-dependencies"][e]]' \
+    'subprocess.check_call([sys.executable, "-m", "pip", "install", *deps])' > deps.py
 
-FROM base AS agent
-# the project's own dependencies, read from pyproject.toml, without PyBullet
-RUN python -c "import subprocess, sys, tomllib; deps = [d for d in tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'] if not d.lower().startswith('pybullet')]; subprocess.check_call([sys.executable, '-m', 'pip', 'install', *deps])" \
-    && pip install --no-deps . \
-    && rm -rf /src
+FROM deps AS agent
+RUN python deps.py nobullet
+COPY --from=source /src /src
+RUN pip install --no-deps /src && rm -rf /src
 WORKDIR /home/zswarm
 USER 10001
-# healthy once this agent's liveliness token is visible (ZSWARM_RUN, ZSWARM_CONNECT, ZSWARM_AGENT_ID)
-HEALTHCHECK --interval=10s --timeout=8s --start-period=60s --retries=3 CMD ["zswarm", "health", "--timeout", "5"]
+HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
+    CMD ["sh", "-c", "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"]
 ENTRYPOINT ["python", "-m", "zswarm.agent"]
 
-FROM base AS world
-# the project itself, from this source: its dependency ranges are pinned in pyproject.toml
-# hadolint ignore=DL3013
-RUN pip install ".[viz]" && rm -rf /src
+FROM deps AS world
+RUN python deps.py all record
+COPY --from=source /src /src
+RUN pip install --no-deps /src && rm -rf /src
 WORKDIR /home/zswarm
 USER 10001
-HEALTHCHECK --interval=10s --timeout=8s --start-period=120s --retries=3 CMD ["zswarm", "health", "--role", "world", "--timeout", "5"]
+HEALTHCHECK --interval=10s --timeout=3s --start-period=120s --retries=3 \
+    CMD ["sh", "-c", "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"]
 ENTRYPOINT ["zswarm", "world"]
+
+FROM deps AS report
+RUN python deps.py nobullet report
+COPY --from=source /src /src
+RUN pip install --no-deps /src && rm -rf /src
+WORKDIR /home/zswarm
+USER 10001
+ENTRYPOINT ["zswarm", "report"]

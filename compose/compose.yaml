@@ -1,6 +1,7 @@
 # zswarm swarm of 9 UAVs, run desert9 (gnss, 3d, lockstep).
 # Written by zswarm compose, with scenario.json beside it (the world's config).
-# docker compose -f THIS up    |    docker stack deploy -c THIS zswarm
+# docker compose -f THIS up --exit-code-from report --abort-on-container-failure    (Compose >= 2.27)
+# podman-compose -f THIS up    |    docker stack deploy -c THIS zswarm
 name: "zswarm-desert9"
 services:
   router:
@@ -9,24 +10,26 @@ services:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     entrypoint:
       - "zswarm"
       - "router"
       - "--listen"
       - "tcp/0.0.0.0:7447"
+      - "--exit-after-run"
+      - "desert9"
     healthcheck:
       test:
-        - "CMD"
-        - "python"
-        - "-c"
-        - "import socket; socket.create_connection(('127.0.0.1', 7447), 2)"
+        - "CMD-SHELL"
+        - "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"
       interval: "5s"
       timeout: "3s"
-      retries: 10
-    restart: "unless-stopped"
+      retries: 3
+      start_period: "10s"
+    restart: "on-failure"
     deploy:
       restart_policy:
-        condition: "any"
+        condition: "on-failure"
         delay: "2s"
         max_attempts: 5
   world:
@@ -35,6 +38,7 @@ services:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "world"
+    init: true
     command:
       - "--scenario"
       - "/etc/zswarm/scenario.json"
@@ -43,11 +47,9 @@ services:
     environment:
       ZSWARM_RUN: "desert9"
       ZSWARM_CONNECT: "tcp/router:7447"
-    configs:
-      - source: "scenario"
-        target: "/etc/zswarm/scenario.json"
     volumes:
-      - "runs:/runs"
+      - "./scenario.json:/etc/zswarm/scenario.json:ro"
+      - "./runs:/runs"
     depends_on:
       router:
         condition: "service_healthy"
@@ -63,6 +65,7 @@ services:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-0"
     environment:
       ZSWARM_RUN: "desert9"
@@ -79,13 +82,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-1:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-1"
     environment:
       ZSWARM_RUN: "desert9"
@@ -102,13 +106,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-2:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-2"
     environment:
       ZSWARM_RUN: "desert9"
@@ -125,13 +130,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-3:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-3"
     environment:
       ZSWARM_RUN: "desert9"
@@ -148,13 +154,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-4:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-4"
     environment:
       ZSWARM_RUN: "desert9"
@@ -171,13 +178,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-5:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-5"
     environment:
       ZSWARM_RUN: "desert9"
@@ -194,13 +202,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-6:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-6"
     environment:
       ZSWARM_RUN: "desert9"
@@ -217,13 +226,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-7:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-7"
     environment:
       ZSWARM_RUN: "desert9"
@@ -240,13 +250,14 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   agent-8:
     image: "zswarm-agent:latest"
     build:
       context: ".."
       dockerfile: "compose/Dockerfile"
       target: "agent"
+    init: true
     hostname: "agent-8"
     environment:
       ZSWARM_RUN: "desert9"
@@ -263,26 +274,25 @@ services:
         max_attempts: 5
       resources:
         limits:
-          memory: "128M"
+          memory: "160M"
   report:
-    image: "zswarm-world:latest"
+    image: "zswarm-report:latest"
+    build:
+      context: ".."
+      dockerfile: "compose/Dockerfile"
+      target: "report"
+    init: true
     entrypoint:
       - "zswarm"
       - "report"
       - "/runs/desert9"
+      - "--wait"
+      - "3600"
     volumes:
-      - "runs:/runs"
-    depends_on:
-      world:
-        condition: "service_completed_successfully"
+      - "./runs:/runs"
     restart: "no"
     deploy:
       restart_policy:
         condition: "none"
         delay: "2s"
         max_attempts: 5
-volumes:
-  runs: {}
-configs:
-  scenario:
-    file: "./scenario.json"

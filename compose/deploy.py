@@ -1,11 +1,14 @@
-"""Deployment files for a swarm of standing-alone processes (docker compose, Swarm mode).
+"""Deployment files for a swarm of standing-alone processes (docker compose, Swarm mode, Kubernetes).
 
-:func:`compose` builds the compose document for a resolved scenario: a Zenoh router, the
-world (which records the run into a named volume), one service per agent, and a report
-job once the world has finished; health checks on liveliness tokens (``zswarm health``),
-restart policies, ``depends_on`` with health conditions, and ``deploy`` keys so that the
-same file serves ``docker stack deploy``. :func:`to_yaml` writes it without a YAML library
-(the subset compose needs: mappings, lists, strings, numbers, booleans).
+:func:`compose` builds the compose document for a resolved scenario: a Zenoh router that
+leaves once the run is over, the world, one service per agent, and a report job that
+waits for the world's summary. The scenario reaches the world by a bind mount and the run
+folder goes to a host folder beside the file (``./runs/<run>``), or to a named volume:
+both work the same under ``docker compose`` and ``podman-compose`` (which ignores
+top-level ``configs:`` and ``service_completed_successfully``). Health checks read the
+heartbeat file each process touches (:mod:`zswarm.heartbeat`): no interpreter per probe.
+:func:`kube` gives the same swarm as Kubernetes Jobs that finish. :func:`to_yaml` writes
+YAML without a YAML library (the subset needed: mappings, lists, strings, numbers, booleans).
 """
 
 from __future__ import annotations
@@ -14,17 +17,46 @@ import json
 from typing import Any
 
 from zswarm.config import Scenario
+from zswarm.heartbeat import probe_command
 
 ROUTER_PORT = 7447
 SCENARIO_IN_CONTAINER = "/etc/zswarm/scenario.json"
+#: where the images' processes touch their heartbeat (the Dockerfile sets ZSWARM_HEARTBEAT to it)
+HEARTBEAT_IN_CONTAINER = "/tmp/zswarm.heartbeat"
+#: how long the report job waits for the world's summary [s]
+REPORT_WAIT_S = 3600
+#: the run folder inside the world and report containers
+RUNS_IN_CONTAINER = "/runs"
+
+#: resource requests from the scale bench (bench/RESULTS.md, realtime, N = 100, 2-core VM):
+#: an agent used ≈ 0.33 CPU-s over ≈ 40 s (≈ 10 mCPU), RSS 46 MB (PSS 20 MB); the world
+#: ≈ 10 CPU-s over ≈ 40 s (≈ 0.25 CPU), RSS 380 MB. Requests hold that with margin.
+RESOURCES = {
+    "agent": {"requests": {"cpu": "25m", "memory": "64Mi"}, "limits": {"memory": "160Mi"}},
+    "world": {"requests": {"cpu": "500m", "memory": "512Mi"}, "limits": {"memory": "1Gi"}},
+    "router": {"requests": {"cpu": "100m", "memory": "64Mi"}, "limits": {"memory": "256Mi"}},
+    "report": {"requests": {"cpu": "250m", "memory": "256Mi"}, "limits": {"memory": "1Gi"}},
+}
 
 
-def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm") -> dict[str, Any]:
+def _heartbeat_check(interval: str = "5s", start: str = "30s") -> dict:
+    return {
+        "test": ["CMD-SHELL", probe_command(HEARTBEAT_IN_CONTAINER)],
+        "interval": interval,
+        "timeout": "3s",
+        "retries": 3,
+        "start_period": start,
+    }
+
+
+def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", volume: str | None = None) -> dict[str, Any]:
     """The compose document for ``sc`` (resolved, with a run id). ``context``: the build
-    context (the repository root) relative to where the file will live."""
+    context (the repository root) relative to where the file will live; ``volume``: a named
+    volume for the run folder instead of ``./runs`` beside the file."""
     run = sc.run_id
     endpoint = f"tcp/router:{ROUTER_PORT}"
     env = {"ZSWARM_RUN": run, "ZSWARM_CONNECT": endpoint}
+    runs = f"{volume or './runs'}:{RUNS_IN_CONTAINER}"
 
     def build(target: str) -> dict:
         return {"context": context, "dockerfile": "compose/Dockerfile", "target": target}
@@ -40,23 +72,19 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm") -> 
         "router": {
             "image": f"{image_prefix}-agent:latest",
             "build": build("agent"),
-            "entrypoint": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
-            "healthcheck": {
-                "test": ["CMD", "python", "-c", f"import socket; socket.create_connection(('127.0.0.1', {ROUTER_PORT}), 2)"],
-                "interval": "5s",
-                "timeout": "3s",
-                "retries": 10,
-            },
-            "restart": "unless-stopped",
-            "deploy": deploy("any"),
+            "init": True,
+            "entrypoint": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
+            "healthcheck": _heartbeat_check(start="10s"),
+            "restart": "on-failure",
+            "deploy": deploy("on-failure"),
         },
         "world": {
             "image": f"{image_prefix}-world:latest",
             "build": build("world"),
-            "command": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"/runs/{run}"],
+            "init": True,
+            "command": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
             "environment": dict(env),
-            "configs": [{"source": "scenario", "target": SCENARIO_IN_CONTAINER}],
-            "volumes": ["runs:/runs"],
+            "volumes": [f"./scenario.json:{SCENARIO_IN_CONTAINER}:ro", runs],
             "depends_on": dict(router_up),
             "restart": "on-failure",
             "deploy": deploy("on-failure"),
@@ -66,26 +94,29 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm") -> 
         services[f"agent-{i}"] = {
             "image": f"{image_prefix}-agent:latest",
             "build": build("agent"),
+            "init": True,
             "hostname": f"agent-{i}",
             "environment": {**env, "ZSWARM_AGENT_ID": str(i)},
             "depends_on": dict(router_up),
             "restart": "on-failure",
-            "deploy": deploy("on-failure", "128M"),
+            "deploy": deploy("on-failure", "160M"),
         }
     services["report"] = {
-        "image": f"{image_prefix}-world:latest",
-        "entrypoint": ["zswarm", "report", f"/runs/{run}"],
-        "volumes": ["runs:/runs"],
-        "depends_on": {"world": {"condition": "service_completed_successfully"}},
+        "image": f"{image_prefix}-report:latest",
+        "build": build("report"),
+        "init": True,
+        # it starts with the others and waits for the world's summary itself: no depends_on
+        # (podman-compose does not wait for service_completed_successfully, and podman 4.3
+        # cannot start a container whose dependency has exited)
+        "entrypoint": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+        "volumes": [runs],
         "restart": "no",
         "deploy": deploy("none"),
     }
-    return {
-        "name": f"zswarm-{run}".lower(),
-        "services": services,
-        "volumes": {"runs": {}},
-        "configs": {"scenario": {"file": "./scenario.json"}},
-    }
+    doc: dict[str, Any] = {"name": f"zswarm-{run}".lower(), "services": services}
+    if volume:
+        doc["volumes"] = {volume: {}}
+    return doc
 
 
 def _scalar(v: Any) -> str:
@@ -125,61 +156,90 @@ def to_yaml(doc: Any, indent: int = 0) -> str:
     return "".join(lines)
 
 
-def kube(sc: Scenario, image_prefix: str = "zswarm") -> dict[str, list[dict[str, Any]]]:
-    """Kubernetes manifests for ``sc`` (resolved, with a run id), by file name: the
-    scenario as a ConfigMap, the router (Deployment + Service), the world (a Job), the
-    agents (one StatefulSet of ``sc.agents`` replicas: pod ``agent-<i>`` is agent i, from
-    its host name's ordinal, and a headless Service for their names)."""
+def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Kubernetes manifests for ``sc`` (resolved, with a run id), by file name. Everything
+    is a Job, so the run finishes: the router (with a Service; it leaves once the run is
+    over), the world, the agents as one Indexed Job (``completions = parallelism = N``; the
+    pod with completion index i is agent i; ``restartPolicy: OnFailure``, so an agent that
+    exited 0 is never started again), and a report Job that waits for the world's summary.
+    The run folder is a PersistentVolumeClaim, or ``host_path`` on a single-node cluster."""
     run = sc.run_id
     labels = {"app.kubernetes.io/part-of": "zswarm", "zswarm/run": run}
     endpoint = f"tcp/zswarm-router:{ROUTER_PORT}"
-    env = [{"name": "ZSWARM_RUN", "value": run}, {"name": "ZSWARM_CONNECT", "value": endpoint}]
+    env = [
+        {"name": "ZSWARM_RUN", "value": run},
+        {"name": "ZSWARM_CONNECT", "value": endpoint},
+        {"name": "ZSWARM_HEARTBEAT", "value": HEARTBEAT_IN_CONTAINER},
+    ]
+    security = {"runAsNonRoot": True, "runAsUser": 10001, "fsGroup": 10001}
 
     def meta(name: str, component: str) -> dict:
         return {"name": name, "labels": {**labels, "app.kubernetes.io/component": component}}
 
-    def probe(*health: str, delay: int = 10) -> dict:
+    def heartbeat_probe(delay: int) -> dict:
+        # a shell test of the file's age: no Python, no Zenoh session per probe
         return {
-            "exec": {"command": ["zswarm", "health", *health, "--timeout", "5"]},
+            "exec": {"command": ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)]},
             "initialDelaySeconds": delay,
             "periodSeconds": 10,
-            "timeoutSeconds": 8,
+            "timeoutSeconds": 2,
+            "failureThreshold": 3,
         }
 
+    def job(name: str, component: str, container: dict, volumes: list | None = None, **spec) -> dict:
+        pod: dict[str, Any] = {"restartPolicy": "OnFailure", "securityContext": security, "containers": [container]}
+        if volumes:
+            pod["volumes"] = volumes
+        return {
+            "apiVersion": "batch/v1",
+            "kind": "Job",
+            "metadata": meta(name, component),
+            "spec": {
+                **spec,
+                "template": {"metadata": {"labels": {**labels, "app.kubernetes.io/component": component}}, "spec": pod},
+            },
+        }
+
+    runs_volume = (
+        {"name": "runs", "hostPath": {"path": host_path, "type": "DirectoryOrCreate"}}
+        if host_path
+        else {"name": "runs", "persistentVolumeClaim": {"claimName": "zswarm-runs"}}
+    )
+    runs_mount = {"name": "runs", "mountPath": RUNS_IN_CONTAINER}
     config = {
         "apiVersion": "v1",
         "kind": "ConfigMap",
         "metadata": meta("zswarm-scenario", "scenario"),
         "data": {"scenario.json": to_json_text(sc)},
     }
+    storage = []
+    if not host_path:
+        storage.append(
+            {
+                "apiVersion": "v1",
+                "kind": "PersistentVolumeClaim",
+                "metadata": meta("zswarm-runs", "runs"),
+                # the world writes, then the report reads: one pod at a time
+                "spec": {"accessModes": ["ReadWriteOnce"], "resources": {"requests": {"storage": "1Gi"}}},
+            }
+        )
     router_sel = {"app.kubernetes.io/component": "router", "zswarm/run": run}
     router = [
-        {
-            "apiVersion": "apps/v1",
-            "kind": "Deployment",
-            "metadata": meta("zswarm-router", "router"),
-            "spec": {
-                "replicas": 1,
-                "selector": {"matchLabels": router_sel},
-                "template": {
-                    "metadata": {"labels": {**labels, "app.kubernetes.io/component": "router"}},
-                    "spec": {
-                        "securityContext": {"runAsNonRoot": True, "runAsUser": 10001},
-                        "containers": [
-                            {
-                                "name": "router",
-                                "image": f"{image_prefix}-agent:latest",
-                                "imagePullPolicy": "IfNotPresent",
-                                "command": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
-                                "ports": [{"containerPort": ROUTER_PORT, "name": "zenoh"}],
-                                "readinessProbe": {"tcpSocket": {"port": ROUTER_PORT}, "periodSeconds": 5},
-                                "resources": {"requests": {"cpu": "100m", "memory": "64Mi"}, "limits": {"memory": "256Mi"}},
-                            }
-                        ],
-                    },
-                },
+        job(
+            "zswarm-router",
+            "router",
+            {
+                "name": "router",
+                "image": f"{image_prefix}-agent:latest",
+                "imagePullPolicy": "IfNotPresent",
+                "command": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
+                "env": env,
+                "ports": [{"containerPort": ROUTER_PORT, "name": "zenoh"}],
+                "readinessProbe": {"tcpSocket": {"port": ROUTER_PORT}, "periodSeconds": 5},
+                "resources": RESOURCES["router"],
             },
-        },
+            backoffLimit=3,
+        ),
         {
             "apiVersion": "v1",
             "kind": "Service",
@@ -187,76 +247,60 @@ def kube(sc: Scenario, image_prefix: str = "zswarm") -> dict[str, list[dict[str,
             "spec": {"selector": router_sel, "ports": [{"name": "zenoh", "port": ROUTER_PORT, "targetPort": ROUTER_PORT}]},
         },
     ]
-    world = {
-        "apiVersion": "batch/v1",
-        "kind": "Job",
-        "metadata": meta("zswarm-world", "world"),
-        "spec": {
-            "backoffLimit": 2,
-            "template": {
-                "metadata": {"labels": {**labels, "app.kubernetes.io/component": "world"}},
-                "spec": {
-                    "restartPolicy": "OnFailure",
-                    "securityContext": {"runAsNonRoot": True, "runAsUser": 10001},
-                    "containers": [
-                        {
-                            "name": "world",
-                            "image": f"{image_prefix}-world:latest",
-                            "imagePullPolicy": "IfNotPresent",
-                            "args": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"/runs/{run}"],
-                            "env": env,
-                            "readinessProbe": probe("--role", "world"),
-                            "volumeMounts": [
-                                {"name": "scenario", "mountPath": "/etc/zswarm", "readOnly": True},
-                                {"name": "runs", "mountPath": "/runs"},
-                            ],
-                            "resources": {"requests": {"cpu": "1", "memory": "1Gi"}, "limits": {"memory": "2Gi"}},
-                        }
-                    ],
-                    # the run folder: replace with a PersistentVolumeClaim to keep it after the Job
-                    "volumes": [{"name": "scenario", "configMap": {"name": "zswarm-scenario"}}, {"name": "runs", "emptyDir": {}}],
-                },
-            },
+    world = job(
+        "zswarm-world",
+        "world",
+        {
+            "name": "world",
+            "image": f"{image_prefix}-world:latest",
+            "imagePullPolicy": "IfNotPresent",
+            "args": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
+            "env": env,
+            "readinessProbe": heartbeat_probe(10),
+            "livenessProbe": heartbeat_probe(120),
+            "volumeMounts": [{"name": "scenario", "mountPath": "/etc/zswarm", "readOnly": True}, runs_mount],
+            "resources": RESOURCES["world"],
         },
+        volumes=[{"name": "scenario", "configMap": {"name": "zswarm-scenario"}}, runs_volume],
+        backoffLimit=2,
+    )
+    agents = job(
+        "zswarm-agent",
+        "agent",
+        {
+            "name": "agent",
+            "image": f"{image_prefix}-agent:latest",
+            "imagePullPolicy": "IfNotPresent",
+            "env": env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
+            "livenessProbe": heartbeat_probe(60),
+            "resources": RESOURCES["agent"],
+        },
+        completionMode="Indexed",
+        completions=sc.agents,
+        parallelism=sc.agents,
+        backoffLimit=sc.agents,  # restarts of failed agents, over all indices
+    )
+    report = job(
+        "zswarm-report",
+        "report",
+        {
+            "name": "report",
+            "image": f"{image_prefix}-report:latest",
+            "imagePullPolicy": "IfNotPresent",
+            "command": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+            "volumeMounts": [runs_mount],
+            "resources": RESOURCES["report"],
+        },
+        volumes=[runs_volume],
+        backoffLimit=1,
+    )
+    return {
+        "00-scenario.yaml": [config, *storage],
+        "10-router.yaml": router,
+        "20-world.yaml": [world],
+        "30-agents.yaml": [agents],
+        "40-report.yaml": [report],
     }
-    agent_sel = {"app.kubernetes.io/component": "agent", "zswarm/run": run}
-    agents = [
-        {
-            "apiVersion": "v1",
-            "kind": "Service",
-            "metadata": meta("agent", "agent"),
-            "spec": {"clusterIP": "None", "selector": agent_sel},
-        },
-        {
-            "apiVersion": "apps/v1",
-            "kind": "StatefulSet",
-            "metadata": meta("agent", "agent"),
-            "spec": {
-                "serviceName": "agent",
-                "replicas": sc.agents,
-                "podManagementPolicy": "Parallel",
-                "selector": {"matchLabels": agent_sel},
-                "template": {
-                    "metadata": {"labels": {**labels, "app.kubernetes.io/component": "agent"}},
-                    "spec": {
-                        "securityContext": {"runAsNonRoot": True, "runAsUser": 10001},
-                        "containers": [
-                            {
-                                "name": "agent",
-                                "image": f"{image_prefix}-agent:latest",
-                                "imagePullPolicy": "IfNotPresent",
-                                "env": env,  # the id: pod agent-<i> is agent i
-                                "readinessProbe": probe(),
-                                "livenessProbe": probe(delay=60),
-                                "resources": {"requests": {"cpu": "50m", "memory": "48Mi"}, "limits": {"memory": "128Mi"}},
-                            }
-                        ],
-                    },
-                },
-            },
-        },
-    ]
-    return {"00-scenario.yaml": [config], "10-router.yaml": router, "20-world.yaml": [world], "30-agents.yaml": agents}
 
 
 def to_json_text(sc: Scenario) -> str:

@@ -40,6 +40,8 @@ from zswarm.config.faults import (
     Respawn,
     RouterKill,
     RouterRestart,
+    check_carried_out,
+    tags,
 )
 from zswarm.config.scenario import (
     MODES,
@@ -128,6 +130,7 @@ __all__ = [
     "WORLD_ACTIONS",
     "WifiParams",
     "WindParams",
+    "check_carried_out",
     "decode",
     "derive_d_lim",
     "field_info",
@@ -139,5 +142,6 @@ __all__ = [
     "resolve",
     "schema",
     "set_path",
+    "tags",
     "to_json",
 ]

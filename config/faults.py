@@ -9,7 +9,7 @@ from typing import Annotated, ClassVar
 
 from msgspec import Meta
 
-from zswarm.config.section import _Section
+from zswarm.config.section import ScenarioError, _Section
 from zswarm.config.sections import _check_groups
 
 # --- faults ---------------------------------------------------------------------------------
@@ -140,3 +140,18 @@ Fault = (
 FAULTS_BY_ACTION: dict[str, type] = {c.__struct_config__.tag: c for c in FAULT_TYPES}  # type: ignore[misc]
 LAUNCHER_ACTIONS = tuple(a for a, c in FAULTS_BY_ACTION.items() if c.by == "launcher")
 WORLD_ACTIONS = tuple(a for a, c in FAULTS_BY_ACTION.items() if c.by == "world")
+
+
+def tags(kinds) -> frozenset[str]:
+    """The ``action`` tags of fault classes ``kinds``."""
+    return frozenset(c.__struct_config__.tag for c in kinds)  # type: ignore[attr-defined]
+
+
+def check_carried_out(faults, kinds, side: str) -> None:
+    """ScenarioError naming the first of ``faults`` whose class is not among ``kinds``, the
+    kinds ``side`` (the world, the launcher) carries out: never a silent no-op."""
+    for f in faults:
+        if type(f) not in kinds:
+            raise ScenarioError(
+                f"faults: {side} does not carry out {f.describe()!r} (it does: {', '.join(sorted(tags(kinds)))})", "faults"
+            )

@@ -13,7 +13,8 @@ import signal
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from zswarm.config import Freeze, Kill, Respawn, RouterKill, RouterRestart, ScenarioError
+from zswarm.config import Freeze, Kill, Respawn, RouterKill, RouterRestart
+from zswarm.config.faults import check_carried_out, tags
 from zswarm.launch.console import echo
 from zswarm.launch.processes import Child, signal_group
 
@@ -118,13 +119,9 @@ _DO: dict[type, Callable] = {
 }
 
 #: the fault kinds (``action`` tags) the launcher carries out
-HANDLED: frozenset[str] = frozenset(c.__struct_config__.tag for c in _DO)  # type: ignore[attr-defined]
+HANDLED: frozenset[str] = tags(_DO)
 
 
 def check_handled(faults) -> None:
     """ScenarioError naming the first fault the launcher was given but does not carry out."""
-    for f in faults:
-        if type(f) not in _DO:
-            raise ScenarioError(
-                f"faults: the launcher does not carry out {f.describe()!r} (it does: {', '.join(sorted(HANDLED))})", "faults"
-            )
+    check_carried_out(faults, _DO, "the launcher")

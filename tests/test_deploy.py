@@ -1,7 +1,8 @@
 """Deployment files: the generated compose file validates against the compose-spec schema
-and names only services, volumes and configs it defines; the committed one is what the
-generator writes; the Dockerfile passes hadolint. (Containers cannot run on this machine:
-the files and the commands in them are what is tested.)"""
+and names only services and volumes it defines; the committed one is what the generator
+writes; the Kubernetes manifests validate and follow the run's flow; the Dockerfile passes
+hadolint. (tests/test_containers.py runs the compose file in real containers; Kubernetes
+cannot run here: its manifests are what is tested.)"""
 
 import json
 import re
@@ -39,18 +40,36 @@ def test_compose_file_validates_and_is_self_consistent(tmp_path):
     for name, svc in services.items():
         for dep in svc.get("depends_on", {}):
             assert dep in services, (name, dep)
-        for vol in svc.get("volumes", []):
-            assert vol.split(":")[0] in doc["volumes"], (name, vol)
-        for cfg in svc.get("configs", []):
-            assert cfg["source"] in doc["configs"]
+        for vol in svc.get("volumes", []):  # bind mounts beside the file: podman-compose ignores configs:
+            assert vol.startswith("./"), (name, vol)
         assert "restart" in svc and "restart_policy" in svc["deploy"]
+        assert svc["init"] is True  # an init as PID 1: SIGTERM stops the process, a crash is an exit code
+    assert "configs" not in doc and "volumes" not in doc
+    # the run folder on the host, writable by the containers' user; the router leaves at the run's end
+    assert (tmp_path / "runs").stat().st_mode & 0o1777 == 0o1777
+    assert services["world"]["volumes"] == ["./scenario.json:/etc/zswarm/scenario.json:ro", "./runs:/runs"]
+    assert services["router"]["entrypoint"][-2:] == ["--exit-after-run", "cmp1"]
+    assert services["router"]["restart"] == "on-failure"
+    assert (
+        services["report"]["entrypoint"][:3] == ["zswarm", "report", "/runs/cmp1"]
+        and "--wait" in services["report"]["entrypoint"]
+    )
+    # health checks read the heartbeat file: a shell test, no interpreter per probe
+    assert (
+        services["router"]["healthcheck"]["test"][0] == "CMD-SHELL"
+        and "python" not in services["router"]["healthcheck"]["test"][1]
+    )
     for i in range(4):
         a = services[f"agent-{i}"]
         assert a["environment"] == {"ZSWARM_RUN": "cmp1", "ZSWARM_CONNECT": "tcp/router:7447", "ZSWARM_AGENT_ID": str(i)}
         assert a["depends_on"] == {"router": {"condition": "service_healthy"}}
         assert a["build"]["target"] == "agent" and a["hostname"] == f"agent-{i}"
     assert services["world"]["environment"]["ZSWARM_RUN"] == "cmp1"
-    assert services["report"]["depends_on"] == {"world": {"condition": "service_completed_successfully"}}
+    assert "depends_on" not in services["report"]  # it waits for the world's summary itself
+    # --volume NAME: the run folder in a named volume instead
+    named = _generate(tmp_path / "named" / "compose.yaml", "-n", 2, "--run", "cmp2", "--volume", "zsruns")
+    assert named["volumes"] == {"zsruns": {}} and "zsruns:/runs" in named["services"]["world"]["volumes"]
+    assert not (tmp_path / "named" / "runs").exists()
     # the world's config is the resolved scenario, with the run id and the flags given
     sc = json.loads((tmp_path / "scenario.json").read_text())
     assert sc["run_id"] == "cmp1" and sc["agents"] == 4 and sc["sensing"] == "uvdar" and sc["uvdar"]["max_range"] == 12
@@ -79,13 +98,16 @@ def test_dockerfile_passes_hadolint():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_kube_manifests_validate_and_name_agents_by_pod_ordinal(tmp_path):
-    from zswarm.wire.session import agent_id_from_hostname
+def test_kube_manifests_validate_and_follow_the_run(tmp_path):
+    """100 agents: the manifests pass kubernetes-validate --strict, and the flow holds —
+    ids 0…N−1 exactly once, nothing restarts an agent that exited 0, the report runs
+    after the world, the run folder outlives the pods, probes start no interpreter."""
+    from zswarm.agent.__main__ import parse
 
     res = zswarm("kube", "-n", 100, "--run", "kube100", "-o", tmp_path / "kube")
     assert res.returncode == 0, res.stderr
     files = sorted((tmp_path / "kube").glob("*.yaml"))
-    assert [f.name for f in files] == ["00-scenario.yaml", "10-router.yaml", "20-world.yaml", "30-agents.yaml"]
+    assert [f.name for f in files] == ["00-scenario.yaml", "10-router.yaml", "20-world.yaml", "30-agents.yaml", "40-report.yaml"]
     val = subprocess.run(
         [sys.executable, "-m", "kubernetes_validate", "--strict", *map(str, files)], capture_output=True, text=True
     )
@@ -94,21 +116,69 @@ def test_kube_manifests_validate_and_name_agents_by_pod_ordinal(tmp_path):
     kinds = {(d["kind"], d["metadata"]["name"]) for d in docs}
     assert kinds == {
         ("ConfigMap", "zswarm-scenario"),
-        ("Deployment", "zswarm-router"),
+        ("PersistentVolumeClaim", "zswarm-runs"),
+        ("Job", "zswarm-router"),
         ("Service", "zswarm-router"),
         ("Job", "zswarm-world"),
-        ("Service", "agent"),
-        ("StatefulSet", "agent"),
+        ("Job", "zswarm-agent"),
+        ("Job", "zswarm-report"),
     }
-    sts = next(d for d in docs if d["kind"] == "StatefulSet")
-    assert sts["spec"]["replicas"] == 100 and sts["spec"]["serviceName"] == "agent"
-    # a StatefulSet names its pods <name>-<ordinal>: pod agent-7 flies UAV 7
-    assert agent_id_from_hostname(f"{sts['metadata']['name']}-7") == 7
+    jobs = {d["metadata"]["name"]: d for d in docs if d["kind"] == "Job"}
+    # every workload is a Job whose pods restart only on failure: an agent (or anything) that exits 0 is done
+    assert all(j["spec"]["template"]["spec"]["restartPolicy"] == "OnFailure" for j in jobs.values())
+    agents = jobs["zswarm-agent"]["spec"]
+    assert agents["completionMode"] == "Indexed" and agents["completions"] == agents["parallelism"] == 100
+    # each pod's id is its completion index (Kubernetes sets JOB_COMPLETION_INDEX = 0 … completions − 1)
+    container = agents["template"]["spec"]["containers"][0]
+    assert not any(e["name"] == "ZSWARM_AGENT_ID" for e in container["env"])
+    ids = []
+    for index in range(agents["completions"]):
+        import os
+
+        old = dict(os.environ)
+        try:
+            os.environ.pop("ZSWARM_AGENT_ID", None)
+            os.environ.update({e["name"]: e["value"] for e in container["env"]} | {"JOB_COMPLETION_INDEX": str(index)})
+            ids.append(parse([]).agent_id)
+        finally:
+            os.environ.clear()
+            os.environ.update(old)
+    assert sorted(ids) == list(range(100))
+    # the report waits for the summary the world writes, in the same claim
+    world = jobs["zswarm-world"]["spec"]["template"]["spec"]
+    report = jobs["zswarm-report"]["spec"]["template"]["spec"]
+    out = world["containers"][0]["args"][world["containers"][0]["args"].index("--out") + 1]
+    cmd = report["containers"][0]["command"]
+    assert cmd[:3] == ["zswarm", "report", out] and "--wait" in cmd
+    claim = {"name": "runs", "persistentVolumeClaim": {"claimName": "zswarm-runs"}}
+    assert claim in world["volumes"] and claim in report["volumes"]
+    # the router's Job leaves once the run is over, so the whole run finishes
+    assert jobs["zswarm-router"]["spec"]["template"]["spec"]["containers"][0]["command"][-2:] == ["--exit-after-run", "kube100"]
+    # probes read the heartbeat file in sh, none starts Python or a Zenoh session
+    for j in jobs.values():
+        for c in j["spec"]["template"]["spec"]["containers"]:
+            for probe in (c.get("livenessProbe"), c.get("readinessProbe")):
+                if probe and "exec" in probe:
+                    assert probe["exec"]["command"][:2] == ["sh", "-c"] and "python" not in probe["exec"]["command"][2]
+                    assert not probe["exec"]["command"][2].startswith("zswarm")
+            assert c["resources"]["requests"]["cpu"] and c["resources"]["requests"]["memory"]
     sc = json.loads(next(d for d in docs if d["kind"] == "ConfigMap")["data"]["scenario.json"])
     assert sc["agents"] == 100 and sc["run_id"] == "kube100"
     # the committed example is what the generator writes
+    assert sorted(p.name for p in (ROOT / "compose" / "kube").glob("*.yaml")) == [f.name for f in files]
     for f in files:
         assert f.read_text() == (ROOT / "compose" / "kube" / f.name).read_text(), f.name
+
+
+def test_kube_host_path_for_a_single_node_cluster(tmp_path):
+    res = zswarm("kube", "-n", 3, "--run", "k3", "--host-path", "/srv/zswarm", "-o", tmp_path / "k")
+    assert res.returncode == 0, res.stderr
+    docs = [d for f in sorted((tmp_path / "k").glob("*.yaml")) for d in yaml.safe_load_all(f.read_text())]
+    assert not any(d["kind"] == "PersistentVolumeClaim" for d in docs)
+    world = next(d for d in docs if d["metadata"]["name"] == "zswarm-world")["spec"]["template"]["spec"]
+    assert {"name": "runs", "hostPath": {"path": "/srv/zswarm", "type": "DirectoryOrCreate"}} in world["volumes"]
+    res = zswarm("kube", "-n", 3, "--host-path", "relative/dir", "-o", tmp_path / "k2")
+    assert res.returncode == 2 and "absolute" in res.stderr
 
 
 def test_the_stock_zenohd_config_routes_as_zswarm_router_does(tmp_path):
@@ -147,5 +217,13 @@ def test_the_dockerfile_copies_every_package_folder():
     import tomllib
 
     mapping = tomllib.loads((ROOT_DIR / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
-    copied = set(re.findall(r"^COPY (\S+) \1$", (ROOT_DIR / "compose" / "Dockerfile").read_text(), re.M))
+    text = (ROOT_DIR / "compose" / "Dockerfile").read_text()
+    copied = set(re.findall(r"^COPY (\S+) /src/\1$", text, re.M))
     assert copied == set(mapping.values())
+    # the health checks are the heartbeat probe zswarm.heartbeat writes down (one place per fact)
+    from zswarm.compose.deploy import HEARTBEAT_IN_CONTAINER
+    from zswarm.heartbeat import probe_command
+
+    checks = re.findall(r"^HEALTHCHECK .*\\\n\s+CMD (.*)$", text, re.M)
+    assert checks and all(json.loads(c) == ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)] for c in checks)
+    assert f"ZSWARM_HEARTBEAT={HEARTBEAT_IN_CONTAINER}" in text

@@ -193,3 +193,30 @@ def test_cli_format_option(finished):
     assert (finished / "speed.svg").exists()
     bad = zswarm("report", finished, "--format", "jpg")
     assert bad.returncode == 2 and "jpg" in bad.stderr
+
+
+def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_path):
+    """`zswarm report RUN --wait S`, as the compose and Kubernetes report jobs run it: a
+    summary older than the command (a previous run into the same folder) is not taken;
+    one written while it waits is; none within S is exit 1 with one line."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    old = time.time() - 60
+    os.utime(run / "summary.json", (old, old))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "report", str(run), "--wait", "60"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(3.0)
+    assert proc.poll() is None  # the stale summary is not the run it waits for
+    (run / "summary.json").touch()  # the world writes its summary
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert (run / "report.md").exists() and out.strip().endswith("report.md")
+    r = zswarm("report", tmp_path / "nothing-yet", "--wait", "1.5")
+    assert r.returncode == 1 and r.stderr.strip().count("\n") == 0 and "did not finish within 1.5 s" in r.stderr

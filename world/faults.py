@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from zswarm.config import CameraFail, Degrade, GnssJump, GnssOutage, Gust, Heal, Partition, ScenarioError
+from zswarm.config import CameraFail, Degrade, GnssJump, GnssOutage, Gust, Heal, Partition
+from zswarm.config.faults import check_carried_out, tags
 from zswarm.sensors.medium import Medium
 from zswarm.world.events import Event, EventKind
 
@@ -96,13 +97,9 @@ _END: dict[type, Callable[[FaultTargets, Any], None]] = {
 }
 
 #: the fault kinds (``action`` tags) the world carries out
-HANDLED: frozenset[str] = frozenset(c.__struct_config__.tag for c in _BEGIN)  # type: ignore[attr-defined]
+HANDLED: frozenset[str] = tags(_BEGIN)
 
 
 def check_handled(faults) -> None:
     """ScenarioError naming the first fault the world was given but does not carry out."""
-    for f in faults:
-        if type(f) not in _BEGIN:
-            raise ScenarioError(
-                f"faults: the world does not carry out {f.describe()!r} (it does: {', '.join(sorted(HANDLED))})", "faults"
-            )
+    check_carried_out(faults, _BEGIN, "the world")

@@ -27,6 +27,7 @@ import zenoh
 
 from zswarm import records
 from zswarm.config import Scenario, ScenarioError, for_run, from_json, to_json
+from zswarm.heartbeat import Heartbeat
 from zswarm.provenance import provenance
 from zswarm.wire import keys
 from zswarm.wire.messages import (
@@ -255,6 +256,7 @@ def run_world(
         # agents started with only a run id and an endpoint ask for the scenario here
         queryable = session.declare_queryable(keys.scenario(run), serve_scenario)
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
+        beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
         link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
         subs = [
             session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
@@ -302,6 +304,7 @@ def run_world(
             if recorder is not None:
                 # stopped (SIGTERM, Ctrl-C): the launcher's grace is 5 s, too short to compact safely
                 recorder.close(compact_file=not stop.is_set())
+            beat.__exit__()
             for s in subs:
                 s.undeclare()
             token.undeclare()
@@ -341,4 +344,12 @@ def main(
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     out_dir.mkdir(parents=True, exist_ok=True)
+    if record_path is None:
+        # on its own (a container, another host): the run folder the launcher would leave,
+        # with what the world knows — the resolved scenario and its own log
+        (out_dir / "scenario.json").write_bytes(to_json(sc, provenance()))
+        (out_dir / "logs").mkdir(exist_ok=True)
+        handler = logging.FileHandler(out_dir / "logs" / "world.log")
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+        logging.getLogger().addHandler(handler)
     return run_world(sc, connect, out_dir, stop, record_path, listen)

@@ -1,6 +1,6 @@
 ---
-apiVersion: "apps/v1"
-kind: "Deployment"
+apiVersion: "batch/v1"
+kind: "Job"
 metadata:
   name: "zswarm-router"
   labels:
@@ -8,11 +8,7 @@ metadata:
     "zswarm/run": "kube100"
     "app.kubernetes.io/component": "router"
 spec:
-  replicas: 1
-  selector:
-    matchLabels:
-      "app.kubernetes.io/component": "router"
-      "zswarm/run": "kube100"
+  backoffLimit: 3
   template:
     metadata:
       labels:
@@ -20,9 +16,11 @@ spec:
         "zswarm/run": "kube100"
         "app.kubernetes.io/component": "router"
     spec:
+      restartPolicy: "OnFailure"
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: "router"
           image: "zswarm-agent:latest"
@@ -32,6 +30,15 @@ spec:
             - "router"
             - "--listen"
             - "tcp/0.0.0.0:7447"
+            - "--exit-after-run"
+            - "kube100"
+          env:
+            - name: "ZSWARM_RUN"
+              value: "kube100"
+            - name: "ZSWARM_CONNECT"
+              value: "tcp/zswarm-router:7447"
+            - name: "ZSWARM_HEARTBEAT"
+              value: "/tmp/zswarm.heartbeat"
           ports:
             - containerPort: 7447
               name: "zenoh"

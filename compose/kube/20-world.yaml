@@ -20,6 +20,7 @@ spec:
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: "world"
           image: "zswarm-world:latest"
@@ -34,18 +35,28 @@ spec:
               value: "kube100"
             - name: "ZSWARM_CONNECT"
               value: "tcp/zswarm-router:7447"
+            - name: "ZSWARM_HEARTBEAT"
+              value: "/tmp/zswarm.heartbeat"
           readinessProbe:
             exec:
               command:
-                - "zswarm"
-                - "health"
-                - "--role"
-                - "world"
-                - "--timeout"
-                - "5"
+                - "sh"
+                - "-c"
+                - "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"
             initialDelaySeconds: 10
             periodSeconds: 10
-            timeoutSeconds: 8
+            timeoutSeconds: 2
+            failureThreshold: 3
+          livenessProbe:
+            exec:
+              command:
+                - "sh"
+                - "-c"
+                - "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"
+            initialDelaySeconds: 120
+            periodSeconds: 10
+            timeoutSeconds: 2
+            failureThreshold: 3
           volumeMounts:
             - name: "scenario"
               mountPath: "/etc/zswarm"
@@ -54,13 +65,14 @@ spec:
               mountPath: "/runs"
           resources:
             requests:
-              cpu: "1"
-              memory: "1Gi"
+              cpu: "500m"
+              memory: "512Mi"
             limits:
-              memory: "2Gi"
+              memory: "1Gi"
       volumes:
         - name: "scenario"
           configMap:
             name: "zswarm-scenario"
         - name: "runs"
-          emptyDir: {}
+          persistentVolumeClaim:
+            claimName: "zswarm-runs"

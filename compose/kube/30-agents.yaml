@@ -1,34 +1,17 @@
 ---
-apiVersion: "v1"
-kind: "Service"
+apiVersion: "batch/v1"
+kind: "Job"
 metadata:
-  name: "agent"
+  name: "zswarm-agent"
   labels:
     "app.kubernetes.io/part-of": "zswarm"
     "zswarm/run": "kube100"
     "app.kubernetes.io/component": "agent"
 spec:
-  clusterIP: "None"
-  selector:
-    "app.kubernetes.io/component": "agent"
-    "zswarm/run": "kube100"
----
-apiVersion: "apps/v1"
-kind: "StatefulSet"
-metadata:
-  name: "agent"
-  labels:
-    "app.kubernetes.io/part-of": "zswarm"
-    "zswarm/run": "kube100"
-    "app.kubernetes.io/component": "agent"
-spec:
-  serviceName: "agent"
-  replicas: 100
-  podManagementPolicy: "Parallel"
-  selector:
-    matchLabels:
-      "app.kubernetes.io/component": "agent"
-      "zswarm/run": "kube100"
+  completionMode: "Indexed"
+  completions: 100
+  parallelism: 100
+  backoffLimit: 100
   template:
     metadata:
       labels:
@@ -36,9 +19,11 @@ spec:
         "zswarm/run": "kube100"
         "app.kubernetes.io/component": "agent"
     spec:
+      restartPolicy: "OnFailure"
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: "agent"
           image: "zswarm-agent:latest"
@@ -48,29 +33,21 @@ spec:
               value: "kube100"
             - name: "ZSWARM_CONNECT"
               value: "tcp/zswarm-router:7447"
-          readinessProbe:
-            exec:
-              command:
-                - "zswarm"
-                - "health"
-                - "--timeout"
-                - "5"
-            initialDelaySeconds: 10
-            periodSeconds: 10
-            timeoutSeconds: 8
+            - name: "ZSWARM_HEARTBEAT"
+              value: "/tmp/zswarm.heartbeat"
           livenessProbe:
             exec:
               command:
-                - "zswarm"
-                - "health"
-                - "--timeout"
-                - "5"
+                - "sh"
+                - "-c"
+                - "test \"$(( $(date +%s) - $(stat -c %Y /tmp/zswarm.heartbeat 2>/dev/null || echo 0) ))\" -lt 15"
             initialDelaySeconds: 60
             periodSeconds: 10
-            timeoutSeconds: 8
+            timeoutSeconds: 2
+            failureThreshold: 3
           resources:
             requests:
-              cpu: "50m"
-              memory: "48Mi"
+              cpu: "25m"
+              memory: "64Mi"
             limits:
-              memory: "128Mi"
+              memory: "160Mi"
