@@ -142,6 +142,9 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agent_radio_heard: dict[str, dict[str, int]] | None = None  # direct radio: what each agent received, by sender
     agent_controller_errors: dict[str, int] | None = None  # controller_errors of each agent that had any
     faults_not_done: list[str] | None = None  # scripted faults timed after the run ended ("t=190 kill agent=3")
+    realtime_behind_s: float | None = None  # realtime: the most the world's sim time fell behind the wall clock [s]
+    agents_stopped: list[int] | None = None  # agents the launcher had to stop: still running well after the world exited
+    agent_records_missing: list[int] | None = None  # agents that left no exit record (and were not killed by a scripted fault)
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):

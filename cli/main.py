@@ -111,6 +111,13 @@ def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_
     help="per-process credentials; the router authenticates every session and lets each process use only its own keys (see docs/usage.md)",
 )
 @click.option("--tls", is_flag=True, help="tls/ endpoints: a throw-away CA and router certificate, every link encrypted")
+@click.option(
+    "--agents-start",
+    type=click.Choice(["fork", "exec"]),
+    default="fork",
+    show_default=True,
+    help="fork: agents forked from one process that imported their code once (seconds for hundreds); exec: each agent its own interpreter",
+)
 @scenario_options
 def run(
     scenario_file,
@@ -118,6 +125,7 @@ def run(
     out,
     auth,
     tls,
+    agents_start,
     wifi_burst,
     wifi_partition,
     uvdar_cameras,
@@ -153,9 +161,13 @@ def run(
     rc, done = 0, []
     try:
         if seeds is None:
-            rc = api.run_in(sc, out_dir, quiet=quiet, report=make_report, view_url=view_url, auth=auth, tls=tls)
+            rc = api.run_in(
+                sc, out_dir, quiet=quiet, report=make_report, view_url=view_url, auth=auth, tls=tls, agents_start=agents_start
+            )
         else:
-            for _, rc_one, folder in api.fly_seeds(runs, out_dir, quiet, make_report, view_url, auth, tls):
+            for _, rc_one, folder in api.fly_seeds(
+                runs, out_dir, quiet, make_report, view_url, auth, tls, agents_start=agents_start
+            ):
                 rc = rc or rc_one
                 if (folder / "summary.json").exists():
                     done.append(folder)

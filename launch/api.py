@@ -138,12 +138,14 @@ def run_in(
     auth: bool = False,
     tls: bool = False,
     show_summary: bool = True,
+    agents_start: str = "fork",
 ) -> int:
-    """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``."""
+    """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``.
+    ``agents_start``: "fork" (from a fork server, seconds for hundreds) or "exec" (each its own interpreter)."""
     from zswarm.launch.launcher import Launcher
 
     one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
-    launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary)
+    launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary, agents_start=agents_start)
     try:
         rc = launcher.run()
     finally:
@@ -165,16 +167,17 @@ def run(
     auth: bool = False,
     tls: bool = False,
     check: bool = True,
+    agents_start: str = "fork",
 ) -> Result:
     """Fly ``sc`` with real processes (router, world, one per agent), as ``zswarm run``.
 
     ``out``: the run folder (new or empty; default a new one under ``runs/``);
     ``quiet``: print nothing; ``report``: write report.md and figures; ``auth``/``tls``
-    as the flags. Returns the :class:`Result`; raises :class:`RunError` if the run did not
+    as the flags; ``agents_start`` "fork" or "exec" as ``--agents-start``. Returns the :class:`Result`; raises :class:`RunError` if the run did not
     complete (unless ``check=False``) and ScenarioError on bad input."""
     sc = prepare(sc)
     folder = run_folder(out, sc)
-    rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet)
+    rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, agents_start=agents_start)
     if not (folder / "summary.json").exists():
         raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
     res = Result.read(folder, rc)
@@ -193,6 +196,7 @@ def fly_seeds(
     tls: bool = False,
     show_summary: bool = True,
     announce: bool = True,
+    agents_start: str = "fork",
 ) -> Iterator[tuple[int, int, Path]]:
     """Fly each of ``runs`` (prepared, one seed each) into ``folder/seed-N``, yielding
     (seed, exit code, its folder) after each: the caller keeps what finished if it is
@@ -202,7 +206,10 @@ def fly_seeds(
         sub.mkdir(parents=True, exist_ok=True)
         if announce:
             echo(f"== seed {one.seed} ({k + 1} of {len(runs)}) -> {sub}")
-        rc = run_in(one, sub, quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls, show_summary=show_summary)
+        rc = run_in(
+            one, sub, quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls, show_summary=show_summary,
+            agents_start=agents_start,
+        )  # fmt: skip
         yield one.seed, rc, sub
 
 
@@ -227,6 +234,7 @@ def run_seeds(
     report: bool = False,
     auth: bool = False,
     tls: bool = False,
+    agents_start: str = "fork",
 ) -> SeedsResult:
     """Fly ``sc`` once per seed (``seed-N/`` folders under ``out``) and tabulate them
     (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``: every run that wrote a summary
@@ -243,8 +251,9 @@ def run_seeds(
     results = []
     codes: dict[int, int] = {}
     for seed, rc, sub in fly_seeds(
-        runs, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, announce=not quiet
-    ):
+        runs, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, announce=not quiet,
+        agents_start=agents_start,
+    ):  # fmt: skip
         codes[seed] = rc
         if (sub / "summary.json").exists():
             results.append(Result.read(sub, rc))

@@ -32,12 +32,22 @@ from zswarm import records
 from zswarm.config import Scenario, to_json
 from zswarm.launch.console import echo
 from zswarm.launch.process_faults import Processes, ProcessFaults
-from zswarm.launch.processes import Child, die_with_parent, free_port, signal_group
+from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_port, signal_group
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
 from zswarm.world.metrics import METRIC_COLUMNS
 
 STOP_GRACE_S = 5.0
+#: how agents are started: forked from a fork server (launch/zygote.py) or each exec'd
+AGENTS_START = ("fork", "exec")
+#: How long the agents get to leave on their own once the world has exited [s]: a base, and
+#: more per agent (300 agents exiting at once on two cores took ≈ 6 s to write their records)
+#: A real-time run that falls further behind the wall clock than this [s], or whose real-time
+#: factor is below REALTIME_MIN_RTF, says so (summary warning, progress, world log)
+REALTIME_SLACK_S = 0.5
+REALTIME_MIN_RTF = 0.98
+AGENT_EXIT_BASE_S = 5.0
+AGENT_EXIT_PER_AGENT_S = 0.1
 #: How long the world may take to build its terrain and bodies before the run fails [s].
 WORLD_BUILD_TIMEOUT_S = 600.0
 
@@ -60,8 +70,13 @@ class Launcher:
         auth: bool = False,
         tls: bool = False,
         show_summary: bool = True,
+        agents_start: str = "fork",
     ):
+        if agents_start not in AGENTS_START:
+            raise ValueError(f"agents_start must be one of {AGENTS_START}, got {agents_start!r}")
         self.sc = scenario
+        self.agents_start = agents_start
+        self.forks: ForkServer | None = None  # the fork server, once the first agent is forked
         self.show_summary = show_summary
         self.auth = auth
         self.tls = tls
@@ -121,23 +136,36 @@ class Launcher:
         return False
 
     def stop_all(self) -> None:
-        """SIGTERM every live child's process group, then SIGKILL what is left after a grace."""
+        """SIGTERM every live child's process group, then SIGKILL what is left after a grace.
+        The fork server goes last: it reports its children's exits until they are gone."""
         self._stopping = True
-        for c in self.children:
+        server = self.forks.proc if self.forks is not None else None
+        children = [c for c in self.children if c.proc is not server]
+        for c in children:
             if c.proc.poll() is None:
                 signal_group(c.proc, signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
-        for c in self.children:
+        for c in children:
             try:
                 c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
-        for c in self.children:
+        for c in children:
             if c.proc.poll() is None:
                 signal_group(c.proc, signal.SIGKILL)
-                c.proc.wait()
+                try:
+                    c.proc.wait(timeout=STOP_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    pass
             else:
                 signal_group(c.proc, signal.SIGKILL)  # strays left in a dead child's group
+        if self.forks is not None:
+            self.forks.close()  # no more forks: it exits once its children have
+            try:
+                self.forks.proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                signal_group(self.forks.proc, signal.SIGKILL)
+                self.forks.proc.wait()
 
     # -- the run --------------------------------------------------------------------
 
@@ -230,14 +258,8 @@ class Launcher:
             if world_summary is not None:  # it stopped, but wrote what it had
                 records.write(self.out / "summary.json", self._summary(world_summary, t0))
             return 1
-        # let the agents see the end-of-run frame and leave on their own
-        deadline = time.monotonic() + STOP_GRACE_S
-        for a in self.agents.values():
-            try:
-                a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        summary = self._summary(world_summary if world_summary is not None else records.read_summary(world_record), t0)
+        stopped = self._await_agents()
+        summary = self._summary(world_summary if world_summary is not None else records.read_summary(world_record), t0, stopped)
         if summary.faults_not_done:
             echo(
                 f"warning: the run ended at t={summary.sim_time_s:.1f} s, before {len(summary.faults_not_done)} scripted fault(s): "
@@ -249,8 +271,38 @@ class Launcher:
             echo(format_summary(summary, self.out))
         return 0 if summary.complete else 1
 
-    def _summary(self, world: records.Summary, t0: float) -> records.Summary:
-        """The world's record with what only the launcher knows: processes, agents' records, its faults."""
+    def _await_agents(self) -> list[int]:
+        """Let the agents see the end-of-run frame and leave on their own, within a grace that
+        grows with their number; then stop (SIGTERM, SIGKILL after STOP_GRACE_S) those still
+        running. Returns the ids of the stopped ones."""
+        grace = AGENT_EXIT_BASE_S + AGENT_EXIT_PER_AGENT_S * len(self.agents)
+        deadline = time.monotonic() + grace
+        for a in self.agents.values():
+            try:
+                a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        stopped = sorted(i for i, a in self.agents.items() if a.proc.poll() is None)
+        if stopped:
+            echo(
+                f"warning: agents {stopped} had not exited {grace:.0f} s after the world; stopping them",
+                err=True,
+            )
+            for i in stopped:
+                signal_group(self.agents[i].proc, signal.SIGTERM)
+            until = time.monotonic() + STOP_GRACE_S
+            for i in stopped:
+                try:
+                    self.agents[i].proc.wait(timeout=max(0.0, until - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    signal_group(self.agents[i].proc, signal.SIGKILL)
+                    self.agents[i].proc.wait()
+        return stopped
+
+    def _summary(self, world: records.Summary, t0: float, stopped: list[int] | None = None) -> records.Summary:
+        """The world's record with what only the launcher knows: processes, agents' records, its
+        faults. It is complete only if every agent left its record, or was killed on purpose
+        by a scripted fault (which leaves none), and every agent's exit code is known."""
         pids: dict[str, list[int]] = {}
         for c in self.children:
             pids.setdefault(c.name, []).append(c.pid)
@@ -260,8 +312,19 @@ class Launcher:
             **{name: r.rejected if r is not None else 0 for name, r in agent_records.items()},
         }
         events = sorted([*world.events, *(records.EventRecord(**e) for e in self.faults.events)], key=lambda e: e.t)
+        missing = sorted(i for i, a in self.agents.items() if agent_records[a.name] is None and a.pid not in self.faults.killed)
+        unknown = sorted(i for i, a in self.agents.items() if a.proc.poll() is None)
+        if (missing or unknown) and stopped is not None:  # (a world that died says so itself)
+            echo(
+                f"error: the summary lacks agents' records: {missing or 'none'} left no record, "
+                f"{unknown or 'none'} no exit code; the run is not complete",
+                err=True,
+            )
         return msgspec.structs.replace(
             world,
+            complete=world.complete and not missing and not unknown,
+            agents_stopped=stopped or None,
+            agent_records_missing=missing or None,
             events=events,
             rejected_messages=sum(by_process.values()),
             processes={k: v[0] if len(v) == 1 else v for k, v in pids.items()},
@@ -324,17 +387,40 @@ class Launcher:
 
     def _spawn_agent(self, i: int) -> Child:
         self._record_path(i).unlink(missing_ok=True)  # a respawned agent writes its own
-        return self.spawn(
-            f"agent-{i}",
-            "--id",
-            str(i),
-            "--scenario",
-            str(self.scenario_path),
-            "--connect",
-            self.sc.endpoint,
-            "--record",
-            str(self._record_path(i)),
-            module="zswarm.agent",  # the light entry point: no click, no scenario-tree CLI
+        argv = ["--id", str(i), "--scenario", str(self.scenario_path), "--connect", self.sc.endpoint]
+        argv += ["--record", str(self._record_path(i))]
+        name = f"agent-{i}"
+        if self.agents_start == "fork":
+            return self._fork_agent(name, argv)
+        return self.spawn(name, *argv, module="zswarm.agent")  # the light entry point: no click, no scenario-tree CLI
+
+    def _fork_agent(self, name: str, argv: list[str]) -> Child:
+        """Agent ``name`` forked from the fork server (started with the first agent)."""
+        if self.forks is None:
+            fh = open(self.logs / "zygote.log", "ab", buffering=0)
+            self.forks = ForkServer(lambda cmd: self._popen_pipes(cmd, fh), label=str(self.out))
+            fh.close()
+            self.children.append(Child("zygote", self.forks.proc, self.logs / "zygote.log"))
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            env = {**self.tls_env, **self.credentials.get(name, {})}
+            proc = self.forks.fork(name, argv, self.logs / f"{name}.log", env)
+            child = Child(name, proc, self.logs / f"{name}.log")  # type: ignore[arg-type]  (Popen's part of it)
+            self.children.append(child)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        return child
+
+    @staticmethod
+    def _popen_pipes(cmd: list[str], fh) -> subprocess.Popen:
+        return subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=fh,
+            start_new_session=True,
+            preexec_fn=die_with_parent,
+            env=_child_env(),
         )
 
     def _respawn_agent(self, i: int) -> Child:
@@ -368,6 +454,8 @@ class _Progress:
         self.quiet = quiet
         self.first: tuple[float, float] | None = None  # (sim t, wall) of the first row seen
         self.next_decile = 1
+        self.realtime = sc.pace == "realtime"
+        self._warn_behind_s = 1.0  # the next lag behind the wall clock that is noted (doubling)
         self.bar = None
         self._offset = 0  # how far metrics.csv has been read [bytes]
         self.row: dict | None = None  # the last row read
@@ -426,6 +514,7 @@ class _Progress:
         row = self.row
         if row is None:
             return None
+        self._check_pace(row["t"])  # also when no row came: a stalled world is behind too
         t = row["t"]
         if self.quiet:
             return t
@@ -435,6 +524,20 @@ class _Progress:
             self.next_decile = 10  # the run's end is the 100 % line, whatever the estimate said
             self._lines(row, rtf, final=True)
         return t
+
+    def _check_pace(self, t: float) -> None:
+        """Real time: note when the world's sim time falls 1, 2, 4 … s behind the wall clock."""
+        if not self.realtime or self.first is None:
+            return
+        behind = (time.monotonic() - self.first[1]) - (t - self.first[0])
+        if behind >= self._warn_behind_s:
+            rtf = self.rtf(t)
+            self.note(
+                f"the world is {behind:.1f} s behind real time at sim t={t:.0f} s"
+                + ("" if rtf is None else f" (real-time factor {rtf:.2f})")
+                + ": this run is not keeping real time"
+            )
+            self._warn_behind_s *= 2.0
 
     def _follow_phase(self, row: dict) -> None:
         phase, t = row["phase"], row["t"]
@@ -551,6 +654,16 @@ def warning_lines(s: dict) -> list[str]:
         out.append(f"warning: {s.get('collisions', 0)} collision(s); crashed agents {crashed}: the flight lost UAVs")
     if s.get("order_valid") is False:
         out.append(f"warning: no order value: {s.get('order_invalid_reason')}")
+    behind = s.get("realtime_behind_s") or 0.0
+    if s.get("pace") == "realtime" and (behind > REALTIME_SLACK_S or (s.get("real_time_factor") or 1.0) < REALTIME_MIN_RTF):
+        out.append(
+            f"warning: real time not kept: the world fell {behind:.1f} s behind the wall clock "
+            f"(real-time factor {s.get('real_time_factor')}); timings in this run are not real time"
+        )
+    if s.get("agents_stopped"):
+        out.append(f"warning: agents {s['agents_stopped']} had to be stopped after the run (they did not exit on their own)")
+    if s.get("agent_records_missing"):
+        out.append(f"warning: no exit record from agents {s['agent_records_missing']}: the summary lacks their data")
     if s.get("controller_errors"):
         out.append(f"warning: the controller failed at {s['controller_errors']} control instant(s) (see logs/)")
     return out

@@ -20,7 +20,7 @@ import pytest
 
 from conftest import ROOT_DIR, wait_for, zswarm
 
-pytestmark = pytest.mark.containers
+pytestmark = [pytest.mark.containers, pytest.mark.integration]  # never in the fast set either
 
 CACHE = Path(os.environ.get("ZSWARM_CONTAINER_CACHE", "/var/cache/zswarm-ci"))
 IMAGES = ("agent", "world", "report")

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import msgspec
 import numpy as np
@@ -62,8 +63,8 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert s["radio_delay_p50_ms"] == 0 and s["radio_delay_p99_ms"] == 0
     # each UAV was its own OS process, and each left a log
     pids = s["processes"]
-    assert set(pids) == {"router", "watch", "world", "agent-0", "agent-1", "agent-2", "agent-3"}
-    assert len(set(pids.values())) == 7
+    assert set(pids) == {"router", "watch", "world", "zygote", "agent-0", "agent-1", "agent-2", "agent-3"}
+    assert len(set(pids.values())) == 8  # one OS process each (agents forked from the fork server)
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(4)}
     # measured on the world's wall clock: every control instant answered, in time
     assert s["control_instants"] == 4 * s["ticks"]
@@ -207,9 +208,9 @@ def test_sigterm_to_the_launcher_stops_every_child(run_dir):
     proc = _start_run(run_dir, "-q")
     try:
         _wait_for_flight(run_dir, proc)
-        # the launcher, the world and 3 agents name the run folder (the router does not)
-        assert len(processes_mentioning(str(run_dir))) == 1 + 1 + 3
-        assert len(_survivors(run_dir)) == 1 + 1 + 3 + 1 + 1  # and the router and the watcher, by endpoint
+        # the launcher, the world, the fork server and its 3 agents name the run folder (the router does not)
+        assert len(processes_mentioning(str(run_dir))) == 1 + 1 + 1 + 3
+        assert len(_survivors(run_dir)) == 1 + 1 + 1 + 3 + 1 + 1  # and the router and the watcher, by endpoint
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=30)
     finally:
@@ -217,3 +218,95 @@ def test_sigterm_to_the_launcher_stops_every_child(run_dir):
             proc.kill()
     assert proc.returncode == 130
     assert wait_for(lambda: _survivors(run_dir) == [], 15)
+
+
+def test_a_real_time_run_that_falls_behind_says_so(run_dir):
+    """The world stopped for 2 s mid-flight (SIGSTOP, as an overloaded machine would stall
+    it): the launcher warns while it runs, the summary says how far behind it fell."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--pace", "realtime", "--duration", "8", "--hover", "1",
+         "--no-record", "--out", str(run_dir)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert wait_for(
+        lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 15, 90
+    )
+    world = json.loads((run_dir / "scenario.json").read_text())  # the run is up; find the world's pid
+    pid = next(p for p in processes_mentioning(str(run_dir)) if "world" in open(f"/proc/{p}/cmdline").read())
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(2.0)
+    os.kill(pid, signal.SIGCONT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    s = read_summary(run_dir)
+    assert world["pace"] == "realtime" and 1.5 <= s["realtime_behind_s"] <= 4.0
+    assert "behind real time" in err  # said during the run
+    assert "real time not kept" in out  # and in the summary
+
+
+def test_the_summary_waits_for_every_one_of_fifty_agents(run_dir):
+    """N = 50 on two cores: every agent's record is in the summary (the launcher waits for
+    them with a grace that grows with N), none had to be stopped."""
+    res = zswarm("run", "-n", 50, "--duration", 2, "--hover", 1, "--no-record", "--out", run_dir, "-q", timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    s = read_summary(run_dir)
+    assert s["complete"] and s["agents"] == 50
+    assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(50)}
+    assert len(s["agent_max_rss_mb"]) == len(s["agent_cpu_s"]) == 50
+    assert "agents_stopped" not in s and "agent_records_missing" not in s
+
+
+def test_an_agent_that_leaves_no_record_makes_the_run_incomplete(run_dir, tmp_path):
+    """Agent 1 stops itself (SIGSTOP) at its first flocking instant: it can neither answer
+    nor exit. The launcher waits, stops it (SIGKILL in the end), and the summary says whose
+    record is missing: complete is false, the exit code 1."""
+    law = tmp_path / "stopper.py"
+    law.write_text(
+        "import os, signal\n"
+        "from zswarm.agent.controller import Command, Controller\n"
+        "class Stopper(Controller):\n"
+        "    def decide(self, obs):\n"
+        "        if self.id == 1:\n"
+        "            os.kill(os.getpid(), signal.SIGSTOP)\n"
+        "        return Command.hold(obs)\n"
+    )
+    res = zswarm(
+        "run", "-n", 3, "--pace", "realtime", "--duration", 3, "--hover", 1, "--no-record",
+        "--controller", f"{law}:Stopper", "--out", run_dir, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 1
+    s = read_summary(run_dir)
+    assert s["complete"] is False and s["agent_records_missing"] == [1] and s["agents_stopped"] == [1]
+    assert s["agent_exit_codes"]["agent-1"] == -9 and s["agent_exit_codes"]["agent-0"] == 0
+    assert "agent-1" not in s["agent_max_rss_mb"] and len(s["agent_max_rss_mb"]) == 2
+    assert "no exit record from agents [1]" in res.stdout and "left no record" in res.stderr
+
+
+def test_forked_agents_fly_what_execd_agents_fly(tmp_path):
+    """--agents-start fork (the default) and exec: the same lockstep summary; forked agents
+    are each in a process group of their own, and the fork server never holds a second
+    thread (nothing of Zenoh's runtime is copied into a child)."""
+    summaries = {}
+    for mode in ("exec", "fork"):
+        out = tmp_path / mode
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--seed", "3", "--duration", "6", "--hover", "1",
+             "--no-record", "--agents-start", mode, "--out", str(out), "-q"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        if mode == "fork":
+            log3 = out / "logs" / "agent-3.log"
+            assert wait_for(lambda log3=log3: log3.exists() and "up (" in log3.read_text(), 120)
+            # a forked agent keeps the server's command line (its name, comm, is its own): the server is the first
+            z = min(processes_mentioning("zswarm.launch.zygote"))
+            assert len(os.listdir(f"/proc/{z}/task")) == 1  # single-threaded while its children fly
+            children = [int(c) for c in open(f"/proc/{z}/task/{z}/children").read().split()]
+            assert len(children) == 4 and all(os.getpgid(c) == c for c in children)  # each its own group
+            assert sorted(open(f"/proc/{c}/comm").read().strip() for c in children) == [f"agent-{i}" for i in range(4)]
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        summaries[mode] = read_summary(out)
+    fork, exec_ = summaries["fork"], summaries["exec"]
+    assert "zygote" in fork["processes"] and "zygote" not in exec_["processes"]
+    flight = {k: v for k, v in fork.items() if k not in WALL_CLOCK_KEYS and k != "provenance"}
+    assert flight == {k: v for k, v in exec_.items() if k not in WALL_CLOCK_KEYS and k != "provenance"}

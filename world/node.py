@@ -128,6 +128,8 @@ class ZenohLink:
         self.uv_pubs = [session.declare_publisher(keys.uvdar(run, i), congestion_control=block) for i in range(n)]
         self._tick = -1  # the tick whose "anybody there?" wait is done
         self.clock = ReplyClock(deadline_s)
+        self.max_behind_s = 0.0  # realtime: the most sim time fell behind the wall clock [s]
+        self._warn_behind_s = 1.0  # the next lag that is logged (doubling: 1, 2, 4 … s)
 
     def start(self) -> None:
         self.t0 = time.monotonic()
@@ -214,6 +216,17 @@ class ZenohLink:
         lag = (self.t0 + sim_t) - time.monotonic()
         if lag > 0:
             time.sleep(lag)
+            return
+        # behind the wall clock: a real-time run that cannot keep pace must say so
+        self.max_behind_s = max(self.max_behind_s, -lag)
+        if -lag >= self._warn_behind_s:
+            log.warning(
+                "falling behind real time: sim t=%.1f s is %.1f s behind the wall clock (real-time factor %.2f)",
+                sim_t,
+                -lag,
+                sim_t / max(time.monotonic() - self.t0, 1e-9),
+            )
+            self._warn_behind_s *= 2.0
 
 
 def run_world(
@@ -297,7 +310,11 @@ def run_world(
                 max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             )
             summary = msgspec.structs.replace(
-                summary, **link.clock.stats(time.monotonic()), world_cpu_s=records.cpu_seconds(), provenance=provenance()
+                summary,
+                **link.clock.stats(time.monotonic()),
+                realtime_behind_s=None if lockstep else round(link.max_behind_s, 3),
+                world_cpu_s=records.cpu_seconds(),
+                provenance=provenance(),
             )
             records.write(record_path or out_dir / "summary.json", summary)
             core.close()
