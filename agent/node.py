@@ -278,16 +278,35 @@ def run_agent(
 EXIT_NO_WORLD = 3
 
 
+#: How long one session waits to reach a router when fetching the scenario [ms]; then a new one tries
+FETCH_CONNECT_MS = 10000
+
+
 def fetch_scenario(connect: Endpoints, run: str, timeout_s: float, stop: threading.Event) -> bytes | None:
     """The resolved scenario the world of run ``run`` serves (``keys.scenario``), asked
-    for every half second until ``timeout_s`` [s]; None if it never answered."""
+    for every half second until ``timeout_s`` [s]; None if it never answered.
+
+    Each session waits at most FETCH_CONNECT_MS for a router, then a new one tries: a
+    container restarted after a crash was seen (2 restarts in ~20, podman 4.3) with a
+    first session that never linked to a router that was there all along."""
     deadline = time.monotonic() + timeout_s
-    with open_client(connect) as session:
-        while not stop.is_set() and time.monotonic() < deadline:
-            for reply in session.get(keys.scenario(run), timeout=2.0):
-                if reply.ok is not None:
-                    return reply.ok.payload.to_bytes()
-            stop.wait(0.5)
+    while not stop.is_set() and time.monotonic() < deadline:
+        try:
+            session = open_client(connect, connect_timeout_ms=FETCH_CONNECT_MS)
+        except Exception as e:  # zenoh.ZError: no router within the timeout
+            log.warning(
+                "no router at %s within %.0f s (%s); trying a new session",
+                ", ".join(endpoint_list(connect)),
+                FETCH_CONNECT_MS / 1000,
+                e,
+            )
+            continue
+        with session:
+            while not stop.is_set() and time.monotonic() < deadline:
+                for reply in session.get(keys.scenario(run), timeout=2.0):
+                    if reply.ok is not None:
+                        return reply.ok.payload.to_bytes()
+                stop.wait(0.5)
     return None
 
 

@@ -81,9 +81,12 @@ def router_config(listen: Endpoints, connect: Endpoints = (), auth_file: str | N
     return conf
 
 
-def client_config(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS) -> zenoh.Config:
-    """A client of the router(s) at ``connect``; it waits for them and re-links after a
-    restart. With ``listen`` endpoints it is a peer that others may connect to as well."""
+def client_config(
+    connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS, connect_timeout_ms: int = -1
+) -> zenoh.Config:
+    """A client of the router(s) at ``connect``; it waits for them (``connect_timeout_ms``,
+    −1: without end) and re-links after a restart. With ``listen`` endpoints it is a peer
+    that others may connect to as well."""
     conf = _base_config("peer" if endpoint_list(listen) else "client", lease_ms)
     conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
     if os.environ.get(ENV_TLS_CA):  # tls/ endpoints: the CA that signed the router's certificate
@@ -93,13 +96,15 @@ def client_config(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LE
     if user and password:
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
-    conf.insert_json5("connect/timeout_ms", "-1")
+    conf.insert_json5("connect/timeout_ms", str(connect_timeout_ms))
     if endpoint_list(listen):
         conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
     return conf
 
 
-def open_client(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS) -> zenoh.Session:
+def open_client(
+    connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEASE_MS, connect_timeout_ms: int = -1
+) -> zenoh.Session:
     """Open a client session. Use it as a context manager so it is always closed.
 
     Opening waits for a router without end (``connect/timeout_ms`` −1), inside Zenoh,
@@ -109,10 +114,10 @@ def open_client(connect: Endpoints, listen: Endpoints = (), lease_ms: int = LEAS
     (end the process: there is nothing to close yet); the process's own handlers are back
     once the session is open."""
     if threading.current_thread() is not threading.main_thread():
-        return zenoh.open(client_config(connect, listen, lease_ms))
+        return zenoh.open(client_config(connect, listen, lease_ms, connect_timeout_ms))
     held = {sig: signal.signal(sig, signal.SIG_DFL) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        return zenoh.open(client_config(connect, listen, lease_ms))
+        return zenoh.open(client_config(connect, listen, lease_ms, connect_timeout_ms))
     finally:
         for sig, handler in held.items():
             signal.signal(sig, handler)
