@@ -36,8 +36,9 @@ PAPER = {"gnss": 0.9952, "uvdar": 0.8619}
 
 #: (file, what it is); the first of each sensing is the default scenario
 PRESETS = (
-    ("desert-gnss", "the paper's equations, Table 2 (default)"),
-    ("desert-gnss-fixed", "the paper's text: heading held fixed, Table 2"),
+    ("desert-gnss", "the paper's text: heading held fixed, Table 2, until the border (default)"),
+    ("desert-gnss-fixed", "the same, exactly Table 2's T = 160 s"),
+    ("desert-gnss-equations", "the paper's equations: desired heading SLERPed and sent, Table 2"),
     ("desert-gnss-flown", "the GNSS flight days' code (f051910)"),
     ("desert-uvdar", "the paper's equations, Table 2 (default)"),
     ("desert-uvdar-flown", "the UVDAR flight days' code (b161e2a)"),
@@ -45,8 +46,6 @@ PRESETS = (
 
 #: (preset, setting, value, why it is disputed or assumed)
 SENSITIVITY = (
-    ("desert-gnss", "flocking.heading_law", "flown", "heading mode: the GNSS days' code"),
-    ("desert-gnss", "flocking.heading_law", "fixed", "heading mode: the paper's text"),
     ("desert-gnss", "flocking.d_lim", 10.8, "D_p: the code's λ·d_des, not Table 2's 7.2 m"),
     ("desert-gnss", "gnss.sigma", 0.1, "GNSS σ: assumed 0.3 m (RTK-capable receiver)"),
     ("desert-gnss", "gnss.tau", 2.0, "GNSS τ: assumed 10 s"),
@@ -54,12 +53,11 @@ SENSITIVITY = (
     ("desert-gnss", "tracker.response", "time_optimal", "tracker response: the earlier profile"),
     ("desert-gnss", "control_latency_s", 0.0, "control latency 0: in effect at the instant (zswarm before)"),
     ("desert-gnss", "control_latency_s", 0.02, "control latency: the flown pipeline's worst case (two 100 Hz timers)"),
-    ("desert-gnss", "duration_s", 1200.0, "duration: the code's 1200 s (flies until the border) against Table 2's T = 160 s"),
     ("desert-uvdar", "uvdar.range_model", "visible_leds", "UVDAR range error: the LED-geometry estimate (∝ d²)"),
     ("desert-uvdar", "uvdar.id_swap_rate", 0.01, "UVDAR ID swaps: the earlier assumed 1 % (no source)"),
     ("desert-uvdar", "uvdar.bias_range_rel", 0.05, "UVDAR persistent range bias: the earlier assumed 5 % (no source)"),
     ("desert-uvdar", "uvdar.false_rate_hz", 0.05, "UVDAR phantoms: the earlier assumed 0.05 /s (no source)"),
-    ("desert-uvdar", "flocking.heading_law", "fixed", "heading mode: the UVDAR days' code"),
+    ("desert-uvdar", "flocking.heading_law", "fixed", "heading mode: the paper's text and the UVDAR days' code"),
 )
 
 

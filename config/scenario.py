@@ -90,7 +90,13 @@ class Scenario(_Section, frozen=True, kw_only=True):
     mode: Annotated[Mode, Meta(description="3d, or 2d (θ = π/2, hold altitude)")] | None = None
     pace: Annotated[Pace, Meta(description="lockstep: deterministic, as fast as possible; realtime: wall-clock")] = "lockstep"
     sensing: Annotated[Sensing, Meta(description="gnss: GNSS + Wi-Fi; uvdar: UVDAR only, no radio")] = "gnss"
-    duration_s: Annotated[float, Meta(gt=0, description="flocking time after the hover [s] (paper: 160 s)")] = 160.0
+    duration_s: Annotated[
+        float,
+        Meta(
+            gt=0,
+            description="longest flocking time after the hover [s]: a run ends earlier when a UAV reaches the arena border, as the paper's flights did (Sec. 6); default the authors' code's 1200 s (flocking/duration); Table 2's T = 160 s is how long the shown flight lasted",
+        ),
+    ] = 1200.0
     hover_s: Annotated[float, Meta(ge=0, description="hover after take-off, before flocking [s]")] = 10.0
     takeoff_altitude_m: Annotated[
         float,

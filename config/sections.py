@@ -23,6 +23,11 @@ from zswarm.config.section import _Section
 #: default cut-off follows the table, the value stated for the flights (docs/fidelity.md).
 D_P_TABLE2_M = 7.2
 
+#: The flown safety area (tiagopn/flocking_behavior, tmux_real_experiments/world_desert.yaml,
+#: 8250be2): its four lat/lon corners in local metres (x east, y north) about their
+#: centroid, where the swarm starts (assumed: the start inside the area is not published).
+DESERT_SAFETY_AREA_M: tuple[tuple[float, float], ...] = ((-86.9, 22.1), (60.6, 80.3), (92.8, -20.7), (-66.5, -81.7))
+
 
 class FlockingParams(_Section, frozen=True, kw_only=True):
     """The law's parameters (Amorim et al., JINT 2024, Table 2 defaults).
@@ -56,9 +61,9 @@ class FlockingParams(_Section, frozen=True, kw_only=True):
     heading_law: Annotated[
         Literal["paper", "flown", "fixed"],
         Meta(
-            description="paper: SLERP of the desired heading (the paper's equation); flown: smoothed measured heading + κ2·p_y (the authors' Formation.cpp, fixed_heading: false); fixed: heading held at its start value, motion along a virtual heading re-pinned to the physical one (Formation.cpp, fixed_heading: true)"
+            description="fixed (default: the paper's text, Sec. 3, 'maintain the heading to a desired fixed value'); paper: SLERP of the desired heading (the paper's equation); flown: smoothed measured heading + κ2·p_y (the authors' Formation.cpp, fixed_heading: false); fixed: the heading held at its start value, motion along a virtual heading re-pinned to the physical one (Formation.cpp, fixed_heading: true)"
         ),
-    ] = "paper"
+    ] = "fixed"
     vertical: Annotated[
         Literal["height", "altitude"],
         Meta(
@@ -314,8 +319,10 @@ class ArenaParams(_Section, frozen=True, kw_only=True):
 
     polygon_m: Annotated[
         tuple[tuple[float, float], ...],
-        Meta(description="corners (x east, y north) [m] around the start; empty: no border"),
-    ] = ()
+        Meta(
+            description="corners (x east, y north) [m] around the start (default: the flown desert safety area); empty: no border"
+        ),
+    ] = DESERT_SAFETY_AREA_M
 
     def check(self) -> None:
         if self.polygon_m and len(self.polygon_m) < 3:

@@ -610,7 +610,7 @@ def format_summary(summary: records.Summary, out: Path) -> str:
         f"zswarm run summary  ({out})",
         "-" * 60,
         f"agents              {s['agents']}  ({s['sensing']}, {s['mode']}, {s['pace']}), seed {s['seed']}",
-        f"flight              {f(s['duration_s'], 1)} s flocking after take-off and hover; {f(s.get('sim_time_s'), 1)} s simulated",
+        f"flight              {f(s.get('flight_time_s'), 1)} s flocking (at most {f(s['duration_s'], 1)}) after take-off and hover; {f(s.get('sim_time_s'), 1)} s simulated",
         order_line(s),
         f"order (motion)      {f(s.get('order_steady_state_motion'), 4)}   over the headings the UAVs move along",
         f"order (velocity)    {f(s.get('order_steady_state_velocity'), 4)}   over the directions of their velocities",
@@ -635,9 +635,13 @@ def order_line(s: dict) -> str:
     if s.get("order_valid") is False:
         return f"order (steady)      n/a      {s.get('order_invalid_reason') or 'too few UAVs flying'}"
     mu = s.get("order_steady_state")
-    return (
+    line = (
         f"order (steady)      {'n/a' if mu is None else f'{mu:.4f}'}   mean psi over the last {s.get('order_window_s', 100):g} s"
     )
+    if s.get("heading_law") == "fixed":
+        # the held heading makes the physical headings' ψ the start alignment, whatever the flock does
+        line += " (heading held fixed: this is the start alignment; the velocity line says how they move)"
+    return line
 
 
 def ended_line(s: dict) -> str:

@@ -149,7 +149,7 @@ def test_set_reaches_scenario_json(tmp_path):
 
 
 def test_a_fault_after_the_end_of_the_run_is_refused_or_reported(tmp_path):
-    r = zswarm("run", "-n", "3", "--fault", "t=300 kill agent=2", "--out", str(tmp_path / "never"))
+    r = zswarm("run", "-n", "3", "--duration", "160", "--fault", "t=300 kill agent=2", "--out", str(tmp_path / "never"))
     assert r.returncode == 2 and "would never happen" in r.stderr and "t=200 s" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "never").exists()
     # possible in principle (a slow take-off), but this run ends first: done, and said so

@@ -21,7 +21,7 @@ from zswarm.agent.flocking import (
 from zswarm.agent.perception import NeighbourTable, to_body_frame
 from zswarm.wire.messages import RX_DTYPE
 
-P = FlockingParams()
+P = FlockingParams(heading_law="paper")  # the paper's equations, which most of these tests check
 
 
 def test_defaults_are_table_2_and_d_lim_is_stated():

@@ -133,8 +133,9 @@ def test_faults_are_typed_sorted_and_described_as_before():
 def test_scenario_files_ship_and_resolve():
     g = resolve(load_file(SCENARIOS / "desert-gnss.toml"))
     u = resolve(load_file(SCENARIOS / "desert-uvdar.toml"))
+    assert g.duration_s == 1200 and u.duration_s == 160  # GNSS: until the border, at most the code's 1200 s
     for sc in (g, u):
-        assert sc.agents == 9 and sc.duration_s == 160 and sc.hover_s == 10
+        assert sc.agents == 9 and sc.hover_s == 10
         assert sc.terrain.dune_height_m == 2.5 and sc.start.heading_spread_deg == 15
         assert sc.wind.speed * (1 + 2 * sc.wind.gust_intensity) * 3.6 <= 13.0  # gusts (2σ) to ≈ 12 km/h
     assert (g.sensing, g.mode, u.sensing, u.mode) == ("gnss", "3d", "uvdar", "2d")
@@ -162,7 +163,9 @@ def test_presets_extend_their_experiment_and_state_their_sources(tmp_path):
     assert (flown.flocking.heading_law, flown.flocking.d_lim) == ("flown", 10.8)
     assert (fixed.flocking.heading_law, fixed.flocking.d_lim) == ("fixed", 7.2)
     assert (uv.flocking.heading_law, uv.flocking.kappa1, uv.flocking.kappa2, uv.flocking.d_lim) == ("fixed", 0.6, 0.05, 18.0)
-    assert (base.flocking.heading_law, base.flocking.d_lim, base.tracker.response) == ("paper", 7.2, "mpc")
+    assert (base.flocking.heading_law, base.flocking.d_lim, base.tracker.response) == ("fixed", 7.2, "mpc")
+    eq = resolve(load_file(SCENARIOS / "desert-gnss-equations.toml"))
+    assert eq.flocking.heading_law == "paper" and (eq.duration_s, fixed.duration_s, flown.duration_s) == (1200, 160, 160)
     assert flown.arena == base.arena and flown.gnss == base.gnss and uv.sensing == "uvdar"  # the rest is inherited
     for name in ("desert-gnss-flown", "desert-gnss-fixed", "desert-uvdar-flown"):
         text = (SCENARIOS / f"{name}.toml").read_text()

@@ -57,6 +57,14 @@ from zswarm.world.terrain import Terrain, generate_dunes, height_at
 from zswarm.world.wind import Wind
 
 
+def _heading_law(sc) -> str | None:
+    """The built-in law's heading law as the agents fly it (a ``[controller.params]`` key
+    overrides ``[flocking]``); None for any other controller."""
+    if sc.controller.name != "zswarm.agent.flocking:ProximalFlocking":
+        return None
+    return str(sc.controller.params.get("heading_law", sc.flocking.heading_law))
+
+
 class AgentLink(Protocol):
     """How the core reaches the agents (the node moves the bytes).
 
@@ -457,6 +465,7 @@ class WorldCore:
             mean_nn_distance_m=rounded(acc.window_mean(acc.nn, self.t), 3),
             arena_exit_t_s=self.arena_exit_t,
             arena_exit_edge=self.arena_exit_edge,
+            heading_law=_heading_law(sc),
             agents=self.n,
             sensing=sc.sensing,
             mode=sc.resolved_mode,
