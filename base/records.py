@@ -128,6 +128,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     mean_nn_distance_m: float | None = None  # mean nearest-neighbour distance over μ̄'s window [m]
     arena_exit_t_s: float | None = None  # when a UAV reached the arena's border [s sim time]
     arena_exit_edge: int | None = None  # which border edge (arena.polygon_m corner k → k+1) it reached
+    avoidance_climbs: int | None = None  # times a UAV began to climb over another (the MPC's collision avoidance); None: off
     heading_law: str | None = None  # flocking.heading_law: with "fixed", order_steady_state is the start alignment
     # added by the launcher
     processes: dict[str, int | list[int]] | None = None

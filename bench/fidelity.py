@@ -53,6 +53,7 @@ SENSITIVITY = (
     ("desert-gnss", "tracker.response", "time_optimal", "tracker response: the earlier profile"),
     ("desert-gnss", "control_latency_s", 0.0, "control latency 0: in effect at the instant (zswarm before)"),
     ("desert-gnss", "control_latency_s", 0.02, "control latency: the flown pipeline's worst case (two 100 Hz timers)"),
+    ("desert-gnss", "tracker.avoidance", False, "the MPC's collision avoidance off (zswarm before)"),
     ("desert-uvdar", "uvdar.range_model", "visible_leds", "UVDAR range error: the LED-geometry estimate (∝ d²)"),
     ("desert-uvdar", "uvdar.id_swap_rate", 0.01, "UVDAR ID swaps: the earlier assumed 1 % (no source)"),
     ("desert-uvdar", "uvdar.bias_range_rel", 0.05, "UVDAR persistent range bias: the earlier assumed 5 % (no source)"),

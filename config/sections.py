@@ -357,6 +357,31 @@ class TrackerParams(_Section, frozen=True, kw_only=True):
     heading_gain_per_s: Annotated[
         float, Meta(gt=0, description="mpc response: heading rate per radian of heading error [1/s]")
     ] = 1.1
+    # the MPC tracker's collision avoidance, as flown (world/avoidance.py): on, 2.5 m, 2 s
+    # (tiagopn/flocking_behavior f051910 custom_configs/mpc_tracker.yaml; the rest the MRS
+    # defaults, ctu-mrs/mrs_uav_trackers c08348f config/default/mpc_tracker.yaml l.20-33)
+    avoidance: Annotated[
+        bool,
+        Meta(
+            description="the MPC tracker's collision avoidance: the higher-numbered UAV of a predicted conflict climbs over the other (as flown: on)"
+        ),
+    ] = True
+    avoidance_radius_m: Annotated[
+        float, Meta(gt=0, description="horizontal distance of a predicted conflict [m] (flown: 2.5)")
+    ] = 2.5
+    avoidance_altitude_threshold_m: Annotated[
+        float, Meta(gt=0, description="vertical distance of a predicted conflict [m] (MRS default 2.9)")
+    ] = 2.9
+    avoidance_correction_m: Annotated[
+        float,
+        Meta(gt=0, description="the yielding UAV's altitude floor above the other's predicted altitude [m] (MRS default 3.0)"),
+    ] = 3.0
+    avoidance_timeout_s: Annotated[
+        float, Meta(gt=0, description="a received predicted trajectory older than this is ignored [s] (flown: 2.0)")
+    ] = 2.0
+    avoidance_rate_hz: Annotated[
+        float, Meta(gt=0, le=100, description="predicted trajectories shared over the radio [Hz] (nimbro.yaml: 2)")
+    ] = 2.0
 
 
 class FailsafeParams(_Section, frozen=True, kw_only=True):

@@ -246,7 +246,9 @@ def _dict(s):
 
 @pytest.mark.parametrize("law", ["paper", "flown"])
 def test_2d_mode_flies_one_common_altitude(law):
-    sc = small(sensing="uvdar", agents=5, duration_s=30.0, flocking={"altitude_law_2d": law})
+    # the law's altitude alone: the MPC's collision avoidance climbs over a conflict on
+    # purpose (tests/test_avoidance.py), so it is off here
+    sc = small(sensing="uvdar", agents=5, duration_s=30.0, flocking={"altitude_law_2d": law}, tracker={"avoidance": False})
     assert sc.mode == "2d"
     z = []
 

@@ -44,6 +44,7 @@ from zswarm.sensors.medium import Medium
 from zswarm.wire.messages import Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame, rx_records, rx_row
 from zswarm.world.airframe import Airframe
 from zswarm.world.arena import Arena
+from zswarm.world.avoidance import Avoidance
 from zswarm.world.events import Event, EventKind
 from zswarm.world.failsafe import Control, Supervisor
 from zswarm.world.faults import FaultSchedule, FaultTargets
@@ -158,6 +159,7 @@ class WorldCore:
             airframe=af,
             limits=sc.tracker,
             dt=self.control_dt / self.substeps,
+            avoidance=Avoidance(n, sc.tracker, sc.wifi.range_m, sc.wifi.loss, self.seed) if sc.tracker.avoidance else None,
         )
         self.takeoff_z = float(ground.max() + sc.takeoff_altitude_m)
         self.swarm.set_goals(slice(None), np.column_stack([xy, np.full(n, self.takeoff_z)]), headings)
@@ -466,6 +468,7 @@ class WorldCore:
             arena_exit_t_s=self.arena_exit_t,
             arena_exit_edge=self.arena_exit_edge,
             heading_law=_heading_law(sc),
+            avoidance_climbs=None if self.swarm.avoidance is None else self.swarm.avoidance.climbs,
             agents=self.n,
             sensing=sc.sensing,
             mode=sc.resolved_mode,

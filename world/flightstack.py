@@ -53,19 +53,20 @@ def _limited_motion(e, v, speed, accel, dt):
     return np.where(n > cap, dv * (cap / np.maximum(n, 1e-12)), dv)
 
 
-def _clip_norm(x: np.ndarray, cap: float) -> np.ndarray:
+def _clip_norm(x: np.ndarray, cap: float | np.ndarray) -> np.ndarray:
     """Rows of ``x`` (N, k) scaled down to a norm of at most ``cap``."""
-    if cap == math.inf:
+    if np.ndim(cap) == 0 and cap == math.inf:
         return x
     n = np.sqrt((x * x).sum(axis=1, keepdims=True))
     return np.where(n > cap, x * (cap / np.maximum(n, 1e-12)), x)
 
 
-def cascade_step(e, v, a, gains: tuple[float, float], limits: tuple[float, float, float], dt: float):
+def cascade_step(e, v, a, gains: tuple[float, float], limits: tuple[float | np.ndarray, float, float], dt: float):
     """One step of the MPC-like response for error vectors ``e`` (N, k) [m or rad].
 
     v (N, k) [/s], a (N, k) [/s²]: the reference's velocity and acceleration;
-    gains (position, velocity) [1/s]; limits (speed, acceleration, jerk).
+    gains (position, velocity) [1/s]; limits (speed, acceleration, jerk); the speed may be
+    (N, 1), one per UAV (the collision avoidance's slow-down).
     Desired velocity K_p·e within the speed limit and within √(a_max·|e|) (so that it can
     still stop at the goal: an MPC sees the constraint coming, a plain cascade would
     overshoot), desired acceleration K_v·(v* − v) within the acceleration limit, reached
@@ -110,6 +111,24 @@ class ConstrainedTracker:
         self.heading_accel = np.zeros_like(self.heading)  # [rad/s²]
         self.goal = self.p.copy()
         self.goal_heading = self.heading.copy()
+        #: set by the collision avoidance (world/avoidance.py), else None: a floor under the
+        #: altitude goal (N,) [m] and a factor on the horizontal speed limit (N,)
+        self.z_floor: np.ndarray | None = None
+        self.speed_scale: np.ndarray | None = None
+
+    def goal_in_force(self) -> np.ndarray:
+        """The goal the tracker steers to: the reference, its altitude lifted to the floor."""
+        if self.z_floor is None:
+            return self.goal
+        g = self.goal.copy()
+        g[:, 2] = np.maximum(g[:, 2], self.z_floor)
+        return g
+
+    def _speed(self):
+        """The horizontal speed limit: one number, or (N, 1) under the avoidance's slow-down."""
+        if self.speed_scale is None:
+            return self.limits.speed_mps
+        return self.limits.speed_mps * self.speed_scale[:, None]
 
     def set_goal(self, index, positions, headings) -> None:
         self.goal[index] = positions
@@ -134,9 +153,9 @@ class ConstrainedTracker:
 
     def _step_mpc(self, dt: float) -> None:
         lim = self.limits
-        e = self.goal - self.p
+        e = self.goal_in_force() - self.p
         gains = (lim.position_gain_per_s, CASCADE_DAMPING * lim.position_gain_per_s)
-        horizontal = (lim.speed_mps, lim.accel_mps2, lim.jerk_mps3)
+        horizontal = (self._speed(), lim.accel_mps2, lim.jerk_mps3)
         vertical = (lim.vertical_speed_mps, lim.vertical_accel_mps2, lim.vertical_jerk_mps3)
         v, a = np.empty_like(self.v), np.empty_like(self.a)
         v[:, :2], a[:, :2] = cascade_step(e[:, :2], self.v[:, :2], self.a[:, :2], gains, horizontal, dt)
@@ -157,9 +176,9 @@ class ConstrainedTracker:
 
     def _step_time_optimal(self, dt: float) -> None:
         lim = self.limits
-        e = self.goal - self.p
+        e = self.goal_in_force() - self.p
         dv = np.empty_like(e)
-        dv[:, :2] = _limited_motion(e[:, :2], self.v[:, :2], lim.speed_mps, lim.accel_mps2, dt)
+        dv[:, :2] = _limited_motion(e[:, :2], self.v[:, :2], self._speed(), lim.accel_mps2, dt)
         dv[:, 2:] = _limited_motion(e[:, 2:], self.v[:, 2:], lim.vertical_speed_mps, lim.vertical_accel_mps2, dt)
         self.a = dv / dt
         self.v = self.v + dv

@@ -15,6 +15,7 @@ import numpy as np
 from zswarm.config import TrackerParams
 from zswarm.geometry import matvec_t
 from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
+from zswarm.world.avoidance import Avoidance
 from zswarm.world.bullet import Scene
 from zswarm.world.flightstack import (
     ConstrainedTracker,
@@ -53,6 +54,7 @@ class Swarm:
         limits: TrackerParams | None = None,
         gains: SE3Gains | None = None,
         dt: float = 0.01,
+        avoidance: Avoidance | None = None,
     ):
         self.af = airframe or Airframe()
         self.gains = gains or SE3Gains()
@@ -64,6 +66,7 @@ class Swarm:
         self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerParams())
         self.rpm = np.full((self.n, 4), self.af.rpm_min)
         self.controller = SE3Controller(self.n, self.af, self.gains, dt)
+        self.avoidance = avoidance  # the MPC tracker's collision avoidance, or None (off)
         self.crashed = np.zeros(self.n, dtype=bool)
         #: landing: terrain contact ends the landing (motors off), it is not a crash
         self.landing = np.zeros(self.n, dtype=bool)
@@ -93,6 +96,8 @@ class Swarm:
         """One physics step. ``ground_height`` (N,) [m] marks UAVs > 0.5 m above it airborne."""
         s = self.state
         omega_body = matvec_t(s.R, self._omega_world)  # no BLAS: see zswarm.geometry
+        if self.avoidance is not None:
+            self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed)
         self.tracker.step(self.dt)
         tr = self.tracker
         wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)
