@@ -619,7 +619,7 @@ def format_summary(summary: records.Summary, out: Path) -> str:
         f"flock centre        moved {f(s.get('centre_displacement_m'), 1)} m, {f(s.get('centre_speed_mps'), 2)} m/s; {ended_line(s)}",
         f"min pair distance   {f(s['min_pair_distance_m'], 2)} m",
         f"min clearance       {f(s['min_terrain_clearance_m'], 2)} m above terrain",
-        f"collisions          {s['collisions']}   crashed agents: {s['crashed_agents'] or 'none'}",
+        f"collisions          {s['collisions']}   crashed agents: {s['crashed_agents'] or 'none'}{climbs_text(s)}",
         f"radio               {s.get('radio_delivered', 0)} of {s.get('radio_sent', 0)} receptions delivered",
         f"rejected messages   {s.get('rejected_messages', 0)}   silent agent-ticks: {s.get('silent_agent_ticks', 0)}",
         f"wall time           {f(s['wall_time_s'], 1)} s   real-time factor {f(s['real_time_factor'], 2)}",
@@ -628,6 +628,12 @@ def format_summary(summary: records.Summary, out: Path) -> str:
     ]
     lines += warning_lines(s)
     return "\n".join(lines)
+
+
+def climbs_text(s: dict) -> str:
+    """How often the MPC's collision avoidance lifted a UAV over another (absent when it was off)."""
+    n = s.get("avoidance_climbs")
+    return "" if n is None else f"; avoidance climbs: {n}"
 
 
 def order_line(s: dict) -> str:

@@ -134,3 +134,93 @@ def test_the_closed_form_prediction_follows_the_tracker_it_predicts():
         tr.step(0.01)
     err = np.abs(np.array(seen) - pred).max()
     assert err < 0.02  # within 2 cm of a 12 cm step
+
+
+def test_a_far_goal_is_predicted_within_the_speed_limits():
+    p = np.array([[0.0, 0.0, 2.0]])
+    goal = np.array([[30.0, 0.0, 12.0]])
+    pred = av.predict(p, np.zeros_like(p), goal, LIM)[0]
+    h = np.hypot(pred[:, 0] - p[0, 0], pred[:, 1] - p[0, 1])
+    assert np.all(h <= LIM.speed_mps * av._T + 1e-9)
+    assert np.all(np.abs(pred[:, 2] - p[0, 2]) <= LIM.vertical_speed_mps * av._T + 1e-9)
+    assert h[-1] == pytest.approx(LIM.speed_mps * av._T[-1])  # 7.8 s at 1 m/s, still on its way
+
+
+def test_the_pairs_kept_between_publications_hold_every_conflict():
+    # random swarms with goals near and far: every pair with an inflated conflict over the
+    # whole horizon, found by brute force, is among the pairs the avoidance checks
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = 12
+        p = np.column_stack([rng.uniform(-15, 15, (n, 2)), rng.uniform(3, 8, n)])
+        tr = ConstrainedTracker(p, np.zeros(n), LIM)
+        tr.set_goal(slice(None), p + rng.normal(0, 1, (n, 3)) * rng.choice([0.3, 10.0], (n, 1)), np.zeros(n))
+        a = av.Avoidance(n, LIM, range_m=100.0, loss=0.0, seed=1)
+        fly = np.ones(n, dtype=bool)
+        for k in range(50):  # 0.5 s: one publication, then checks as the tracker moves on
+            a.update(k * 0.01, 0.01, tr, fly)
+            tr.step(0.01)
+            if k % 10 == 0:
+                kept = set(zip(a._near_i.tolist(), a._near_j.tolist()))
+                for i in range(n):
+                    for j in range(n):
+                        if i != j:
+                            other = a.pubs[j, a.rx_slot[i, j]][None]
+                            if av.conflicts(
+                                a.own[i][None], other, LIM.avoidance_radius_m + 1.0, LIM.avoidance_altitude_threshold_m + 1.0
+                            ).any():
+                                assert (i, j) in kept
+
+
+def _two_at(a, first_meeting: int | None):
+    """uav 0 at rest at the origin; uav 1's prediction far away until point ``first_meeting``."""
+    a.own = np.zeros((2, av.HORIZON, 3))
+    a.own[:, :, 2] = 5.0
+    a.own[1, :, 0] = 100.0
+    if first_meeting is not None:
+        a.own[1, first_meeting:, 0] = 0.0
+    a.pubs[:, 0] = a.own
+    a.pub_reach[:, 0] = av._reach(a.own)
+    a.rx_slot[:] = 0
+    a._near_i, a._near_j = np.array([0, 1]), np.array([1, 0])
+
+
+def test_the_slow_down_rises_at_once_and_falls_only_after_2_s():
+    a = av.Avoidance(2, LIM, range_m=100.0, loss=0.0, seed=1)
+    flying, z = np.ones(2, dtype=bool), np.full(2, 5.0)
+    f20 = float(av.slow_down_factor(np.array([20]))[0])
+    for t, meet, slow in ((0.0, 0, 1.0), (1.0, 20, 1.0), (1.9, 20, 1.0), (2.1, 20, f20), (2.2, None, f20)):
+        _two_at(a, meet)
+        a.rx_t[:] = t
+        a._check(t, flying, z)
+        assert a.slow[0] == pytest.approx(slow), t
+    assert not a.slowing.any()  # no conflict now: the held factor is not applied
+
+
+def test_a_far_conflict_keeps_a_climb_but_does_not_start_one_and_a_lower_one_does_not_lower_it():
+    n = 2
+    lim = LIM
+    a = av.Avoidance(n, lim, range_m=100.0, loss=0.0, seed=1)
+    _two_at(a, 30)  # they meet 30 points ahead: beyond the 25 that start a climb
+    a.rx_t[:] = 0.0
+    a._check(0.1, np.ones(n, dtype=bool), np.full(n, 5.0))
+    assert a.yielding.tolist() == [False, True] and a.floor[1] == -math.inf  # yielding, no climb yet
+    a.floor[1] = 9.0
+    a.own[1, :, 0] = 0.0  # now near: the lift would be 5 + 3 = 8 m, below the floor in force
+    a.pubs[:, 0] = a.own
+    a.pub_reach[:, 0] = av._reach(a.own)
+    a._check(0.2, np.ones(n, dtype=bool), np.full(n, 5.0))
+    assert a.floor[1] == 9.0 and a.climbs == 0
+    # a receiver that does not fly does not yield
+    a._check(0.3, np.array([True, False]), np.full(n, 5.0))
+    assert not a.yielding.any()
+
+
+def test_the_floor_sinks_at_exactly_2_m_per_s():
+    tr = _head_on_tracker()
+    a = av.Avoidance(3, LIM, range_m=100.0, loss=0.0, seed=1)
+    a.floor[:] = [-math.inf, 9.0, -math.inf]
+    a._next_check = a._next_pub = math.inf  # no checks: only the sinking
+    for k in range(50):
+        a.update(k * 0.01, 0.01, tr, np.ones(3, dtype=bool))
+    assert a.floor[1] == pytest.approx(9.0 - 2.0 * 0.5)

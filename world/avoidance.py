@@ -17,11 +17,11 @@ l.3351–3455 (publishing), ``config/default/mpc_tracker.yaml`` l.20–33; the f
 ``tmux_real_experiments/custom_configs/mpc_tracker.yaml`` and ``nimbro.yaml``.
 
 Modelled: the prediction is this emulator's tracker response (critically damped, ω =
-2·position gain: :func:`zswarm.world.flightstack.cascade_step` without its limits) in
-closed form from the current reference state towards the current goal (the MPC, too,
-sees only the current goal), over the 26 points a conflict can act on (25 ahead: beyond
-them nothing climbs or slows down); the own prediction and the check run at 10 Hz, not at
-the MPC's 100 Hz; every UAV publishes at the same instants; the radio drops a copy with
+2·position gain: :func:`zswarm.world.flightstack.cascade_step`) in closed form from the
+current reference state towards the current goal (the MPC, too, sees only the current
+goal), its displacement capped at the speed limits (the cascade's acceleration and jerk
+limits are left out); the own prediction and the check run at 10 Hz, not at the MPC's
+100 Hz; every UAV publishes at the same instants; the radio drops a copy with
 the Wi-Fi link's loss and beyond its range, with no delay (the receiver stamps it on
 receipt, so only the content ages). Not modelled: the climb-rate factor on the speed
 limit (``ascend``: which quantity the solver wrote there in 2021 is not known).
@@ -41,15 +41,15 @@ from zswarm.world.flightstack import CASCADE_DAMPING
 
 assert CASCADE_DAMPING == 4.0, "predict() assumes the critically damped cascade"
 
-#: the MPC's points: the first 0.01 s ahead, then 0.2 s apart (mpc_tracker.yaml dt2 0.2;
-#: dt1 = 1 / mpc_rate); its horizon has 40, of which a conflict acts on the first 26
+#: the MPC's horizon: 40 points, the first 0.01 s ahead, then 0.2 s apart (mpc_tracker.yaml
+#: horizon_len 40, dt2 0.2; dt1 = 1 / mpc_rate)
+HORIZON = 40
 POINT_DT_S = 0.2
 FIRST_POINT_S = 0.01
 #: a conflict further ahead than this many points does not lift the floor (collision_start_climbing)
 START_CLIMBING = 25
 #: slow-down: full within 10 points, none beyond 25 (collision_slow_down_fully / _start)
 SLOW_FULLY, SLOW_START = 10, 25
-HORIZON = max(START_CLIMBING, SLOW_START) + 1
 _T = FIRST_POINT_S + POINT_DT_S * np.arange(HORIZON)  # [s] ahead
 #: the speed limit's share during the manoeuvre (collision_horizontal_speed_coef)
 SPEED_COEF = 0.25
@@ -71,7 +71,14 @@ def predict(p: np.ndarray, v: np.ndarray, goal: np.ndarray, lim: TrackerParams) 
     w = 2.0 * lim.position_gain_per_s  # CASCADE_DAMPING = 4: kv = 4·kp puts both poles at −2·kp
     e = p - goal
     t = _T[None, :, None]
-    return goal[:, None, :] + (e[:, None, :] + (v + w * e)[:, None, :] * t) * np.exp(-w * t)
+    d = -e[:, None, :] + (e[:, None, :] + (v + w * e)[:, None, :] * t) * np.exp(-w * t)  # displacement from p
+    # no further than the speed limits allow (horizontal norm, vertical on its own)
+    h = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+    cap = lim.speed_mps * _T[None, :]
+    d[..., :2] *= np.where(h > cap, cap / np.maximum(h, 1e-12), 1.0)[..., None]
+    vcap = lim.vertical_speed_mps * _T[None, :]
+    d[..., 2] = np.clip(d[..., 2], -vcap, vcap)
+    return p[:, None, :] + d
 
 
 def conflicts(own: np.ndarray, other: np.ndarray, radius: float, threshold: float) -> np.ndarray:
@@ -82,10 +89,10 @@ def conflicts(own: np.ndarray, other: np.ndarray, radius: float, threshold: floa
     return (d[..., 0] ** 2 + d[..., 1] ** 2 < radius * radius) & (np.abs(d[..., 2]) < threshold)
 
 
-def _path_length(traj: np.ndarray) -> np.ndarray:
-    """(N,) [m]: the horizontal length of each trajectory (N, H, 3)."""
-    d = np.diff(traj[:, :, :2], axis=1)
-    return np.sqrt((d * d).sum(axis=2)).sum(axis=1)
+def _reach(traj: np.ndarray) -> np.ndarray:
+    """(N,) [m]: the largest horizontal distance of each trajectory (N, H, 3) from its first point."""
+    d = traj[:, :, :2] - traj[:, :1, :2]
+    return np.sqrt((d * d).sum(axis=2)).max(axis=1)
 
 
 def slow_down_factor(first: np.ndarray) -> np.ndarray:
@@ -108,16 +115,17 @@ class Avoidance:
         # one each receiver holds: rx_slot[i, j] of j's, received at rx_t[i, j]
         self.slots = int(lim.avoidance_timeout_s * lim.avoidance_rate_hz) + 2
         self.pubs = np.full((n, self.slots, HORIZON, 3), np.nan)
-        self.pub_len = np.zeros((n, self.slots))  # each publication's horizontal path length [m]
+        self.pub_reach = np.zeros((n, self.slots))  # each publication's largest horizontal displacement [m]
         self.rx_slot = np.zeros((n, n), dtype=np.intp)
         self.rx_t = np.full((n, n), -math.inf)  # [s]
         self.published = 0
         self.own = np.full((n, HORIZON, 3), np.nan)
         self.floor = np.full(n, -math.inf)  # [m]; -inf: no floor
-        self.slow = np.zeros(n)  # the slow-down factor in force
-        self.slow_t = np.full(n, -math.inf)  # when its largest value was set [s]
+        self.slow = np.zeros(n)  # the held slow-down factor (the source's coef_scaler)
+        self.slow_t = np.full(n, -math.inf)  # when it was last raised [s] (coef_time)
+        self.slowing = np.zeros(n, dtype=bool)  # an inflated conflict somewhere on the horizon
         self.yielding = np.zeros(n, dtype=bool)
-        self.climbs = 0  # times a UAV began to yield (for the summary)
+        self.climbs = 0  # times a UAV began to climb over another (for the summary)
         self._next_pub = 0.0
         self._next_check = 0.0
         self._near_i = self._near_j = np.zeros(0, dtype=np.intp)  # pairs (receiver, sender) to check
@@ -125,20 +133,20 @@ class Avoidance:
     def update(self, t: float, dt: float, tracker, flying: np.ndarray) -> None:
         """Before a tracker step at sim time ``t`` [s] of ``dt`` [s]; ``flying`` (N,) bool."""
         if t + 1e-9 >= self._next_check:
-            self._next_check = t + 1.0 / CHECK_HZ
+            self._next_check += 1.0 / CHECK_HZ
             self.own = predict(tracker.p, tracker.v, tracker.goal_in_force(), self.lim)
             if t + 1e-9 >= self._next_pub:
-                self._next_pub = t + 1.0 / self.lim.avoidance_rate_hz
+                self._next_pub += 1.0 / self.lim.avoidance_rate_hz
                 self._publish(t, flying)
-            self._check(t, flying)
+            self._check(t, flying, tracker.goal[:, 2])
         # a floor the UAV no longer needs sinks back at 2 m/s; far below it is gone
         sink = ~self.yielding & np.isfinite(self.floor)
         if sink.any():
             self.floor[sink] -= FLOOR_DECAY_MPS * dt
             self.floor[sink & (self.floor < tracker.p[:, 2] - 10.0)] = -math.inf
         tracker.z_floor = self.floor
-        scale = SPEED_COEF * self.slow + (1.0 - self.slow)
-        lifted = self.floor > self.own[:, :, 2].min(axis=1)  # climbing over: a quarter of the speed
+        scale = np.where(self.slowing, SPEED_COEF * self.slow + (1.0 - self.slow), 1.0)
+        lifted = self.floor > tracker.goal[:, 2]  # over the desired altitude: a quarter of the speed
         tracker.speed_scale = np.where(lifted, SPEED_COEF, scale)
 
     def _publish(self, t: float, flying: np.ndarray) -> None:
@@ -146,7 +154,7 @@ class Avoidance:
         slot = self.published % self.slots
         self.published += 1
         self.pubs[:, slot] = self.own
-        self.pub_len[:, slot] = _path_length(self.own)
+        self.pub_reach[:, slot] = _reach(self.own)
         p0 = self.own[:, 0, :2]
         d2 = ((p0[:, None, :] - p0[None, :, :]) ** 2).sum(axis=2)
         got = (d2 < self.range_m**2) & flying[None, :] & flying[:, None] & ~np.eye(self.n, dtype=bool)
@@ -155,46 +163,57 @@ class Avoidance:
         self.rx_slot[got] = slot
         self.rx_t[got] = t
         # the pairs worth checking until the next publication: those whose predictions can
-        # come within the inflated radius. Point k of two paths is no nearer than their first
-        # points' distance less both paths' lengths; until the next publication the own
-        # path may grow to what the speed limit allows over the horizon and start up to one
-        # publication period further on
+        # come within the inflated radius. Point k of two predictions is no nearer than their
+        # first points' distance less both displacements; until the next publication the own
+        # prediction stays within the speed limit over the horizon (predict caps it) and its
+        # first point moves at most one publication period at that speed (+10 %: the
+        # tracker's velocity may overshoot its limit a little)
         lim = self.lim
         sender = np.arange(self.n)[None, :]
         start = self.pubs[:, :, 0, :2][sender, self.rx_slot]  # (N, N, 2): the first point of j's copy at i
         gap = np.sqrt(((p0[:, None, :] - start) ** 2).sum(axis=2))
-        reach = lim.avoidance_radius_m + INFLATION_M + lim.speed_mps * (_T[-1] + 1.0 / lim.avoidance_rate_hz)
-        near = np.isfinite(self.rx_t) & (gap < reach + self.pub_len[sender, self.rx_slot])
+        own = 1.1 * lim.speed_mps * (_T[-1] + 1.0 / lim.avoidance_rate_hz)
+        reach = lim.avoidance_radius_m + INFLATION_M + own + self.pub_reach[sender, self.rx_slot]
+        near = np.isfinite(self.rx_t) & (gap < reach)
         self._near_i, self._near_j = np.nonzero(near)
 
-    def _check(self, t: float, flying: np.ndarray) -> None:
+    def _check(self, t: float, flying: np.ndarray, desired_z: np.ndarray) -> None:
         lim = self.lim
-        was = self.yielding
-        self.yielding = np.zeros(self.n, dtype=bool)
         i, j = self._near_i, self._near_j
         keep = ((t - self.rx_t[i, j]) < lim.avoidance_timeout_s) & flying[i]
         i, j = i[keep], j[keep]
-        if i.size == 0:
-            self.slow[:] = 0.0
-            return
+        # the same bound with the own prediction as it is now (most pairs end here, cheaply)
+        slot = self.rx_slot[i, j]
+        gap = np.sqrt(((self.own[i, 0, :2] - self.pubs[j, slot, 0, :2]) ** 2).sum(axis=1))
+        keep = gap < lim.avoidance_radius_m + INFLATION_M + _reach(self.own)[i] + self.pub_reach[j, slot]
+        i, j = i[keep], j[keep]
         own, other = self.own[i], self.pubs[j, self.rx_slot[i, j]]
         slow = conflicts(own, other, lim.avoidance_radius_m + INFLATION_M, lim.avoidance_altitude_threshold_m + INFLATION_M)
-        # a conflict is inside the inflated zone: test those pairs only
+        # a conflict needs the inflated one: test those pairs only
         k = np.nonzero(slow.any(axis=1))[0]
         hit = conflicts(own[k], other[k], lim.avoidance_radius_m, lim.avoidance_altitude_threshold_m)
-        # who yields: the higher name number (uav2 yields to uav1), for a conflict ≤ 25 points ahead
-        yields = hit[:, : START_CLIMBING + 1] & (j[k] < i[k])[:, None]
-        lift = np.where(yields, other[k, : START_CLIMBING + 1, 2] + lim.avoidance_correction_m, -math.inf)
+        # who yields: the higher name number (uav2 yields to uav1), for a conflict anywhere on
+        # the horizon; only one at most 25 points ahead raises the floor
+        yields = hit & (j[k] < i[k])[:, None]
+        lift = np.where(
+            yields[:, : START_CLIMBING + 1], other[k, : START_CLIMBING + 1, 2] + lim.avoidance_correction_m, -math.inf
+        )
+        yielding = np.zeros(self.n, dtype=bool)
+        yielding[i[k][yields.any(axis=1)]] = True
         floor = np.full(self.n, -math.inf)
         np.maximum.at(floor, i[k], lift.max(axis=1, initial=-math.inf))
-        self.yielding = np.isfinite(floor)
-        self.climbs += int(np.count_nonzero(self.yielding & ~was))
-        self.floor = np.where(self.yielding, np.maximum(self.floor, floor), self.floor)
-        # both UAVs of a conflict in the inflated zone slow down; while one lasts, the
-        # largest factor of the last 2 s holds
-        first = np.where(slow.any(axis=1), slow.argmax(axis=1), -1)
-        f = np.zeros(self.n)
-        np.maximum.at(f, i, slow_down_factor(first))
-        held = np.where((t - self.slow_t) < SLOW_HOLD_S, self.slow, 0.0)
-        self.slow_t = np.where((f > 0) & (f >= held), t, self.slow_t)
-        self.slow = np.where(f > 0, np.maximum(f, held), 0.0)
+        # a climb begins where no floor lifted the UAV before
+        self.climbs += int(np.count_nonzero((floor > desired_z) & ~(self.floor > desired_z)))
+        self.yielding = yielding
+        self.floor = np.maximum(self.floor, floor)
+        # both UAVs of a conflict in the inflated zone slow down by how near the first one is;
+        # the factor rises at once and falls only after 2 s (coef_scaler, coef_time)
+        first = np.full(self.n, HORIZON)
+        np.minimum.at(first, i, np.where(slow.any(axis=1), slow.argmax(axis=1), HORIZON))
+        self.slowing = first < HORIZON
+        f = slow_down_factor(np.where(self.slowing, first, -1))
+        up = self.slowing & (f > self.slow)
+        self.slow = np.where(up, f, self.slow)
+        self.slow_t = np.where(up, t, self.slow_t)
+        expired = self.slowing & ((t - self.slow_t) > SLOW_HOLD_S)
+        self.slow = np.where(expired, f, self.slow)

@@ -97,7 +97,8 @@ class Swarm:
         s = self.state
         omega_body = matvec_t(s.R, self._omega_world)  # no BLAS: see zswarm.geometry
         if self.avoidance is not None:
-            self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed)
+            # a landing UAV's MPC tracker is not in charge: it neither publishes nor avoids
+            self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed & ~self.landing)
         self.tracker.step(self.dt)
         tr = self.tracker
         wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)
