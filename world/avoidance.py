@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from zswarm.config import TrackerParams
-from zswarm.world.flightstack import CASCADE_DAMPING
+from zswarm.world.flightstack import CASCADE_DAMPING, _clip_norm
 
 assert CASCADE_DAMPING == 4.0, "predict() assumes the critically damped cascade"
 
@@ -73,9 +73,9 @@ def predict(p: np.ndarray, v: np.ndarray, goal: np.ndarray, lim: TrackerParams) 
     t = _T[None, :, None]
     d = -e[:, None, :] + (e[:, None, :] + (v + w * e)[:, None, :] * t) * np.exp(-w * t)  # displacement from p
     # no further than the speed limits allow (horizontal norm, vertical on its own)
-    h = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
-    cap = lim.speed_mps * _T[None, :]
-    d[..., :2] *= np.where(h > cap, cap / np.maximum(h, 1e-12), 1.0)[..., None]
+    n = d.shape[0]
+    cap = np.broadcast_to(lim.speed_mps * _T, (n, HORIZON)).reshape(-1, 1)
+    d[..., :2] = _clip_norm(d[..., :2].reshape(-1, 2), cap).reshape(n, HORIZON, 2)
     vcap = lim.vertical_speed_mps * _T[None, :]
     d[..., 2] = np.clip(d[..., 2], -vcap, vcap)
     return p[:, None, :] + d
