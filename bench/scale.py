@@ -40,6 +40,7 @@ import importlib.metadata as md
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -87,7 +88,7 @@ sc = msgspec.structs.replace(from_json(Path(sys.argv[1]).read_bytes()), record=F
 t0 = time.perf_counter()
 core, s = run_inprocess(sc)
 print(json.dumps({"sim_s": s.sim_time_s, "loop_s": s.wall_time_s, "whole_s": time.perf_counter() - t0,
-                  "order": s.order_steady_state}))
+                  "order": s.order_steady_state, "wall": s.wall_breakdown_s}))
 """
 
 
@@ -101,6 +102,7 @@ def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path, extra: 
     args = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", str(seed), "--pace", pace]
     args += ["--duration", str(duration), "--hover", str(HOVER_S), "--no-record", "-q", "--out", str(out)]
     args += ["--set", "lockstep.startup_timeout_s=900", *extra]
+    shutil.rmtree(out, ignore_errors=True)  # an earlier invocation's folder: never read its summary
     t0 = time.monotonic()
     res = subprocess.run(args, capture_output=True, text=True)
     whole = time.monotonic() - t0
@@ -236,6 +238,29 @@ def table(results: dict, pyflyt_rows: dict, pyflyt_note: str) -> list[str]:
                 ratio = z["rtf"] / (p["sim_s"] / p["loop_s"])
                 lines.append(f"- zswarm N = {n_z} lockstep vs PyFlyt N = {n_p}: **{ratio:.1f}×** PyFlyt's real-time factor.")
     return lines
+
+
+def limits_table(results: dict) -> list[str]:
+    """Where the world's flight loop goes (its own clock, ``wall_breakdown_s``): stepping the
+    world (physics, flight stack, sensors, radio, metrics) against waiting for the agents'
+    answers; beside it the same flight in process, where "waiting" is the brains' own work."""
+    lines = [
+        "| pace | N | world loop s | world's own work s (share) | waiting for agents s (share) | in process: world s / brains s |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for key in sorted(results, key=lambda k: (k.split(":")[0], int(k.split(":")[1]))):
+        pace, n = key.split(":")
+        row, ip = results[key]["row"], results[key].get("inprocess") or {}
+        if not row.get("ok") or row.get("physics") is None or row.get("waiting") is None:
+            continue
+        loop = row["physics"] + row["waiting"]
+        w = ip.get("wall") or {}
+        inproc = f"{fmt(w.get('physics_s'))} / {fmt(w.get('waiting_for_agents_s'))}" if w else ""
+        lines.append(
+            f"| {pace} | {n} | {fmt(loop)} | {fmt(row['physics'])} ({fmt(row['physics'] / loop, pct=True)}) | "
+            f"{fmt(row['waiting'])} ({fmt(row['waiting'] / loop, pct=True)}) | {inproc} |"
+        )
+    return lines if len(lines) > 2 else []
 
 
 def extras_lines(results: dict, extras: dict) -> list[str]:
@@ -434,6 +459,10 @@ def main() -> int:
         *extras_lines(results, extras),
         "",
         *targets(results, extras, pyflyt_rows),
+        "",
+        "Where the world's flight loop goes [s of its wall clock; `wall_breakdown_s`] (realtime: waiting is pacing):",
+        "",
+        *limits_table(results),
     ]
     text = "\n".join(lines)
     print(text)
@@ -459,12 +488,17 @@ def main() -> int:
             *targets(results, extras, pyflyt_rows),
             "",
             *extras_lines(results, extras),
+            "",
+            "Where the world's flight loop goes [s of its wall clock; `wall_breakdown_s`] (realtime: waiting is pacing):",
+            "",
+            *limits_table(results),
         ]
     )
-    results_md = ROOT / "docs" / "results.md"
-    if results_md.exists() and begin in (doc := results_md.read_text()) and end in doc:
-        _replace_block(results_md, "scale", summary + "\n")
-    print(f"wrote {res_md}, {png} and the scale block of {results_md}")
+    # docs/results.md and the README: the same headline block
+    for md_path in (ROOT / "docs" / "results.md", ROOT / "README.md"):
+        if md_path.exists() and begin in (doc := md_path.read_text()) and end in doc:
+            _replace_block(md_path, "scale", summary + "\n")
+    print(f"wrote {res_md}, {png} and the scale blocks of docs/results.md and README.md")
     return 0 if all(v["row"].get("ok") for v in results.values()) else 1
 
 

@@ -31,3 +31,9 @@ def test_scale_bench_smoke(tmp_path):
     assert inst["process"] >= inst["law"] + inst["decode"]
     assert "| lockstep | 9 | " in res.stdout.split("Where an agent's CPU goes")[1]
     assert "N = 9 lockstep with `control_latency_s = 0`" in res.stdout  # the overlap's comparison ran
+    # where the world's loop goes: its own work and waiting for the agents, summing to the loop
+    limits = res.stdout.split("Where the world's flight loop goes")[1]
+    assert "| lockstep | 9 | " in limits
+    assert row["row"]["physics"] > 0 and row["row"]["waiting"] >= 0
+    assert row["row"]["physics"] + row["row"]["waiting"] == pytest.approx(row["row"]["loop_s"], rel=0.05)
+    assert row["inprocess"]["wall"]["physics_s"] > 0
