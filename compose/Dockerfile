@@ -14,6 +14,7 @@ COPY pyproject.toml README.md /src/
 COPY base /src/base
 COPY wire /src/wire
 COPY config /src/config
+COPY ros2 /src/ros2
 COPY sensors /src/sensors
 COPY world /src/world
 COPY agent /src/agent

@@ -5,6 +5,9 @@ function), with the folders mapped to ``zswarm.*`` names as pyproject's ``packag
 maps them. The layers, bottom up (docs/design.md §1)::
 
     zswarm (base/) < wire < config < sensors < world, agent < results < launch < compose < cli
+
+and beside them ``ros2`` (the ROS 2 encoding layer), which stands on the root alone: above
+wire and config in that neither may import it, below launch and cli, the only ones that may.
 """
 
 import ast
@@ -21,6 +24,8 @@ MAY_IMPORT = {
     "zswarm": set(),
     "zswarm.wire": {"zswarm"},
     "zswarm.config": {"zswarm", "zswarm.wire"},
+    # pure ROS 2 formats (rmw_zenoh keys, tokens, attachments; CDR messages): the root and rosbags only
+    "zswarm.ros2": {"zswarm"},
     "zswarm.sensors": {"zswarm", "zswarm.wire", "zswarm.config"},
     "zswarm.world": {"zswarm", "zswarm.wire", "zswarm.config", "zswarm.sensors"},
     "zswarm.agent": {"zswarm", "zswarm.wire", "zswarm.config", "zswarm.sensors"},
@@ -33,6 +38,7 @@ MAY_IMPORT = {
         "zswarm.world",
         "zswarm.agent",
         "zswarm.results",
+        "zswarm.ros2",
     },
     "zswarm.compose": {"zswarm", "zswarm.wire", "zswarm.config"},
     "zswarm.cli": {
@@ -45,6 +51,7 @@ MAY_IMPORT = {
         "zswarm.results",
         "zswarm.launch",
         "zswarm.compose",
+        "zswarm.ros2",
     },
 }
 #: the root's façade: ``zswarm.run``, ``zswarm.Scenario`` … imported on first use (PEP 562), never at import
