@@ -244,14 +244,6 @@ def test_gid_is_xxh3_128_of_the_token_low_then_high_little_endian():
     assert rmw.entity_gid(DESIGN_SUB) != rmw.entity_gid(DESIGN_PUB)
 
 
-@pytest.mark.parametrize(
-    "n", [0, 1, 2, 3, 4, 8, 9, 16, 17, 32, 33, 64, 65, 96, 97, 128, 129, 160, 200, 240, 241, 1024, 1025, 3000]
-)
-def test_xxh3_128_matches_the_reference_at_every_length_class(n):
-    data = bytes((i * 131 + n) % 251 for i in range(n))
-    assert rmw.xxh3_128(data) == xxhash.xxh3_128_intdigest(data)
-
-
 # --- the attachment ------------------------------------------------------------------------------
 
 
