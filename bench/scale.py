@@ -5,7 +5,8 @@
     python bench/scale.py --ns 9 --reps 1 --duration 2 --paces lockstep --no-pyflyt --no-write --no-extras   # CI smoke
 
 For each pace (lockstep, realtime), N and repetition, ``zswarm run -n N`` on the default
-scenario (``--duration`` s of flocking after a 2 s hover, no recording) through the real
+scenario without its arena border (a grid of 300 UAVs at 6 m starts wider than the flown
+safety area; ``--duration`` s of flocking after a 2 s hover, no recording) through the real
 process graph; the medians over the repetitions go in the table. Beside them, in the same
 invocation:
 
@@ -101,7 +102,8 @@ def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path, extra: 
     """One ``zswarm run``; returns its summary plus the bench's own wall clock."""
     args = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", str(seed), "--pace", pace]
     args += ["--duration", str(duration), "--hover", str(HOVER_S), "--no-record", "-q", "--out", str(out)]
-    args += ["--set", "lockstep.startup_timeout_s=900", *extra]
+    # no arena border: a start grid of 300 UAVs at 6 m (±51 m) is wider than the flown safety area
+    args += ["--set", "lockstep.startup_timeout_s=900", "--set", "arena.polygon_m=[]", *extra]
     shutil.rmtree(out, ignore_errors=True)  # an earlier invocation's folder: never read its summary
     t0 = time.monotonic()
     res = subprocess.run(args, capture_output=True, text=True)
@@ -446,7 +448,8 @@ def main() -> int:
     cmd = "python bench/scale.py " + " ".join(sys.argv[1:])
     lines = [
         f"Measured with `{cmd.strip()}`: {provenance()}. "
-        f"Default scenario (GNSS + Wi-Fi, 3D), {a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, no recording; "
+        f"Default scenario (GNSS + Wi-Fi, 3D) without the arena border (300 UAVs start wider than it), "
+        f"{a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, no recording; "
         f"medians of {a.reps} repetitions (seeds 1–{a.reps}). This invocation took {(time.monotonic() - t_start) / 60:.0f} minutes.",
         "",
         *table(results, pyflyt_rows, note),

@@ -145,6 +145,12 @@ class Scenario(_Section, frozen=True, kw_only=True):
             description="medium: radio packets go through the world's emulated Wi-Fi; direct: agents publish them straight to each other over Zenoh and the real network is the medium (real time only)"
         ),
     ] = "medium"
+    external_control: Annotated[
+        tuple[int, ...],
+        Meta(
+            description="UAVs flown from outside the swarm (the ROS 2 bridge's /uav<i>/cmd_reference): their agents still run, the flight stack takes its reference from outside instead"
+        ),
+    ] = ()
     terrain: TerrainParams = field(default_factory=TerrainParams)
     arena: ArenaParams = field(default_factory=ArenaParams)
     start: StartParams = field(default_factory=StartParams)
@@ -182,6 +188,18 @@ class Scenario(_Section, frozen=True, kw_only=True):
         if self.comms == "direct" and self.sensing != "gnss":
             raise ValueError("comms: 'direct' is for GNSS sensing (UVDAR uses no radio)")
         n = self.agents
+        outside = _start_outside_arena(n, self.start.spacing_m, self.start.jitter_m, self.arena.polygon_m)
+        if outside is not None:
+            raise ValueError(
+                f"start: {n} UAVs at start.spacing_m = {self.start.spacing_m:g} m start up to {outside:.0f} m from the centre, "
+                "at or beyond the arena's border (arena.polygon_m), which would end the run at once: fewer agents, "
+                "a smaller start.spacing_m, or no border (--set 'arena.polygon_m=[]')"
+            )
+        for i in self.external_control:
+            if not 0 <= i < n:
+                raise ValueError(f"external_control: expected agent ids in 0..{n - 1}, got {i}")
+        if len(set(self.external_control)) != len(self.external_control):
+            raise ValueError(f"external_control: an id is given twice: {list(self.external_control)}")
         try:
             _check_groups(self.wifi.partitions, n)
         except ValueError as e:
@@ -254,6 +272,32 @@ class Scenario(_Section, frozen=True, kw_only=True):
     def launcher_faults(self) -> list:
         """The faults the launcher carries out (it owns the processes), in time order."""
         return [f for f in self.faults if f.by == "launcher"]
+
+
+def _inside(x: float, y: float, poly) -> bool:
+    """Is (x, y) strictly inside the polygon (even–odd rule, as world/arena.py decides)?"""
+    inside = False
+    for k in range(len(poly)):
+        (ax, ay), (bx, by) = poly[k], poly[(k + 1) % len(poly)]
+        if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return inside
+
+
+def _start_outside_arena(n: int, spacing: float | None, jitter: float, poly) -> float | None:
+    """None if every UAV of the start grid (world/core.py's ``start_layout``: centred, ±jitter)
+    is inside the arena; else how far from the centre the grid reaches [m]."""
+    if spacing is None or len(poly) < 3:
+        return None
+    cols = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    for i in range(n):
+        cx, cy = ((i % cols) - (cols - 1) / 2) * spacing, ((i // cols) - (rows - 1) / 2) * spacing
+        for dx in (-jitter, jitter):
+            for dy in (-jitter, jitter):
+                if not _inside(cx + dx, cy + dy, poly):
+                    return math.hypot((cols - 1) / 2 * spacing + jitter, (rows - 1) / 2 * spacing + jitter)
+    return None
 
 
 # --- reading, merging, resolving ---------------------------------------------------------------

@@ -49,3 +49,19 @@ def test_a_uav_reaching_the_border_ends_the_run():
     # no border: the same flight flies its whole duration
     _, s2 = run_inprocess(sc.replace(duration_s=40.0, arena={"polygon_m": []}))
     assert s2.ended_by == "duration" and s2.arena_exit_t_s is None
+
+
+def test_a_start_wider_than_the_arena_is_refused():
+    """300 UAVs at 6 m start up to ±51 m from the centre, beyond the flown safety area: the run
+    would end at take-off. It is bad input (one line, exit 2), unless the border is removed."""
+    import subprocess
+    import sys
+
+    from zswarm.config import Scenario, ScenarioError
+
+    Scenario.load(None, agents=100)  # ±27 m: inside
+    with pytest.raises(ScenarioError, match="arena"):
+        Scenario.load(None, agents=300)
+    assert Scenario.load(None, agents=300, arena={"polygon_m": []}).arena.polygon_m == ()
+    res = subprocess.run([sys.executable, "-m", "zswarm.cli.main", "scenario", "-n", "300"], capture_output=True, text=True)
+    assert res.returncode == 2 and "arena.polygon_m=[]" in res.stderr and "Traceback" not in res.stderr
