@@ -130,6 +130,12 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     arena_exit_edge: int | None = None  # which border edge (arena.polygon_m corner k → k+1) it reached
     avoidance_climbs: int | None = None  # times a UAV began to climb over another (the MPC's collision avoidance); None: off
     heading_law: str | None = None  # flocking.heading_law: with "fixed", order_steady_state is the start alignment
+    # UAVs flown from outside the swarm (external_control: the ROS 2 bridge's --ros2-control)
+    external_control: list[int] | None = None
+    commands_applied: int | None = None  # outside references the flight stack took
+    commands_rejected: dict[str, int] | None = (
+        None  # dropped by the world, by reason (rate, out_of_bounds, not_flown, not_external)
+    )
     # added by the launcher
     processes: dict[str, int | list[int]] | None = None
     agent_exit_codes: dict[str, int | None] | None = None
@@ -150,6 +156,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     realtime_behind_s: float | None = None  # realtime: the most the world's sim time fell behind the wall clock [s]
     agents_stopped: list[int] | None = None  # agents the launcher had to stop: still running well after the world exited
     agent_records_missing: list[int] | None = None  # agents that left no exit record (and were not killed by a scripted fault)
+    ros2_bridge: dict[str, Any] | None = None  # the ROS 2 bridge's exit record (zswarm run --ros2): what it published and dropped
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):

@@ -8,6 +8,8 @@
 ``zswarm/<run>/radio/direct/<i>``     agent i -> every other agent (direct radio): its GNSS state
 ``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
 ``zswarm/<run>/scenario``             queryable (world): the resolved scenario, for agents started without it
+``zswarm/<run>/truth``                world -> observers (the ROS 2 bridge): every UAV's true state, each tick
+``zswarm/<run>/command/<i>``          outside (the ROS 2 bridge) -> world: a reference for UAV i (``external_control``)
 """
 
 from __future__ import annotations
@@ -54,6 +56,16 @@ def scenario(run: str) -> str:
     return f"zswarm/{run}/scenario"
 
 
+def truth(run: str) -> str:
+    """The world's ground truth of every UAV, each control tick (published while someone listens)."""
+    return f"zswarm/{run}/truth"
+
+
+def command(run: str, i: int | str) -> str:
+    """A reference for UAV i from outside the swarm (the ROS 2 bridge), instead of its agent's."""
+    return f"zswarm/{run}/command/{i}"
+
+
 def radio_direct(run: str, i: int | str) -> str:
     """Direct radio (``comms = "direct"``): agent i's packets, to every other agent."""
     return f"zswarm/{run}/radio/direct/{i}"
@@ -69,7 +81,7 @@ def alive_any(run: str) -> str:
 
 
 def agent_id_of(key) -> int | None:
-    """The agent id a key is about: ``.../agent/<i>/...``, ``.../tx/<i>``, ``.../alive/<role>/<i>``.
+    """The agent id a key is about: ``.../agent/<i>/...``, ``.../tx/<i>``, ``.../command/<i>``, ``.../alive/<role>/<i>``.
 
     Returns None when the key carries no such id: the caller counts it as rejected.
     """

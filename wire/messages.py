@@ -41,6 +41,7 @@ class Kind(enum.IntEnum):
     RADIO = 3
     RADIO_RX = 4
     DETECTIONS = 5
+    TRUTH = 6
 
 
 class Phase(enum.IntEnum):
@@ -365,3 +366,63 @@ def decode_detections(buf: bytes) -> Detections:
         if not np.all(np.isfinite(d["t"])) or np.any(d["id"] < 0):
             raise DecodeError("detection time not finite or id negative")
     return Detections(agent, tick, t, d)
+
+
+# --- ground truth: every UAV's true state, for observers (the ROS 2 bridge) -------------
+
+#: One UAV's true state after a tick, world frame: position [m], orientation quaternion
+#: (x, y, z, w), velocity [m/s], angular velocity [rad/s], and whether it flies (neither
+#: crashed nor landed).
+TRUTH_DTYPE = np.dtype(
+    [
+        ("position", "<f8", (3,)),
+        ("quaternion", "<f8", (4,)),
+        ("velocity", "<f8", (3,)),
+        ("angular_velocity", "<f8", (3,)),
+        ("flying", "u1"),
+    ]
+)
+_TRUTH_ORDER = struct.Struct("<d")
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The world's ground truth at the end of tick ``tick`` (sim time t [s]): ``states`` is a
+    :data:`TRUTH_DTYPE` array, row i = UAV i; ``order``: the tick's ψ (NaN before there is one).
+    The header's agent id is the number of UAVs."""
+
+    tick: int
+    t: float
+    order: float
+    states: np.ndarray
+
+    def encode(self) -> bytes:
+        rec = np.ascontiguousarray(self.states, dtype=TRUTH_DTYPE)
+        return (
+            _header(Kind.TRUTH, len(rec), self.tick, self.t)
+            + _TRUTH_ORDER.pack(self.order)
+            + _RX_COUNT.pack(len(rec))
+            + rec.tobytes()
+        )
+
+
+def decode_truth(buf: bytes) -> Truth:
+    buf = bytes(buf)
+    n, tick, t = _check_header(buf, Kind.TRUTH)
+    off = _HEADER.size
+    if len(buf) < off + _TRUTH_ORDER.size + _RX_COUNT.size:
+        raise DecodeError(f"truth of {len(buf)} bytes")
+    (order,) = _TRUTH_ORDER.unpack_from(buf, off)
+    (count,) = _RX_COUNT.unpack_from(buf, off + _TRUTH_ORDER.size)
+    off += _TRUTH_ORDER.size + _RX_COUNT.size
+    if count != n or len(buf) != off + n * TRUTH_DTYPE.itemsize:
+        raise DecodeError(f"truth of {len(buf)} bytes for {n} UAVs")
+    states = np.frombuffer(buf, dtype=TRUTH_DTYPE, count=n, offset=off).copy()
+    if n:
+        _check_vec("truth position", states["position"], MAX_ABS_POSITION_M)
+        _check_vec("truth quaternion", states["quaternion"], 1.01)
+        _check_vec("truth velocity", states["velocity"], MAX_ABS_VELOCITY)
+        _check_vec("truth angular velocity", states["angular_velocity"], 1.0e4)
+    if not (math.isnan(order) or 0.0 <= order <= 1.0 + 1e-9):
+        raise DecodeError("truth order out of range")
+    return Truth(tick, t, order, states)

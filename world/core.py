@@ -41,7 +41,18 @@ from zswarm.config import Scenario
 from zswarm.geometry import wrap_angle
 from zswarm.records import EventRecord, Summary
 from zswarm.sensors.medium import Medium
-from zswarm.wire.messages import Detections, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame, rx_records, rx_row
+from zswarm.wire.messages import (
+    TRUTH_DTYPE,
+    Detections,
+    Phase,
+    RadioDelivery,
+    RadioPacket,
+    Reference,
+    SensorFrame,
+    Truth,
+    rx_records,
+    rx_row,
+)
 from zswarm.world.airframe import Airframe
 from zswarm.world.arena import Arena
 from zswarm.world.avoidance import Avoidance
@@ -207,6 +218,13 @@ class WorldCore:
         self.believed = np.full((n, 3), np.nan)
         self.reference = np.full((n, 3), np.nan)
         self._links: list[tuple[int, int]] = []
+        # UAVs flown from outside (the ROS 2 bridge): their agents still run and answer, but
+        # the flight stack takes its reference from apply_command, at most once per control period
+        self.external = np.zeros(n, dtype=bool)
+        self.external[list(sc.external_control)] = True
+        self._commanded_t = np.full(n, -np.inf)  # sim time of each UAV's last command taken [s]
+        self.commands_applied = 0
+        self.commands_rejected: dict[str, int] = defaultdict(int)
 
     # -- time ---------------------------------------------------------------------------
 
@@ -361,6 +379,8 @@ class WorldCore:
         self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
         self.reference[i] = ref.position  # what it asked for, taken or not (for the recorder)
         self.virtual[i] = np.nan
+        if self.external[i]:  # flown from outside: the agent is heard, its reference is not taken
+            return False
         if self.phase != Phase.FLOCK or self.swarm.crashed[i] or not self.failsafe.flown_by_agent(i) or self.sensors.outage[i]:
             return False
         target = self.gate.target(ref, self.sensors.error[i])
@@ -368,6 +388,31 @@ class WorldCore:
             return False
         self.swarm.set_goals(i, target, ref.heading)
         self.virtual[i] = ref.motion_heading
+        return True
+
+    def apply_command(self, ref: Reference) -> bool:
+        """Take a reference from outside the swarm (the ROS 2 bridge) for UAV ``ref.sender``,
+        world frame [m, rad]: only for ``external_control`` UAVs while they fly and flock,
+        at most one per control period, over the terrain; else dropped and counted by reason."""
+        i, sw = ref.sender, self.swarm
+        why = None
+        if not 0 <= i < self.n or not self.external[i]:
+            why = "not_external"
+        elif self.phase != Phase.FLOCK or sw.crashed[i] or sw.landed[i] or not self.failsafe.flown_by_agent(i):
+            why = "not_flown"
+        elif sw.t - self._commanded_t[i] < self.control_dt - 1e-9:
+            why = "rate"
+        else:
+            target = self.gate.target(ref, np.zeros(3))  # the truth's frame: no GNSS error to undo
+            if target is None:
+                why = "out_of_bounds"
+        if why is not None:
+            self.commands_rejected[why] += 1
+            return False
+        self._commanded_t[i] = sw.t
+        sw.set_goals(i, target, ref.heading)
+        self.reference[i] = ref.position
+        self.commands_applied += 1
         return True
 
     def transmit(self, pkt: RadioPacket) -> None:
@@ -429,6 +474,18 @@ class WorldCore:
             events=self.last_events,
         )
 
+    def truth(self, metrics: dict) -> Truth:
+        """Every UAV's true state after the tick just done (its metrics row ``metrics``)."""
+        sw = self.swarm
+        st = np.zeros(self.n, dtype=TRUTH_DTYPE)
+        st["position"] = sw.state.position
+        st["quaternion"] = sw.quaternion
+        st["velocity"] = sw.state.velocity
+        st["angular_velocity"] = sw.angular_velocity
+        st["flying"] = ~sw.crashed & ~sw.landed
+        order = float(metrics.get("order", math.nan))
+        return Truth(self.tick_count, self.t, order if math.isfinite(order) else math.nan, st)
+
     def final_frames(self) -> list[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""
         st = self.swarm.state
@@ -468,6 +525,9 @@ class WorldCore:
             arena_exit_t_s=self.arena_exit_t,
             arena_exit_edge=self.arena_exit_edge,
             heading_law=_heading_law(sc),
+            external_control=list(sc.external_control) or None,
+            commands_applied=self.commands_applied if sc.external_control else None,
+            commands_rejected=dict(self.commands_rejected) if sc.external_control else None,
             avoidance_climbs=None if self.swarm.avoidance is None else self.swarm.avoidance.climbs,
             agents=self.n,
             sensing=sc.sensing,

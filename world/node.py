@@ -81,6 +81,31 @@ class _Inbox:
             self.reject("radio", repr(e))
 
 
+class _Commands:
+    """References for UAVs flown from outside (``keys.command``), decoded in the callback,
+    taken by the main loop before each tick."""
+
+    def __init__(self, rejects: Rejects):
+        self._lock = threading.Lock()
+        self._refs: list[Reference] = []
+        self.reject = rejects.add
+
+    def on_command(self, sample: zenoh.Sample) -> None:
+        try:
+            ref = decode_reference(sample.payload.to_bytes())
+            if keys.agent_id_of(sample.key_expr) != ref.sender:
+                raise DecodeError("UAV id does not match key")
+            with self._lock:
+                self._refs.append(ref)
+        except Exception as e:  # never raise into a zenoh callback
+            self.reject("command", str(e) if isinstance(e, DecodeError) else repr(e))
+
+    def drain(self) -> list[Reference]:
+        with self._lock:
+            refs, self._refs = self._refs, []
+        return refs
+
+
 class _Liveliness:
     def __init__(self, n: int):
         self.n = n
@@ -286,11 +311,16 @@ def run_world(
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
         link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
+        # the ground truth, for observers (the ROS 2 bridge): encoded only while one listens
+        truth_pub = session.declare_publisher(keys.truth(run))
+        commands = _Commands(inbox.rejects)
         subs = [
             session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
             session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
             session.liveliness().declare_subscriber(keys.alive(run, "agent", "*"), live.on_sample, history=True),
         ]
+        if sc.external_control:
+            subs.append(session.declare_subscriber(keys.command(run, "*"), commands.on_command))
         try:
             deadline = time.monotonic() + sc.lockstep.startup_timeout_s
             while len(live.snapshot()) < n and not stop.is_set():
@@ -303,7 +333,11 @@ def run_world(
             t0 = time.monotonic()
             link.start()
             while not core.done and not stop.is_set():
+                for ref in commands.drain():
+                    core.apply_command(ref)
                 m = core.tick(link)
+                if _matching(truth_pub):
+                    truth_pub.put(core.truth(m).encode())
                 if recorder is not None:
                     t_rec = time.perf_counter()
                     recorder.tick(core.view(m))
@@ -339,10 +373,18 @@ def run_world(
             beat.__exit__()
             for s in subs:
                 s.undeclare()
+            truth_pub.undeclare()
             token.undeclare()
             queryable.undeclare()
     log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
     return rc
+
+
+def _matching(pub: zenoh.Publisher) -> bool:
+    """Does any subscriber match ``pub`` now? (zenoh-python 1.x returns a MatchingStatus;
+    its type stubs say bool)."""
+    status: object = pub.matching_status
+    return bool(getattr(status, "matching", status))
 
 
 def _recorder(sc: Scenario, core: WorldCore, out_dir: Path):

@@ -86,6 +86,7 @@ class Swarm:
         pos, quat, vel, _omega = self.scene.state()
         R = quat_to_rot(quat)
         self._omega_world = _omega
+        self.quaternion = quat  # (N, 4) x, y, z, w: the ground truth's orientation, as Bullet has it
         return SwarmState(pos, vel, heading_of(R), R)
 
     def set_goals(self, index, positions, headings) -> None:
@@ -131,6 +132,11 @@ class Swarm:
                 self.crashed[i] = True
         self.crashes.extend(new)
         return new
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """(N, 3) [rad/s], world frame, after the last step."""
+        return self._omega_world
 
     def rearm(self, i: int) -> None:
         """Motors back on for a landed UAV: it takes off from where it is."""
