@@ -118,6 +118,20 @@ def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_
     show_default=True,
     help="fork: agents forked from one process that imported their code once (seconds for hundreds); exec: each agent its own interpreter",
 )
+@click.option("--ros2", "ros2", is_flag=True, help="start the ROS 2 bridge beside the world (zswarm ros2; docs/ros2.md)")
+@click.option("--ros2-domain", type=click.IntRange(0, 232), default=0, show_default=True, help="ROS_DOMAIN_ID of the bridge")
+@click.option(
+    "--ros2-control",
+    default=None,
+    metavar="I,J,...",
+    help="these UAVs take their reference from ROS 2 (/uav<i>/cmd_reference) instead of their agent",
+)
+@click.option("--ros2-belief", is_flag=True, help="/uav<i>/odom is the agent's GNSS fix, not the truth")
+@click.option(
+    "--ros2-connect",
+    multiple=True,
+    help="the ROS side's router (rmw_zenohd), repeatable  [default: the run's own router]",
+)
 @scenario_options
 def run(
     scenario_file,
@@ -126,6 +140,11 @@ def run(
     auth,
     tls,
     agents_start,
+    ros2,
+    ros2_domain,
+    ros2_control,
+    ros2_belief,
+    ros2_connect,
     wifi_burst,
     wifi_partition,
     uvdar_cameras,
@@ -147,10 +166,17 @@ def run(
     """
     from zswarm.launch import api  # import late: --help stays fast
 
+    bridge_args = _ros2_args(ros2, ros2_domain, ros2_control, ros2_belief, ros2_connect, auth, tls)
+    control = _id_list(ros2_control, "--ros2-control") if ros2_control else ()
     try:
         src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
-        sc = api.prepare(src.resolve())
-        runs = [sc] if seeds is None else [api.prepare(src.resolve(seed=sc.seed + k)) for k in range(seeds)]
+
+        def resolved(**changes):
+            sc = src.resolve(**changes)
+            return api.prepare(sc.replace(external_control=control) if control else sc)
+
+        sc = resolved()
+        runs = [sc] if seeds is None else [resolved(seed=sc.seed + k) for k in range(seeds)]
         out_dir = api.run_folder(out, sc)
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
@@ -162,7 +188,15 @@ def run(
     try:
         if seeds is None:
             rc = api.run_in(
-                sc, out_dir, quiet=quiet, report=make_report, view_url=view_url, auth=auth, tls=tls, agents_start=agents_start
+                sc,
+                out_dir,
+                quiet=quiet,
+                report=make_report,
+                view_url=view_url,
+                auth=auth,
+                tls=tls,
+                agents_start=agents_start,
+                ros2=bridge_args,
             )
         else:
             for _, rc_one, folder in api.fly_seeds(
@@ -190,6 +224,34 @@ def run(
         finally:
             _stop_group(viewer[0])
     sys.exit(rc)
+
+
+def _id_list(text: str, flag: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise click.BadParameter(f"expected agent ids like 0,2,5, got {text!r}", param_hint=flag) from None
+    if not ids or min(ids) < 0:
+        raise click.BadParameter(f"expected agent ids like 0,2,5, got {text!r}", param_hint=flag)
+    return ids
+
+
+def _ros2_args(ros2, domain, control, belief, connect, auth, tls) -> list[str] | None:
+    """``zswarm run``'s --ros2* flags as the bridge's options; None without --ros2."""
+    if not ros2:
+        if control or belief or connect or domain:
+            raise click.UsageError("--ros2-domain, --ros2-control, --ros2-belief and --ros2-connect need --ros2")
+        return None
+    if auth or tls:
+        raise click.UsageError("--ros2 does not work with --auth or --tls yet (the bridge has no credentials)")
+    args = ["--domain", str(domain)]
+    if control:
+        args += ["--control", ",".join(str(i) for i in _id_list(control, "--ros2-control"))]
+    if belief:
+        args.append("--belief")
+    for e in connect:
+        args += ["--ros2-connect", e]
+    return args
 
 
 @cli.command()
@@ -581,6 +643,87 @@ def world(scenario_path, connect, listen, run_id, out, record_path):
             listen=_endpoints(listen, "--listen", False),
         )
     )
+
+
+@cli.command("ros2")
+@_CONNECT
+@click.option("--run", "run_id", default=None, envvar="ZSWARM_RUN", help="run id, without --scenario (env ZSWARM_RUN)")
+@click.option(
+    "--scenario",
+    "scenario_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="the run's resolved scenario.json  [default: ask the run's world]",
+)
+@click.option(
+    "--ros2-connect",
+    "ros_connect",
+    multiple=True,
+    help="the ROS side's router (rmw_zenohd), repeatable; 'run': the run's own router  [default: tcp/localhost:7447]",
+)
+@click.option("--domain", type=click.IntRange(0, 232), default=0, show_default=True, help="ROS_DOMAIN_ID")
+@click.option("--namespace", default="/", show_default=True, help="the bridge node's namespace (its topics' prefix)")
+@click.option(
+    "--reliability",
+    type=click.Choice(["reliable", "best_effort"]),
+    default="reliable",
+    show_default=True,
+    help="QoS of its topics",
+)
+@click.option("--depth", type=click.IntRange(1, 10000), default=10, show_default=True, help="QoS history depth (keep last)")
+@click.option(
+    "--control", default=None, metavar="I,J,...", help="relay /uav<i>/cmd_reference for these UAVs (the run's --ros2-control)"
+)
+@click.option("--belief", is_flag=True, help="/uav<i>/odom is the agent's GNSS fix, not the truth")
+@click.option(
+    "--record", "record_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="write what it did here (JSON)"
+)
+def ros2_cmd(connect, run_id, scenario_path, ros_connect, domain, namespace, reliability, depth, control, belief, record_path):
+    """Show a run to ROS 2 over rmw_zenoh: odometry, references, /tf, the order and /clock, and
+    let ROS 2 fly the UAVs the run gives it (docs/ros2.md). Ends when the run's world does."""
+    import re
+    import threading
+
+    from zswarm.config import for_run, from_json
+
+    if not re.fullmatch(r"/|(/[A-Za-z][A-Za-z0-9_]*)+", namespace):
+        raise click.BadParameter(f"a ROS namespace like / or /swarm, got {namespace!r}", param_hint="--namespace")
+    endpoints = _endpoints(connect, "--connect")
+    ros = (
+        endpoints if list(ros_connect) == ["run"] else _endpoints(ros_connect, "--ros2-connect", False) or ["tcp/localhost:7447"]
+    )
+    if scenario_path is None and not run_id:
+        raise click.UsageError("give --scenario or --run (the bridge asks that run's world for its scenario)")
+    try:
+        from zswarm.launch.ros2bridge import BridgeOptions
+        from zswarm.launch.ros2bridge import main as bridge_main
+    except ImportError as e:
+        raise click.UsageError(f"the ROS 2 bridge needs the ros2 extra: pip install 'zswarm[ros2]' ({e})") from None
+    if scenario_path is not None:
+        data = scenario_path.read_bytes()
+    else:
+        from zswarm.agent.node import fetch_scenario
+
+        data = fetch_scenario(endpoints, run_id, 120.0, threading.Event())
+        if data is None:
+            echo(f"error: no world of run {run_id} served its scenario at {', '.join(endpoints)} within 120 s", err=True)
+            sys.exit(3)
+    try:
+        sc = for_run(from_json(data), run_id)
+    except ScenarioError as e:
+        raise click.UsageError(str(e)) from None
+    opts = BridgeOptions(
+        domain_id=domain,
+        namespace=namespace,
+        reliability=reliability,
+        depth=depth,
+        control=_id_list(control, "--control") if control else (),
+        belief=belief,
+    )
+    try:
+        sys.exit(bridge_main(sc, endpoints, opts, ros, record_path))
+    except ValueError as e:
+        raise click.UsageError(str(e)) from None
 
 
 @cli.command(

@@ -139,13 +139,17 @@ def run_in(
     tls: bool = False,
     show_summary: bool = True,
     agents_start: str = "fork",
+    ros2: list[str] | None = None,
 ) -> int:
     """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``.
-    ``agents_start``: "fork" (from a fork server, seconds for hundreds) or "exec" (each its own interpreter)."""
+    ``agents_start``: "fork" (from a fork server, seconds for hundreds) or "exec" (each its own interpreter).
+    ``ros2``: start the ROS 2 bridge beside the world, with these ``zswarm ros2`` options."""
     from zswarm.launch.launcher import Launcher
 
     one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
-    launcher = Launcher(one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary, agents_start=agents_start)
+    launcher = Launcher(
+        one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary, agents_start=agents_start, ros2=ros2
+    )
     try:
         rc = launcher.run()
     finally:

@@ -16,6 +16,7 @@ launch → every agent up.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -51,6 +52,8 @@ AGENT_EXIT_BASE_S = 5.0
 AGENT_EXIT_PER_AGENT_S = 0.1
 #: How long the world may take to build its terrain and bodies before the run fails [s].
 WORLD_BUILD_TIMEOUT_S = 600.0
+#: How long the ROS 2 bridge may take to come up (imports rosbags, declares its topics) [s].
+BRIDGE_UP_TIMEOUT_S = 60.0
 
 
 def _child_env() -> dict:
@@ -72,7 +75,11 @@ class Launcher:
         tls: bool = False,
         show_summary: bool = True,
         agents_start: str = "fork",
+        ros2: list[str] | None = None,
     ):
+        """``ros2``: start the ROS 2 bridge (``zswarm ros2``) beside the world with these
+        extra options (``--domain 3 --ros2-connect tcp/…``); the run's own router is its ROS
+        side unless they name another."""
         if agents_start not in AGENTS_START:
             raise ValueError(f"agents_start must be one of {AGENTS_START}, got {agents_start!r}")
         self.sc = scenario
@@ -90,6 +97,8 @@ class Launcher:
         self.logs.mkdir(parents=True, exist_ok=True)
         self.scenario_path = out_dir / "scenario.json"
         self._stopping = False
+        self.ros2 = ros2
+        self.bridge: Child | None = None
 
     # -- processes ------------------------------------------------------------------
 
@@ -207,6 +216,8 @@ class Launcher:
         self.agents = {}
         self.startup_s: float | None = None
         if self._await_world(world):
+            if self.ros2 is not None:
+                self._start_bridge(endpoint)
             self._start_agents(world, t0)
         agents = list(self.agents.values())
         if agents:
@@ -351,6 +362,7 @@ class Launcher:
             faults_not_done=[f"t={f.t:g} {f.describe()}" for f in self.sc.faults if f.t > (world.sim_time_s or 0.0)] or None,
             launcher_wall_time_s=round(time.monotonic() - t0, 3),
             startup_s=None if self.startup_s is None else round(self.startup_s, 3),
+            ros2_bridge=self._bridge_record(),
         )
 
     def _await_world(self, world: Child) -> bool:
@@ -365,6 +377,50 @@ class Launcher:
                 return False
             time.sleep(0.02)
         return True
+
+    def _start_bridge(self, endpoint: str) -> None:
+        """The ROS 2 bridge, up (its token seen) before the agents so that it sees the whole
+        flight; a bridge that fails is reported and the run goes on without it."""
+        extra = list(self.ros2 or [])
+        if "--ros2-connect" not in extra:
+            extra += ["--ros2-connect", endpoint]
+        self.bridge = self.spawn(
+            "ros2",
+            "ros2",
+            "--scenario",
+            str(self.scenario_path),
+            "--connect",
+            endpoint,
+            "--record",
+            str(self.logs / "ros2.record.json"),
+            *extra,
+        )
+        deadline = time.monotonic() + BRIDGE_UP_TIMEOUT_S
+        while not self.ready.is_up("bridge", 0):
+            if self.bridge.proc.poll() is not None or time.monotonic() > deadline:
+                echo(f"warning: the ROS 2 bridge is not up; the run goes on without it; see {self.bridge.log_path}", err=True)
+                return
+            time.sleep(0.02)
+        self._say(f"ROS 2 bridge up (pid {self.bridge.pid}); logs in {self.bridge.log_path}")
+
+    def _bridge_record(self) -> dict | None:
+        """The bridge's exit record, once it has left (it leaves when the world does)."""
+        if self.bridge is None:
+            return None
+        try:
+            self.bridge.proc.wait(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            signal_group(self.bridge.proc, signal.SIGTERM)
+            try:
+                self.bridge.proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                signal_group(self.bridge.proc, signal.SIGKILL)
+        path = self.logs / "ros2.record.json"
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return {"exit_code": self.bridge.proc.returncode, "record": None}
+        return {"exit_code": self.bridge.proc.returncode, **rec}
 
     def _start_agents(self, world: Child, t0: float) -> None:
         """Launch every agent, keeping at most a few per core starting (launched, token not

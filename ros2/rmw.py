@@ -28,6 +28,19 @@ attachment_helpers.cpp (#605)" = rolling #601, and "Switch default durability to
 - the QoS enum values: ros2/rmw jazzy ``c90c29700291eb975688326a31f8915803cf277d`` ``rmw/include/rmw/types.h``
   and ``rmw/include/rmw/time.h:54`` (``RMW_DURATION_INFINITE`` = {9223372036, 854775807})
 
+Checked again on the newest Jazzy release tree, rmw_zenoh 0.2.10 (``ros2-gbp/rmw_zenoh-release``
+tag ``upstream/0.2.10``, ``70d155975adf9b2a1a920c02b247d9f2b6e6467f``): every fact below holds
+there, the attachment since 0.2.4 (0.2.0-0.2.3 wrote a labelled layout) and the volatile default
+since 0.2.3. The lines moved: LU:239-299 -> 290-351, LU:400-434 -> 449-484, LU:421-434 -> 471-484,
+LU:436-443 -> 486-493, LU:477 -> 527, LU:501-504 -> 550-557, LU:647 -> 697, PD:93-104 -> 93-105,
+PD:132 -> 134, PD:202 -> 204, PD:261-264 -> 309-312, ND:40-51 -> 43-54, TS:28-46 -> 31-48 (the
+others are the same lines); the entity counter is an atomic ``fetch_add`` there
+(rmw_context_impl_s.cpp:129-132), the same values; it vendors zenoh-c 1.8.0, whose zenoh-ext
+writes arrays the same way; a subscription drops a sample without an attachment
+(rmw_subscription_data.cpp:221-228). Its nodes are peers that connect to ``tcp/localhost:7447``
+(``DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5`` l.12, 44-46), where rmw_zenohd listens
+(``tcp/[::]:7447``, ``DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5`` l.91-93).
+
 The facts:
 
 - Data key (LU:87-93, PD:132): ``<domain>/<topic without leading or trailing '/'>/<dds type>/<hash>``;
