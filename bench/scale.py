@@ -497,10 +497,14 @@ def main() -> int:
             *limits_table(results),
         ]
     )
-    # docs/results.md and the README: the same headline block
-    for md_path in (ROOT / "docs" / "results.md", ROOT / "README.md"):
+    # docs/results.md: the headline block; the README: the targets
+    headline = f"`{cmd.strip()}`: {provenance()}."
+    for md_path, text_md in (
+        (ROOT / "docs" / "results.md", summary),
+        (ROOT / "README.md", "\n".join([headline, "", *targets(results, extras, pyflyt_rows)])),
+    ):
         if md_path.exists() and begin in (doc := md_path.read_text()) and end in doc:
-            _replace_block(md_path, "scale", summary + "\n")
+            _replace_block(md_path, "scale", text_md + "\n")
     print(f"wrote {res_md}, {png} and the scale blocks of docs/results.md and README.md")
     return 0 if all(v["row"].get("ok") for v in results.values()) else 1
 
