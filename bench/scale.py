@@ -397,6 +397,7 @@ def main() -> int:
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
+    prov = provenance()  # the tree as it was measured, before this bench writes its own files
     results: dict = {}
     for pace in a.paces.split(","):
         for n in (int(x) for x in a.ns.split(",")):
@@ -447,7 +448,7 @@ def main() -> int:
     (a.out / "results.json").write_text(json.dumps({"results": results, "extras": extras, "pyflyt": pyflyt_rows}, indent=1))
     cmd = "python bench/scale.py " + " ".join(sys.argv[1:])
     lines = [
-        f"Measured with `{cmd.strip()}`: {provenance()}. "
+        f"Measured with `{cmd.strip()}`: {prov}. "
         f"Default scenario (GNSS + Wi-Fi, 3D) without the arena border (300 UAVs start wider than it), "
         f"{a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, no recording; "
         f"medians of {a.reps} repetitions (seeds 1–{a.reps}). This invocation took {(time.monotonic() - t_start) / 60:.0f} minutes.",
@@ -484,7 +485,7 @@ def main() -> int:
     # docs/results.md: the headline, the targets and where the rest is
     summary = "\n".join(
         [
-            f"`{cmd.strip()}`: {provenance()}; {a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, "
+            f"`{cmd.strip()}`: {prov}; {a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, "
             f"N = {a.ns.replace(',', ', ')}, {a.reps} run(s) each. The whole table, the CPU split per instant "
             "and the plot are in `bench/RESULTS.md`.",
             "",
@@ -498,7 +499,7 @@ def main() -> int:
         ]
     )
     # docs/results.md: the headline block; the README: the targets
-    headline = f"`{cmd.strip()}`: {provenance()}."
+    headline = f"`{cmd.strip()}`: {prov}."
     for md_path, text_md in (
         (ROOT / "docs" / "results.md", summary),
         (ROOT / "README.md", "\n".join([headline, "", *targets(results, extras, pyflyt_rows)])),
