@@ -40,6 +40,17 @@ MAY_IMPORT = {
         "zswarm.results",
         "zswarm.ros2",
     },
+    # the learning env: over the world core and the brains (in process) or the launcher (processes)
+    "zswarm.env": {
+        "zswarm",
+        "zswarm.wire",
+        "zswarm.config",
+        "zswarm.sensors",
+        "zswarm.world",
+        "zswarm.agent",
+        "zswarm.results",
+        "zswarm.launch",
+    },
     "zswarm.compose": {"zswarm", "zswarm.wire", "zswarm.config"},
     "zswarm.cli": {
         "zswarm",

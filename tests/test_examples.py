@@ -14,7 +14,7 @@ pytestmark = pytest.mark.integration
 
 EXAMPLES = sorted((ROOT_DIR / "examples").glob("*.py"))
 #: what an example leaves in its --out folder beyond the run itself
-EXPECT = {"sweep.py": ["sweep.png", "sweep.csv"]}
+EXPECT = {"sweep.py": ["sweep.png", "sweep.csv"], "rl_random_policy.py": ["steps.csv"]}
 
 
 def _quick_args(path) -> list[str]:

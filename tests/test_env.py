@@ -1,0 +1,104 @@
+"""zswarm.env: the PettingZoo ParallelEnv passes PettingZoo's own API and seed tests, its
+actions fly the UAVs as the flat spaces say, and it leaves nothing running."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pettingzoo")
+
+from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+
+from zswarm.agent.controller import Observation  # noqa: E402
+from zswarm.config import Scenario  # noqa: E402
+from zswarm.env import SwarmParallelEnv, spaces  # noqa: E402
+from zswarm.env.rewards import RewardState, flocking_reward  # noqa: E402
+
+
+def _scenario(n: int = 3, duration: float = 8.0) -> Scenario:
+    return Scenario.load(None, agents=n, duration_s=duration, hover_s=1.0, seed=2)
+
+
+def _obs(position=(1.0, 2.0, 3.0), heading=0.0, neighbours=((4.0, 0.0, 0.0), (-1.0, 1.0, 0.0))) -> Observation:
+    nb = np.array(neighbours, dtype=float).reshape(-1, 3)
+    m = len(nb)
+    return Observation(
+        agent=0, t=1.0, position=np.array(position), velocity=np.array([0.5, 0.0, 0.0]), heading=heading,
+        height_above_ground=2.5, neighbour_ids=np.arange(1, m + 1), neighbours=nb,
+        neighbour_velocities=np.full((m, 3), np.nan), neighbour_heights=np.full(m, np.nan), neighbour_ages=np.full(m, 0.3),
+    )  # fmt: skip
+
+
+def test_flat_observation_layout():
+    v = spaces.flatten(_obs(), k=3)
+    assert v.dtype == np.float32 and v.shape == (spaces.observation_size(3),) == (9 + 8 * 3,)
+    assert np.allclose(v[:9], [1, 2, 3, 0.5, 0, 0, 1, 0, 2.5])
+    first, second, pad = v[9:17], v[17:25], v[25:33]
+    assert np.allclose(first, [-1, 1, 0, 0, 0, 0, 0.3, 1])  # the nearest first; unknown velocity as 0
+    assert np.allclose(second, [4, 0, 0, 0, 0, 0, 0.3, 1])
+    assert not pad.any()
+    assert spaces.flatten(_obs(), k=1)[9:17][-1] == 1 and spaces.flatten(_obs(), k=0).shape == (9,)
+
+
+def test_action_is_a_step_in_the_heading_frame_within_the_tracker_limits():
+    sc = _scenario()
+    lim = spaces.action_limits(sc)
+    assert np.allclose(lim, [0.2, 0.2, 0.2, 0.1])  # 1 m/s, 1 m/s, 0.5 rad/s over 0.2 s
+    cmd = spaces.command(_obs(heading=np.pi / 2), np.array([0.1, 0.0, 0.0, 0.05]), lim)
+    assert np.allclose(cmd.position, [1.0, 2.1, 3.0]) and cmd.heading == pytest.approx(np.pi / 2 + 0.05)  # forward = north
+    big = spaces.command(_obs(), np.array([5.0, -5.0, np.nan, 9.0]), lim)
+    assert np.allclose(big.position, [1.2, 1.8, 3.0]) and big.heading == pytest.approx(0.1)  # clipped, NaN as 0
+
+
+def test_default_reward_rewards_order_and_spacing_and_punishes_crashes():
+    pos = np.array([[0, 0, 3], [6, 0, 3], [0, 6, 3.0]])
+    vel = np.array([[1, 0, 0], [1, 0, 0], [1, 0, 0.0]])
+    fly = np.ones(3, dtype=bool)
+    calm = flocking_reward(RewardState(pos, vel, fly, np.zeros(3, dtype=bool), 6.0, 7.2, 0.2))
+    assert np.allclose(calm, 1.0)  # aligned, every neighbour at d_des
+    mixed = flocking_reward(RewardState(pos, vel * [[1], [-1], [1]], fly, np.zeros(3, dtype=bool), 6.0, 7.2, 0.2))
+    assert np.all(mixed < calm)
+    crash = flocking_reward(RewardState(pos, vel, fly, np.array([False, True, False]), 6.0, 7.2, 0.2))
+    assert crash[1] == pytest.approx(calm[1] - 10.0)
+
+
+@pytest.mark.integration
+def test_pettingzoo_api_and_seed_tests_in_process():
+    env = SwarmParallelEnv(_scenario(), in_process=True)
+    assert env.observation_space("uav0") is env.observation_space("uav0")
+    assert env.action_space("uav1") is env.action_space("uav1")
+    parallel_api_test(env, num_cycles=40)
+    env.close()
+    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=True), num_cycles=20)
+
+
+@pytest.mark.integration
+def test_actions_fly_the_uavs_and_close_leaves_nothing():
+    """Every UAV asked to step 0.2 m forward (east, with heading 0) each tick moves east; the
+    episode ends (truncated) with the run; close() leaves no world thread."""
+    env = SwarmParallelEnv(_scenario(n=2, duration=6.0), in_process=True, neighbours=2, max_steps=20)
+    obs, _ = env.reset(seed=4)
+    assert set(obs) == {"uav0", "uav1"} and obs["uav0"].shape == (9 + 16,)
+    x0 = {a: float(o[0]) for a, o in obs.items()}
+    for _ in range(20):
+        heading = {a: float(np.arctan2(o[7], o[6])) for a, o in obs.items()}
+        acts = {a: np.array([0.2 * np.cos(-heading[a]), 0.2 * np.sin(-heading[a]), 0, 0], np.float32) for a in env.agents}
+        obs, rewards, term, trunc, infos = env.step(acts)
+    assert not env.agents and all(trunc.values()) and not any(term.values())
+    assert all(float(obs[a][0]) - x0[a] > 2.0 for a in obs)  # ~0.2 m per tick for 20 ticks, within the tracker's lag
+    assert all(0.0 <= infos[a]["order"] <= 1.0 for a in infos)
+    env.close()
+    assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world"]
+    # reset after an episode: a new flight, the same start for the same seed
+    again, _ = env.reset(seed=4)
+    assert {a: float(o[0]) for a, o in again.items()} == x0
+    env.close()
+    assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world" and t.is_alive()]
+
+
+def test_the_process_graph_variant_says_it_is_not_built():
+    with pytest.raises(NotImplementedError, match="in_process=True"):
+        SwarmParallelEnv(_scenario())
