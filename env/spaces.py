@@ -19,8 +19,9 @@ slice                 size   what
 Neighbours are the K nearest the UAV knows of, nearest first; the rest is zeros.
 
 Action of one UAV (``float32``, 4): a position step (forward, left, up) [m] in its heading
-frame and a heading step [rad], each within what the tracker can fly in one control period
-(its speed limits × the period); the reference is the UAV's own position plus the step.
+frame and a heading step [rad], each at most the step at which the tracker's response
+reaches its speed limits (:func:`action_limits`); the reference is the UAV's own position
+plus the step, as a law's is (the paper's B_s = 0.3 m per tick flies at ≈ 0.3 m/s).
 """
 
 from __future__ import annotations
@@ -60,10 +61,12 @@ def flatten(obs: Observation, k: int) -> np.ndarray:
 
 
 def action_limits(sc: Scenario) -> np.ndarray:
-    """(4,) the largest step per control period: forward, left, up [m], heading [rad]."""
-    dt = 1.0 / sc.control_hz
+    """(4,) the largest step: forward, left, up [m], heading [rad] — the distance at which the
+    tracker's response (velocity = gain × distance to the reference) reaches its speed limits,
+    so that a step re-sent each tick can fly the UAV at any speed the tracker allows."""
     tr = sc.tracker
-    return np.array([tr.speed_mps * dt, tr.speed_mps * dt, tr.vertical_speed_mps * dt, tr.heading_rate_radps * dt])
+    g, gh = tr.position_gain_per_s, tr.heading_gain_per_s
+    return np.array([tr.speed_mps / g, tr.speed_mps / g, tr.vertical_speed_mps / g, tr.heading_rate_radps / gh])
 
 
 def command(obs: Observation, action: np.ndarray, limits: np.ndarray) -> Command:

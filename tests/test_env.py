@@ -46,11 +46,12 @@ def test_flat_observation_layout():
 def test_action_is_a_step_in_the_heading_frame_within_the_tracker_limits():
     sc = _scenario()
     lim = spaces.action_limits(sc)
-    assert np.allclose(lim, [0.2, 0.2, 0.2, 0.1])  # 1 m/s, 1 m/s, 0.5 rad/s over 0.2 s
+    # the tracker's top speeds (1 m/s, 1 m/s, 0.5 rad/s) over its response gains (1.07, 1.1 per s)
+    assert np.allclose(lim, [1 / 1.07, 1 / 1.07, 1 / 1.07, 0.5 / 1.1])
     cmd = spaces.command(_obs(heading=np.pi / 2), np.array([0.1, 0.0, 0.0, 0.05]), lim)
     assert np.allclose(cmd.position, [1.0, 2.1, 3.0]) and cmd.heading == pytest.approx(np.pi / 2 + 0.05)  # forward = north
     big = spaces.command(_obs(), np.array([5.0, -5.0, np.nan, 9.0]), lim)
-    assert np.allclose(big.position, [1.2, 1.8, 3.0]) and big.heading == pytest.approx(0.1)  # clipped, NaN as 0
+    assert np.allclose(big.position, [1 + lim[0], 2 - lim[1], 3.0]) and big.heading == pytest.approx(lim[3])  # clipped, NaN as 0
 
 
 def test_default_reward_rewards_order_and_spacing_and_punishes_crashes():
@@ -77,7 +78,7 @@ def test_pettingzoo_api_and_seed_tests_in_process():
 
 @pytest.mark.integration
 def test_actions_fly_the_uavs_and_close_leaves_nothing():
-    """Every UAV asked to step 0.2 m forward (east, with heading 0) each tick moves east; the
+    """Every UAV asked for its largest step east each tick flies east; the
     episode ends (truncated) with the run; close() leaves no world thread."""
     env = SwarmParallelEnv(_scenario(n=2, duration=6.0), in_process=True, neighbours=2, max_steps=20)
     obs, _ = env.reset(seed=4)
@@ -85,10 +86,12 @@ def test_actions_fly_the_uavs_and_close_leaves_nothing():
     x0 = {a: float(o[0]) for a, o in obs.items()}
     for _ in range(20):
         heading = {a: float(np.arctan2(o[7], o[6])) for a, o in obs.items()}
-        acts = {a: np.array([0.2 * np.cos(-heading[a]), 0.2 * np.sin(-heading[a]), 0, 0], np.float32) for a in env.agents}
+        step = float(env.action_space(env.agents[0]).high[0])
+        acts = {a: np.array([step * np.cos(-heading[a]), step * np.sin(-heading[a]), 0, 0], np.float32) for a in env.agents}
         obs, rewards, term, trunc, infos = env.step(acts)
     assert not env.agents and all(trunc.values()) and not any(term.values())
-    assert all(float(obs[a][0]) - x0[a] > 2.0 for a in obs)  # ~0.2 m per tick for 20 ticks, within the tracker's lag
+    # east, ≈ 0.7 m/s after the tracker's ramp (its response to a reference ~0.93 m ahead)
+    assert all(float(obs[a][0]) - x0[a] > 1.5 and float(obs[a][3]) > 0.5 for a in obs)
     assert all(0.0 <= infos[a]["order"] <= 1.0 for a in infos)
     env.close()
     assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world"]
