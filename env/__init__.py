@@ -7,7 +7,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from zswarm.env.parallel import SwarmParallelEnv
 
 __all__ = ["SwarmParallelEnv"]
 

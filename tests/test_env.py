@@ -3,6 +3,7 @@ actions fly the UAVs as the flat spaces say, and it leaves nothing running."""
 
 from __future__ import annotations
 
+import subprocess
 import threading
 
 import numpy as np
@@ -102,6 +103,63 @@ def test_actions_fly_the_uavs_and_close_leaves_nothing():
     assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world" and t.is_alive()]
 
 
-def test_the_process_graph_variant_says_it_is_not_built():
-    with pytest.raises(NotImplementedError, match="in_process=True"):
-        SwarmParallelEnv(_scenario())
+@pytest.mark.integration
+def test_the_process_graph_and_in_process_give_the_same_first_50_steps():
+    """The same seed and actions: the same observations and rewards, step by step, whether each
+    brain is an agent process talking over Zenoh or an object in this process."""
+    sc = _scenario(n=3, duration=30.0)
+    episodes = []
+    for in_process in (True, False):
+        env = SwarmParallelEnv(sc, in_process=in_process, max_steps=50)
+        obs, _ = env.reset(seed=5)
+        steps = [obs]
+        rng = np.random.default_rng(7)
+        while env.agents:
+            space = env.action_space(env.agents[0])
+            obs, rewards, term, trunc, infos = env.step({a: rng.uniform(space.low, space.high) for a in env.agents})
+            steps.append((obs, rewards, term, trunc))
+        env.close()
+        episodes.append(steps)
+    inproc, graph = episodes
+    assert len(inproc) == len(graph) == 51
+    for a in inproc[0]:
+        assert np.array_equal(inproc[0][a], graph[0][a])
+    for k in range(1, 51):
+        (o1, r1, t1, u1), (o2, r2, t2, u2) = inproc[k], graph[k]
+        assert set(o1) == set(o2) and t1 == t2 and u1 == u2, k
+        for a in o1:
+            assert np.array_equal(o1[a], o2[a]), (k, a)
+            assert r1[a] == r2[a], (k, a)
+
+
+@pytest.mark.integration
+def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
+    env = SwarmParallelEnv(_scenario(), in_process=False)
+    parallel_api_test(env, num_cycles=15)
+    env.close()
+    assert env._run is None
+    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=False), num_cycles=10)
+    leftover = subprocess.run(["pgrep", "-f", "zswarm.env.fly"], capture_output=True, text=True).stdout.split()
+    assert not leftover, f"episode processes left running: {leftover}"
+
+
+def test_policy_messages_round_trip_and_reject_garbage():
+    from zswarm.wire.messages import (
+        DecodeError,
+        PolicyAction,
+        PolicyObservation,
+        decode_policy_action,
+        decode_policy_observation,
+    )
+
+    v = spaces.flatten(_obs(), k=2)
+    o = decode_policy_observation(PolicyObservation(3, 41, 8.2, v).encode())
+    assert (o.agent, o.tick, o.t) == (3, 41, 8.2) and np.array_equal(o.vector, v)
+    a = decode_policy_action(PolicyAction(3, 41, 8.2, (0.5, -0.25, 0.0, 0.1)).encode())
+    assert a.action == (0.5, -0.25, 0.0, 0.1)
+    with pytest.raises(DecodeError):
+        decode_policy_observation(PolicyObservation(3, 41, 8.2, v).encode()[:-2])
+    with pytest.raises(DecodeError):
+        decode_policy_action(PolicyAction(3, 41, 8.2, (np.nan, 0.0, 0.0, 0.0)).encode())
+    with pytest.raises(DecodeError):
+        decode_policy_action(PolicyObservation(3, 41, 8.2, v).encode())  # another kind

@@ -10,6 +10,8 @@
 ``zswarm/<run>/scenario``             queryable (world): the resolved scenario, for agents started without it
 ``zswarm/<run>/truth``                world -> observers (the ROS 2 bridge): every UAV's true state, each tick
 ``zswarm/<run>/command/<i>``          outside (the ROS 2 bridge) -> world: a reference for UAV i (``external_control``)
+``zswarm/<run>/env/obs/<i>``          agent i's policy controller -> the learning env: its observation
+``zswarm/<run>/env/action/<i>``       the learning env -> agent i's policy controller: the action for it
 """
 
 from __future__ import annotations
@@ -64,6 +66,16 @@ def truth(run: str) -> str:
 def command(run: str, i: int | str) -> str:
     """A reference for UAV i from outside the swarm (the ROS 2 bridge), instead of its agent's."""
     return f"zswarm/{run}/command/{i}"
+
+
+def env_observation(run: str, i: int | str) -> str:
+    """Agent i's observation at a control instant, for the learning env (zswarm.env)."""
+    return f"zswarm/{run}/env/obs/{i}"
+
+
+def env_action(run: str, i: int | str) -> str:
+    """The learning env's action for agent i's control instant."""
+    return f"zswarm/{run}/env/action/{i}"
 
 
 def radio_direct(run: str, i: int | str) -> str:

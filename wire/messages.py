@@ -42,6 +42,8 @@ class Kind(enum.IntEnum):
     RADIO_RX = 4
     DETECTIONS = 5
     TRUTH = 6
+    POLICY_OBSERVATION = 7
+    POLICY_ACTION = 8
 
 
 class Phase(enum.IntEnum):
@@ -426,3 +428,66 @@ def decode_truth(buf: bytes) -> Truth:
     if not (math.isnan(order) or 0.0 <= order <= 1.0 + 1e-9):
         raise DecodeError("truth order out of range")
     return Truth(tick, t, order, states)
+
+
+# --- the learning env's link to a policy controller in an agent process ------------------
+
+_F32_COUNT = struct.Struct("<H")
+
+
+@dataclass(frozen=True)
+class PolicyObservation:
+    """Agent ``agent``'s flat observation (float32, ``zswarm.env.spaces``) at its control
+    instant of tick ``tick`` (sim time t [s]), for the learning env."""
+
+    agent: int
+    tick: int
+    t: float
+    vector: np.ndarray
+
+    def encode(self) -> bytes:
+        v = np.ascontiguousarray(self.vector, dtype="<f4").reshape(-1)
+        return _header(Kind.POLICY_OBSERVATION, self.agent, self.tick, self.t) + _F32_COUNT.pack(len(v)) + v.tobytes()
+
+
+def decode_policy_observation(buf: bytes) -> PolicyObservation:
+    buf = bytes(buf)
+    agent, tick, t = _check_header(buf, Kind.POLICY_OBSERVATION)
+    off = _HEADER.size
+    if len(buf) < off + _F32_COUNT.size:
+        raise DecodeError(f"policy observation of {len(buf)} bytes")
+    (n,) = _F32_COUNT.unpack_from(buf, off)
+    off += _F32_COUNT.size
+    if len(buf) != off + 4 * n:
+        raise DecodeError(f"policy observation of {len(buf)} bytes for {n} values")
+    v = np.frombuffer(buf, dtype="<f4", count=n, offset=off).copy()
+    if not np.all(np.isfinite(v)):
+        raise DecodeError("policy observation not finite")
+    return PolicyObservation(agent, tick, t, v)
+
+
+_ACTION_BODY = struct.Struct("<4d")
+
+
+@dataclass(frozen=True)
+class PolicyAction:
+    """The learning env's action for agent ``agent``'s instant of tick ``tick`` (sim time t
+    [s]): a step forward, left, up [m] in its heading frame and a heading step [rad]."""
+
+    agent: int
+    tick: int
+    t: float
+    action: tuple[float, float, float, float]
+
+    def encode(self) -> bytes:
+        return _header(Kind.POLICY_ACTION, self.agent, self.tick, self.t) + _ACTION_BODY.pack(*self.action)
+
+
+def decode_policy_action(buf: bytes) -> PolicyAction:
+    buf = bytes(buf)
+    agent, tick, t = _check_header(buf, Kind.POLICY_ACTION)
+    if len(buf) != _HEADER.size + _ACTION_BODY.size:
+        raise DecodeError(f"policy action of {len(buf)} bytes")
+    a = _ACTION_BODY.unpack_from(buf, _HEADER.size)
+    _check_vec("policy action", a, 1.0e3)
+    return PolicyAction(agent, tick, t, a)
