@@ -20,6 +20,7 @@ COPY world /src/world
 COPY agent /src/agent
 COPY results /src/results
 COPY launch /src/launch
+COPY env /src/env
 COPY compose /src/compose
 COPY cli /src/cli
 

@@ -140,7 +140,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
 
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
-    cmd += ["--duration", "14", "--hover", "1", "--no-record", "-q", "--out", str(out), "--ros2", "--ros2-control", "0"]
+    cmd += ["--duration", "11", "--hover", "1", "--no-record", "-q", "--out", str(out), "--ros2", "--ros2-control", "0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ})
     try:
         deadline = time.monotonic() + 60
