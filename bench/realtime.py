@@ -6,7 +6,9 @@ real process graph (router, world, nine agent processes over Zenoh).
 
 A real-time run paces the world on the wall clock and takes whatever reference has
 arrived; lockstep waits for every agent at every control instant. The difference of μ̄
-between the two, seed by seed, is what the process timing costs the flight. Writes the
+between the two, seed by seed, is what the process timing costs the flight: over the
+velocities' directions (how the flock moves) and over the physical headings (which, under the
+default held heading, are the start alignment and agree by construction). Writes the
 block between the ``fidelity-realtime`` markers of docs/fidelity.md, with provenance.
 """
 
@@ -54,25 +56,37 @@ def main() -> None:
     with cf.ThreadPoolExecutor(2) as pool:  # a real-time run takes well under a core
         rt = dict(zip(seeds, pool.map(lambda s: fly("realtime", s, out), seeds)))
     rows = [
-        "| seed | μ̄ lockstep | μ̄ real time | Δμ̄ | late ticks | reference latency p99 [ms] | real-time factor |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "| seed | μ̄ lockstep | μ̄ real time | Δμ̄ | μ̄ velocity lockstep | μ̄ velocity real time | Δμ̄ velocity "
+        "| late ticks | reference latency p99 [ms] | real-time factor |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    deltas = []
+    deltas: dict[str, list[float]] = {"order_steady_state": [], "order_steady_state_velocity": []}
+
+    def delta(key: str, s: int) -> str:
+        a, b = lock[s].get(key), rt[s].get(key)
+        if a is None or b is None:
+            return f"| {a} | {b} | n/a "
+        deltas[key].append(b - a)
+        return f"| {a} | {b} | {b - a:+.4f} "
+
     for s in seeds:
-        a, b = lock[s]["order_steady_state"], rt[s]["order_steady_state"]
-        d = None if a is None or b is None else b - a
-        if d is not None:
-            deltas.append(d)
         rows.append(
-            f"| {s} | {a} | {b} | {'n/a' if d is None else f'{d:+.4f}'} | {rt[s].get('late_ticks')} | "
-            f"{rt[s].get('reference_latency_p99_ms')} | {rt[s].get('real_time_factor')} |"
+            f"| {s} "
+            + delta("order_steady_state", s)
+            + delta("order_steady_state_velocity", s)
+            + f"| {rt[s].get('late_ticks')} | {rt[s].get('reference_latency_p99_ms')} | {rt[s].get('real_time_factor')} |"
         )
-    d = np.array(deltas)
-    mean = f"{d.mean():+.4f} ± {d.std(ddof=1) if d.size > 1 else 0.0:.4f}" if d.size else "n/a"
+
+    def mean_std(key: str) -> str:
+        d = np.array(deltas[key])
+        return f"{d.mean():+.4f} ± {d.std(ddof=1) if d.size > 1 else 0.0:.4f} over {d.size} seeds" if d.size else "n/a"
+
     lines = [
         provenance(f"python bench/realtime.py --seeds {args.seeds}", {_commit()}),
         "",
-        f"Δμ̄ (real time − lockstep), mean ± std over {d.size} seeds: **{mean}** (desert-gnss, nine UAVs, the process graph).",
+        f"Δμ̄ (real time − lockstep), mean ± std: over the velocities (how the flock moves) "
+        f"**{mean_std('order_steady_state_velocity')}**; over the physical headings {mean_std('order_steady_state')} "
+        "(desert-gnss, nine UAVs, the process graph; under the held heading the physical ψ is the start alignment).",
         "",
         *rows,
     ]

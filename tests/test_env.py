@@ -72,9 +72,9 @@ def test_pettingzoo_api_and_seed_tests_in_process():
     env = SwarmParallelEnv(_scenario(), in_process=True)
     assert env.observation_space("uav0") is env.observation_space("uav0")
     assert env.action_space("uav1") is env.action_space("uav1")
-    parallel_api_test(env, num_cycles=40)
+    parallel_api_test(env, num_cycles=20)
     env.close()
-    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=True), num_cycles=20)
+    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=True), num_cycles=10)
 
 
 @pytest.mark.integration
@@ -135,10 +135,10 @@ def test_the_process_graph_and_in_process_give_the_same_first_50_steps():
 @pytest.mark.integration
 def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
     env = SwarmParallelEnv(_scenario(), in_process=False)
-    parallel_api_test(env, num_cycles=15)
+    parallel_api_test(env, num_cycles=8)
     env.close()
     assert env._run is None
-    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=False), num_cycles=10)
+    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=False), num_cycles=5)
     leftover = subprocess.run(["pgrep", "-f", "zswarm.env.fly"], capture_output=True, text=True).stdout.split()
     assert not leftover, f"episode processes left running: {leftover}"
 

@@ -3,8 +3,12 @@
 Golden vectors, each from a public record of a real ROS 2 + rmw_zenoh system or of rosidl's
 own output:
 
-- DESIGN: ros2/rmw_zenoh docs/design.md, the examples recorded with demo_nodes_cpp (talker,
-  listener, add_two_ints), https://github.com/ros2/rmw_zenoh/blob/2feea92b2e423b74ae2a4c0171c56ac851db45af/docs/design.md
+- DESIGN: ros2/rmw_zenoh docs/design.md, its examples with demo_nodes_cpp (talker, listener,
+  add_two_ints), https://github.com/ros2/rmw_zenoh/blob/2feea92b2e423b74ae2a4c0171c56ac851db45af/docs/design.md
+  (domain 2, as jazzy 0.2.5-0.2.9 printed them); JAZZY: the same examples in the newest Jazzy
+  release's docs/design.md:218-242, with domain 0 (ros2-gbp/rmw_zenoh-release tag
+  upstream/0.2.10, 70d155975adf9b2a1a920c02b247d9f2b6e6467f); the document calls them
+  examples, not recordings
 - the attachment's layout change for Jazzy 0.2.4 (positional, no labels):
   https://github.com/ros2/rmw_zenoh/issues/600, https://github.com/ros2/rmw_zenoh/pull/601, and
   https://github.com/esol-community/rmw_zenoh_pico/issues/3 ("update ros-jazzy-rmw-zenoh-cpp after v0.2.4");
@@ -121,6 +125,24 @@ def test_node_token_is_designs_listener():
     assert rmw.node_token(2, "aac3178e146ba6f1fc6e6a4085e77f21", 0, "listener") == DESIGN_NODE
     # rcl's empty namespace and default enclave are "/", mangled to "%"; "" is taken as "/"
     assert rmw.node_token(2, "aac3178e146ba6f1fc6e6a4085e77f21", 0, "listener", namespace="", enclave="") == DESIGN_NODE
+
+
+#: the newest Jazzy release's docs/design.md:218 and :230 (JAZZY above), verbatim
+JAZZY_NODE = "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085e77f21/0/0/NN/%/%/listener"
+JAZZY_PUB = (
+    "@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/"
+    + STRING_HASH
+    + "/::,7:,:,:,,"
+)
+
+
+def test_tokens_are_the_jazzy_releases_examples():
+    assert rmw.node_token(0, "aac3178e146ba6f1fc6e6a4085e77f21", 0, "listener") == JAZZY_NODE
+    pub = rmw.publisher_token(
+        0, "8b20917502ee955ac4476e0266340d5c", 0, 10, "talker", "/chatter", "std_msgs/msg/String", STRING_HASH, rmw.QoS(depth=7)
+    )
+    assert pub == JAZZY_PUB
+    assert rmw.parse_token(JAZZY_PUB).domain_id == 0 and rmw.entity_gid(JAZZY_PUB) != rmw.entity_gid(DESIGN_PUB)
 
 
 def test_endpoint_tokens_are_designs_talker_listener_and_server():
