@@ -106,3 +106,24 @@ def yaw_matrix(heading) -> np.ndarray:
     R = np.zeros(h.shape + (3, 3))
     R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
     return R
+
+
+def start_grid(n: int, spacing: float) -> np.ndarray:
+    """(n, 2) [m]: a near-square grid of ``n`` points ``spacing`` apart, centred on the origin,
+    row by row (the start layout before its jitter)."""
+    cols = int(math.ceil(math.sqrt(n)))
+    rows = int(math.ceil(n / cols))
+    idx = np.arange(n)
+    return np.stack([(idx % cols) - (cols - 1) / 2, (idx // cols) - (rows - 1) / 2], axis=1) * spacing
+
+
+def inside_polygon(xy, polygon) -> np.ndarray:
+    """(n,) bool: is each point (n, 2) [m] strictly inside the polygon (k, 2) (even–odd rule)?"""
+    poly = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    x, y = xy[:, 0:1], xy[:, 1:2]
+    a, b = poly, np.roll(poly, -1, axis=0)
+    crosses = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1

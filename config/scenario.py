@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
 import msgspec
+import numpy as np
 from msgspec import Meta, field
 
 from zswarm.config.faults import FAULTS_BY_ACTION, Degrade, Fault, Partition
@@ -41,6 +42,7 @@ from zswarm.config.sections import (
     _touches_lambda,
     derive_d_lim,
 )
+from zswarm.geometry import inside_polygon, start_grid
 
 # --- the whole scenario -----------------------------------------------------------------------
 
@@ -274,30 +276,16 @@ class Scenario(_Section, frozen=True, kw_only=True):
         return [f for f in self.faults if f.by == "launcher"]
 
 
-def _inside(x: float, y: float, poly) -> bool:
-    """Is (x, y) strictly inside the polygon (even–odd rule, as world/arena.py decides)?"""
-    inside = False
-    for k in range(len(poly)):
-        (ax, ay), (bx, by) = poly[k], poly[(k + 1) % len(poly)]
-        if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
-            inside = not inside
-    return inside
-
-
 def _start_outside_arena(n: int, spacing: float | None, jitter: float, poly) -> float | None:
-    """None if every UAV of the start grid (world/core.py's ``start_layout``: centred, ±jitter)
+    """None if every UAV of the start grid (world/core.py's ``start_layout``: the grid, ±jitter)
     is inside the arena; else how far from the centre the grid reaches [m]."""
     if spacing is None or len(poly) < 3:
         return None
-    cols = math.ceil(math.sqrt(n))
-    rows = math.ceil(n / cols)
-    for i in range(n):
-        cx, cy = ((i % cols) - (cols - 1) / 2) * spacing, ((i // cols) - (rows - 1) / 2) * spacing
-        for dx in (-jitter, jitter):
-            for dy in (-jitter, jitter):
-                if not _inside(cx + dx, cy + dy, poly):
-                    return math.hypot((cols - 1) / 2 * spacing + jitter, (rows - 1) / 2 * spacing + jitter)
-    return None
+    grid = start_grid(n, spacing)
+    corners = np.array([(dx, dy) for dx in (-jitter, jitter) for dy in (-jitter, jitter)])
+    if inside_polygon((grid[:, None, :] + corners[None, :, :]).reshape(-1, 2), poly).all():
+        return None
+    return float(np.hypot(*(np.abs(grid).max(axis=0) + jitter)))
 
 
 # --- reading, merging, resolving ---------------------------------------------------------------

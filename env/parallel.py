@@ -140,6 +140,11 @@ class _Snapshot:
     order: float  # the last tick's ψ
 
 
+def _snapshot_of(truth: Truth) -> _Snapshot:
+    st = truth.states
+    return _Snapshot(truth.t, st["position"].copy(), st["velocity"].copy(), st["flying"].astype(bool), truth.order)
+
+
 class _InProcess:
     """One episode in this process: the world core ticks in a thread of its own and stops at
     each control instant of the flocking UAVs until the env gives their actions."""
@@ -241,7 +246,6 @@ class _Processes:
             self.session.declare_subscriber(keys.truth(self.run), self._on_truth),
         ]
         self.tick: int | None = None  # the tick of the instant the env was last handed
-        self.flying = np.ones(self.n, dtype=bool)
 
     def _on_obs(self, sample) -> None:
         try:
@@ -282,10 +286,8 @@ class _Processes:
                 truth = self._truth_at(want_tick, deadline)
                 if truth is None:
                     break  # the run is over
-                st = truth.states
-                self.flying = st["flying"].astype(bool)
-                snap = _Snapshot(truth.t, st["position"].copy(), st["velocity"].copy(), self.flying.copy(), truth.order)
-                expect = {i for i in range(self.n) if self.flying[i]}
+                snap = _snapshot_of(truth)
+                expect = {i for i in range(self.n) if snap.flying[i]}
             if expect is not None and expect <= set(got):
                 break
             try:
@@ -301,8 +303,7 @@ class _Processes:
         if snap is None and want_tick is not None and self.proc.poll() is None:
             truth = self._truth_at(want_tick, time.monotonic() + PROCESS_STEP_TIMEOUT_S)
             if truth is not None:
-                st = truth.states
-                snap = _Snapshot(truth.t, st["position"].copy(), st["velocity"].copy(), st["flying"].astype(bool), truth.order)
+                snap = _snapshot_of(truth)
         if snap is None:
             snap = _Snapshot(math.nan, np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros(self.n, dtype=bool), math.nan)
         if not got:

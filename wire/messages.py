@@ -432,8 +432,6 @@ def decode_truth(buf: bytes) -> Truth:
 
 # --- the learning env's link to a policy controller in an agent process ------------------
 
-_F32_COUNT = struct.Struct("<H")
-
 
 @dataclass(frozen=True)
 class PolicyObservation:
@@ -447,17 +445,17 @@ class PolicyObservation:
 
     def encode(self) -> bytes:
         v = np.ascontiguousarray(self.vector, dtype="<f4").reshape(-1)
-        return _header(Kind.POLICY_OBSERVATION, self.agent, self.tick, self.t) + _F32_COUNT.pack(len(v)) + v.tobytes()
+        return _header(Kind.POLICY_OBSERVATION, self.agent, self.tick, self.t) + _RX_COUNT.pack(len(v)) + v.tobytes()
 
 
 def decode_policy_observation(buf: bytes) -> PolicyObservation:
     buf = bytes(buf)
     agent, tick, t = _check_header(buf, Kind.POLICY_OBSERVATION)
     off = _HEADER.size
-    if len(buf) < off + _F32_COUNT.size:
+    if len(buf) < off + _RX_COUNT.size:
         raise DecodeError(f"policy observation of {len(buf)} bytes")
-    (n,) = _F32_COUNT.unpack_from(buf, off)
-    off += _F32_COUNT.size
+    (n,) = _RX_COUNT.unpack_from(buf, off)
+    off += _RX_COUNT.size
     if len(buf) != off + 4 * n:
         raise DecodeError(f"policy observation of {len(buf)} bytes for {n} values")
     v = np.frombuffer(buf, dtype="<f4", count=n, offset=off).copy()

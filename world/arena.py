@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from zswarm.geometry import inside_polygon
+
 
 class Arena:
     def __init__(self, polygon_m):
@@ -18,13 +20,7 @@ class Arena:
 
     def inside(self, xy: np.ndarray) -> np.ndarray:
         """(n,) bool: is each point (n, 2) [m] strictly inside the polygon (even–odd rule)?"""
-        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        x, y = xy[:, 0:1], xy[:, 1:2]
-        a, b = self.poly, np.roll(self.poly, -1, axis=0)
-        crosses = (a[:, 1] > y) != (b[:, 1] > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-        return (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1
+        return inside_polygon(xy, self.poly)
 
     def nearest_edge(self, xy) -> int:
         """Index k of the border edge (corner k → corner k+1) nearest to the point ``xy`` (2,) [m]."""

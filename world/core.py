@@ -38,7 +38,7 @@ from typing import Protocol
 import numpy as np
 
 from zswarm.config import Scenario
-from zswarm.geometry import wrap_angle
+from zswarm.geometry import start_grid, wrap_angle
 from zswarm.records import EventRecord, Summary
 from zswarm.sensors.medium import Medium
 from zswarm.wire.messages import (
@@ -134,11 +134,7 @@ def start_layout(n: int, spacing: float, jitter: float, heading: float | None, s
     """Seeded start: a near-square grid of ``spacing`` [m] with ±``jitter`` [m], centred on
     the origin, and headings within ±``spread_deg`` of a common direction [rad]."""
     rng = np.random.default_rng([seed, 1])
-    cols = int(math.ceil(math.sqrt(n)))
-    rows = int(math.ceil(n / cols))
-    idx = np.arange(n)
-    xy = np.stack([(idx % cols) - (cols - 1) / 2, (idx // cols) - (rows - 1) / 2], axis=1) * spacing
-    xy = xy + rng.uniform(-jitter, jitter, size=(n, 2))
+    xy = start_grid(n, spacing) + rng.uniform(-jitter, jitter, size=(n, 2))
     common = rng.uniform(-np.pi, np.pi) if heading is None else heading
     headings = common + np.radians(rng.uniform(-spread_deg, spread_deg, size=n))
     return xy, wrap_angle(headings)
