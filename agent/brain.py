@@ -30,12 +30,20 @@ class Brain:
     A controller that raises or answers with a non-finite command gets the UAV held where
     it is; the error is logged once (with its traceback) and counted in ``controller_errors``."""
 
-    def __init__(self, agent_id: int, controller: Controller, mode: str, uvdar_filter: str = "kalman", control_hz: float = 5.0):
+    def __init__(
+        self,
+        agent_id: int,
+        controller: Controller,
+        mode: str,
+        uvdar_filter: str = "kalman",
+        control_hz: float = 5.0,
+        n: int | None = None,
+    ):
         self.id = agent_id
         self.controller = controller
         self.mode = mode
         self.dt = 1.0 / control_hz
-        self.table = NeighbourTable(agent_id)
+        self.table = NeighbourTable(agent_id, n)  # n: the run's agents (None: any id)
         self.flocking = False  # whether the controller flew the last instant (else reset it at the next)
         self.uvdar: UvdarFilter | None = None  # UVDAR sensing: the onboard filter; None with GNSS + radio
         self._uvdar_kalman = uvdar_filter == "kalman"
@@ -45,7 +53,7 @@ class Brain:
     @classmethod
     def for_scenario(cls, agent_id: int, sc: Scenario) -> Brain:
         """UAV ``agent_id``'s brain with the scenario's controller (:func:`zswarm.agent.controller.build`)."""
-        return cls(agent_id, build_controller(agent_id, sc), sc.resolved_mode, sc.uvdar.filter, sc.control_hz)
+        return cls(agent_id, build_controller(agent_id, sc), sc.resolved_mode, sc.uvdar.filter, sc.control_hz, sc.agents)
 
     def transmit(self, f: SensorFrame) -> RadioPacket:
         """The packet that broadcasts our own GNSS fix and rangefinder height."""

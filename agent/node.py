@@ -27,6 +27,7 @@ import numpy as np
 import zenoh
 
 from zswarm import records
+from zswarm.agent.admission import FrameGuard
 from zswarm.agent.brain import Brain
 from zswarm.agent.controller import ControllerError
 from zswarm.agent.costs import InstantCosts
@@ -57,6 +58,9 @@ ROUTER_GRACE_S = 120.0
 RADIO_LEASE_MS = 10000
 #: How long an agent waits for the world to appear at all [s].
 WORLD_STARTUP_S = 180.0
+#: How long an end-of-run frame waits for the world's token to go (the world withdraws it
+#: before it sends them) before the frame counts as forged (``sensors_done``) [s].
+DONE_CONFIRM_S = 5.0
 
 
 class _World:
@@ -83,8 +87,19 @@ class _Answerer:
     (``direct``) there is no delivery to wait for: packets come from the other agents
     whenever the network brings them (:meth:`hear_direct`)."""
 
-    def __init__(self, brain: Brain, need_radio: bool, ref_pub, tx_pub, done: threading.Event, direct: bool = False):
+    def __init__(
+        self,
+        brain: Brain,
+        need_radio: bool,
+        ref_pub,
+        tx_pub,
+        done: threading.Event,
+        direct: bool = False,
+        world_gone=lambda: True,
+    ):
         self.brain, self.need_radio, self.direct = brain, need_radio, direct
+        self.world_gone = world_gone  # () -> bool: the world's liveliness token is gone
+        self.done_pending: tuple[SensorFrame, float] | None = None  # an end-of-run frame, the world still there
         self.ref_pub, self.tx_pub, self.done = ref_pub, tx_pub, done
         self.radio_sent = 0  # packets this agent put on the radio
         self.heard_from: dict[int, int] = {}  # direct radio: packets received, by sender
@@ -102,8 +117,11 @@ class _Answerer:
                 return
             if kind == "sensors":
                 if msg.phase == Phase.DONE:
-                    log.info("run complete at t=%.1f s", msg.t)
-                    self.done.set()
+                    if self.world_gone():
+                        log.info("run complete at t=%.1f s", msg.t)
+                        self.done.set()
+                    elif self.done_pending is None:
+                        self.done_pending = (msg, time.monotonic())  # the watch loop confirms it
                     return
                 self.latest = msg
             elif kind == "radio" and self.need_radio:
@@ -142,6 +160,23 @@ class _Answerer:
         add("encode", c2 - c1)
         add("send", c3 - c2)
         return c3
+
+    def confirm_done(self, now: float, rejects: Rejects) -> bool:
+        """The watch loop's check of a pending end-of-run frame: True once the world's token
+        is gone (the run is over); refused as ``sensors_done`` if the world is still there
+        after DONE_CONFIRM_S (somebody else sent it)."""
+        with self.lock:
+            if self.done_pending is None:
+                return False
+            frame, since = self.done_pending
+            if self.world_gone():
+                log.info("run complete at t=%.1f s", frame.t)
+                self.done.set()
+                return True
+            if now - since > DONE_CONFIRM_S:
+                self.done_pending = None
+                rejects.add("sensors_done", f"an end-of-run frame (tick {frame.tick}) while the world is still there")
+            return False
 
     def hear_direct(self, pkt: RadioPacket) -> None:
         """Direct radio: another agent's packet, straight from the network."""
@@ -187,7 +222,11 @@ def run_agent(
             )
         else:
             tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
-        answer = _Answerer(brain, sc.sensing == "gnss", ref_pub, tx_pub, done, direct=direct)
+        answer = _Answerer(
+            brain, sc.sensing == "gnss", ref_pub, tx_pub, done, direct=direct, world_gone=lambda: world.lost_at is not None
+        )
+        guard = FrameGuard(sc.agents, 1.0 / sc.control_hz, sc.terrain.extent_m)
+        checks = {"sensors": guard.frame, "radio": guard.delivery, "uvdar": guard.detections}
 
         def on_direct(sample: zenoh.Sample) -> None:
             try:
@@ -196,6 +235,10 @@ def run_agent(
                     raise DecodeError("sender does not match key")
             except Exception as e:  # never raise into a zenoh callback
                 rejects.add("radio", str(e))
+                return
+            why = guard.direct(pkt)
+            if why is not None:
+                rejects.add(f"radio_{why}", f"agent {pkt.sender}, tick {pkt.tick}: {why}")
                 return
             answer.hear_direct(pkt)
 
@@ -208,9 +251,13 @@ def run_agent(
 
         clock, add = answer.costs.clock, answer.costs.add
 
+        own_reference = keys.reference(run, agent_id)
+
         def on_sample(sample: zenoh.Sample) -> None:
             c0 = clock()
             key = str(sample.key_expr)
+            if key == own_reference:
+                return  # not an input: what is published there is the world's to judge (and count)
             kind, decode = inputs.get(key, ("unknown", None))
             try:
                 if decode is None:
@@ -220,6 +267,10 @@ def run_agent(
                 msg = decode(data)
                 if msg.agent != agent_id:
                     raise DecodeError("addressed to another agent")
+                why = checks[kind](msg, time.monotonic())
+                if why is not None:
+                    rejects.add(f"{kind}_{why}", f"tick {msg.tick}, t={msg.t:.3f} s: {why}")
+                    return
                 add("receive", c1 - c0)
                 add("decode", clock() - c1)
             except Exception as e:  # never raise into a zenoh callback
@@ -253,6 +304,8 @@ def run_agent(
         try:
             # the callbacks fly the UAV; this loop only watches the world and the router
             while not stop.is_set() and not done.wait(0.2):
+                if answer.confirm_done(time.monotonic(), rejects):
+                    break
                 if not world.seen.is_set() and time.monotonic() - t_start > WORLD_STARTUP_S:
                     log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
                     rc = 3

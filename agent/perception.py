@@ -35,6 +35,9 @@ class Heard(NamedTuple):
 
 #: Sender ids at or above this are not neighbours (the wire's bound on agent ids).
 MAX_SENDER_ID = 1_000_000
+#: A neighbour's fix may be this much newer than "now" and still count [s]: with direct
+#: radio its instant may fall later in the tick than ours. Newer than that is not a fix.
+MAX_AHEAD_S = 1.0
 
 
 class NeighbourTable:
@@ -45,8 +48,11 @@ class NeighbourTable:
     (a 300-UAV swarm hears hundreds of packets a second; a Python loop per packet and per
     instant was most of an agent's instant)."""
 
-    def __init__(self, own_id: int):
+    def __init__(self, own_id: int, n: int | None = None):
+        """``n``: the run's agent count; ids at or above it are not neighbours (the table
+        never grows beyond n rows)."""
         self.own_id = own_id
+        self.max_id = MAX_SENDER_ID if n is None else min(n, MAX_SENDER_ID)
         self._t = np.zeros(0)  # fix time of the packet held from each sender [s]
         self._pos = np.zeros((0, 3))  # [m]
         self._vel = np.zeros((0, 3))  # [m/s]
@@ -66,7 +72,7 @@ class NeighbourTable:
         when it is at least as new: the last of its newest packets, if not older than the
         one held. A packet claiming to be from us is not a neighbour."""
         sender = rx["sender"]
-        rx = rx[(sender != self.own_id) & (sender >= 0) & (sender < MAX_SENDER_ID)]
+        rx = rx[(sender != self.own_id) & (sender >= 0) & (sender < self.max_id)]
         if not len(rx):
             return
         # by sender, then time (lexsort is stable: then arrival): the last of each sender's run is its newest, last
@@ -83,9 +89,10 @@ class NeighbourTable:
         self._h[rows] = cand["height"]
 
     def fresh(self, now: float, max_age: float = MAX_AGE_S) -> Heard:
-        """The neighbours heard within ``max_age`` [s] of ``now`` [s], by id."""
+        """The neighbours heard within ``max_age`` [s] of ``now`` [s], by id (a fix more than
+        :data:`MAX_AHEAD_S` in the future is not fresh: it is no fix)."""
         age = now - self._t
-        ids = np.nonzero(age <= max_age)[0]
+        ids = np.nonzero((age <= max_age) & (age >= -MAX_AHEAD_S))[0]
         return Heard(ids, self._pos[ids], self._vel[ids], self._h[ids], age[ids])
 
     def positions(self, now: float, max_age: float = MAX_AGE_S) -> np.ndarray:

@@ -339,6 +339,7 @@ class Launcher:
             agent_records_missing=missing or None,
             events=events,
             rejected_messages=sum(by_process.values()),
+            rejected_by_kind=_kinds(world.rejected_by_kind, [r for r in agent_records.values() if r is not None]),
             processes={k: v[0] if len(v) == 1 else v for k, v in pids.items()},
             agent_exit_codes={a.name: a.proc.returncode for a in self.agents.values()},
             rejected_by_process=by_process,
@@ -757,6 +758,15 @@ def warning_lines(s: dict) -> list[str]:
         out.append(f"warning: no exit record from agents {s['agent_records_missing']}: the summary lacks their data")
     if s.get("controller_errors"):
         out.append(f"warning: the controller failed at {s['controller_errors']} control instant(s) (see logs/)")
+    return out
+
+
+def _kinds(world: dict[str, int], agents: list[records.AgentRecord]) -> dict[str, int]:
+    """The world's refusals by kind, then the agents', summed over agents as ``agent:<kind>``."""
+    out = dict(world)
+    for r in agents:
+        for kind, count in (r.rejected_by_kind or {}).items():
+            out[f"agent:{kind}"] = out.get(f"agent:{kind}", 0) + count
     return out
 
 

@@ -226,13 +226,14 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
                 put(keys.sensors(run, i), _hostile_payloads(rng, sensors, i, j), f"agent-{i}")
                 put(keys.radio_rx(run, i), _hostile_payloads(rng, delivery, i, j), f"agent-{i}")
                 put(keys.uvdar(run, i), _hostile_payloads(rng, detections, i, j), f"agent-{i}")
-                # agent i's one subscriber covers its key space: it rejects these too
-                put(keys.reference(run, i), _hostile_payloads(rng, reference, i, j), ["world", f"agent-{i}"])
+                # agent i's one subscriber covers its key space, but its reference key is not
+                # an input: what comes there is the world's to judge, counted once
+                put(keys.reference(run, i), _hostile_payloads(rng, reference, i, j), "world")
                 put(keys.radio_tx(run, i), _hostile_payloads(rng, packet, i, j), "world")
                 # another run's keys reach nobody of this run
                 put(keys.sensors("someotherrun", i), _hostile_payloads(rng, sensors, i, j), None)
-            # a reference that decodes but would fly a UAV out of the world
-            put(keys.reference(run, 0), [Reference(0, 1, 1.0, (9.0e4, 0.0, 5.0), 0.0).encode()] * 5, ["world", "agent-0"])
+            # references that decode but answer a frame of long ago (tick 1): refused as late
+            put(keys.reference(run, 0), [Reference(0, 1, 1.0, (9.0e4, 0.0, 5.0), 0.0).encode()] * 5, "world")
             # liveliness tokens for agents that do not exist
             tokens = [session.liveliness().declare_token(keys.alive(run, "agent", k)) for k in ("99", "x")]
             time.sleep(1.0)
@@ -249,7 +250,7 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
     assert total > 3000
     assert s["rejected_by_process"] == expected
     assert s["rejected_messages"] == total
-    assert s["rejected_by_kind"]["reference_out_of_bounds"] == 5
+    assert s["rejected_by_kind"]["reference_late"] == 5
     # one line per kind, rate-limited: far fewer log lines than rejections
     lines = sum(p.read_text().count("rejected") for p in (run_dir / "logs").glob("*.log"))
     assert lines < 100

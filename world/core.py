@@ -184,7 +184,11 @@ class WorldCore:
             sc.world_faults(), FaultTargets(self.medium, self.sensors.outage, self.sensors.jump, self.uvdar.camera_ok, self.gust)
         )
         self.failsafe = Supervisor(n, sc.failsafe, self.takeoff_z, self.terrain)
-        self.gate = ReferenceGate(self.terrain.extent_m, self.takeoff_z + sc.failsafe.ceiling_above_takeoff_m)
+        self.gate = ReferenceGate(
+            self.terrain.extent_m,
+            self.takeoff_z + sc.failsafe.ceiling_above_takeoff_m,
+            lambda xy: height_at(self.terrain, xy),
+        )
         self.log = RunLog(out_dir)
         self.radio_slots = sc.sensing == "gnss"  # agents put their state on the radio, in their slots
         self.radio_on = self.radio_slots and sc.comms == "medium"  # ... through the world's medium
@@ -507,7 +511,11 @@ class WorldCore:
         sc = self.sc
         last = acc.last or {}
         sim_time = self.t
-        rejected = {**(rejected_by_kind or {}), "reference_out_of_bounds": self.gate.rejected}
+        rejected = {
+            **(rejected_by_kind or {}),
+            "reference_out_of_bounds": self.gate.rejected,
+            "reference_below_terrain": self.gate.below_terrain,
+        }
         valid, why = acc.order_validity(self.t)
         c0, c1 = acc.centre_start, acc.centre_last
         moved = None if c0 is None or c1 is None else math.hypot(c1[0] - c0[0], c1[1] - c0[1])

@@ -42,6 +42,7 @@ from zswarm.wire.messages import (
 )
 from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import Endpoints, open_client
+from zswarm.world.admission import AnswerGuard
 from zswarm.world.core import WorldCore
 from zswarm.world.latency import ReplyClock
 
@@ -53,7 +54,8 @@ EXIT_OK, EXIT_ERROR, EXIT_AGENTS_MISSING = 0, 1, 3
 class _Inbox:
     """Thread-safe intake for the callbacks: decoded messages in a queue, rejects counted."""
 
-    def __init__(self):
+    def __init__(self, n: int):
+        self.n = n  # ids outside 0 … n−1 are refused here, before they queue
         self.q: queue.Queue = queue.Queue()
         self.rejects = Rejects(log)
         self.reject = self.rejects.add
@@ -63,6 +65,9 @@ class _Inbox:
             ref = decode_reference(sample.payload.to_bytes())
             if keys.agent_id_of(sample.key_expr) != ref.sender:
                 raise DecodeError("sender does not match key")
+            if not 0 <= ref.sender < self.n:
+                self.reject("reference_sender", f"agent {ref.sender} is not in this run of {self.n}")
+                return
             self.q.put(("ref", ref, time.monotonic()))
         except DecodeError as e:
             self.reject("reference", str(e))
@@ -74,6 +79,9 @@ class _Inbox:
             pkt = decode_radio(sample.payload.to_bytes())
             if keys.agent_id_of(sample.key_expr) != pkt.sender:
                 raise DecodeError("sender does not match key")
+            if not 0 <= pkt.sender < self.n:
+                self.reject("radio_sender", f"agent {pkt.sender} is not in this run of {self.n}")
+                return
             self.q.put(("tx", pkt, 0.0))
         except DecodeError as e:
             self.reject("radio", str(e))
@@ -141,6 +149,7 @@ class ZenohLink:
         inbox: _Inbox,
         live: _Liveliness,
         stop: threading.Event,
+        terrain_extent_m: float,
     ):
         self.lockstep = lockstep
         self.n = n
@@ -154,6 +163,7 @@ class ZenohLink:
         self._tick = -1  # the tick whose "anybody there?" wait is done
         # answers that came while the world waited for an earlier instant's: (kind, sender, tick) → message
         self._early: dict[tuple[str, int, int], Reference | RadioPacket] = {}
+        self.guard = AnswerGuard(n, terrain_extent_m)  # every answer checked against the frames sent
         self.clock = ReplyClock(deadline_s)
         self.max_behind_s = 0.0  # realtime: the most sim time fell behind the wall clock [s]
         self._warn_behind_s = 1.0  # the next lag that is logged (doubling: 1, 2, 4 … s)
@@ -172,12 +182,20 @@ class ZenohLink:
         for det in detections or ():
             self.uv_pubs[det.agent].put(det.encode())
         for frame in frames:
+            self.guard.frame_sent(frame.agent, frame.tick, frame.t)
             self.sensor_pubs[frame.agent].put(frame.encode())
             self.clock.sent(frame.agent, frame.tick, time.monotonic())
 
-    def _take(self, kind: str, msg, t_arrived: float) -> None:
+    def _take(self, kind: str, msg, t_arrived: float, waiting_tick: int | None = None) -> bool:
+        """Admit an answer taken from the inbox (False: refused and counted)."""
+        why = self.guard.admit(kind, msg, waiting_tick)
+        if why is not None:
+            what = "reference" if kind == "ref" else "radio"
+            self.inbox.reject(f"{what}_{why}", f"agent {msg.sender}, tick {msg.tick}: {why}")
+            return False
         if kind == "ref":
             self.clock.received(msg.sender, msg.tick, t_arrived)
+        return True
 
     def send_final(self, frames: list[SensorFrame]) -> None:
         for pub, frame in zip(self.sensor_pubs, frames):
@@ -229,8 +247,7 @@ class ZenohLink:
                 kind, msg, t_arrived = self.inbox.q.get(timeout=min(remaining, 0.1))
             except queue.Empty:
                 continue
-            self._take(kind, msg, t_arrived)
-            if msg.tick < tick:
+            if not self._take(kind, msg, t_arrived, tick):
                 continue
             if msg.tick == tick and kind == "ref" and msg.sender in want:
                 refs[msg.sender] = msg
@@ -247,8 +264,8 @@ class ZenohLink:
                 kind, msg, t_arrived = self.inbox.q.get_nowait()
             except queue.Empty:
                 break
-            self._take(kind, msg, t_arrived)
-            (refs if kind == "ref" else pkts).append(msg)
+            if self._take(kind, msg, t_arrived):
+                (refs if kind == "ref" else pkts).append(msg)
         self.clock.expire(time.monotonic())
         return refs, pkts
 
@@ -292,7 +309,7 @@ def run_world(
         core.terrain.size,
         core.terrain.resolution,
     )
-    inbox = _Inbox()
+    inbox = _Inbox(n)
     live = _Liveliness(n)
     recorder = _recorder(sc, core, out_dir)
     rc = EXIT_OK
@@ -310,7 +327,9 @@ def run_world(
         queryable = session.declare_queryable(keys.scenario(run), serve_scenario)
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
-        link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
+        link = ZenohLink(
+            session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop, sc.terrain.extent_m
+        )
         # the ground truth, for observers (the ROS 2 bridge): encoded only while one listens
         truth_pub = session.declare_publisher(keys.truth(run))
         commands = _Commands(inbox.rejects)
@@ -347,6 +366,10 @@ def run_world(
                         "t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"]
                     )
             wall = time.monotonic() - t0
+            # the token goes first: an agent takes an end-of-run frame only once the world is
+            # gone (anybody on an open bus can send one: agent/admission.py)
+            token.undeclare()
+            token = None
             link.send_final(core.final_frames())
             if stop.is_set():
                 log.warning("stopped at t=%.1f s", core.t)
@@ -374,7 +397,8 @@ def run_world(
             for s in subs:
                 s.undeclare()
             truth_pub.undeclare()
-            token.undeclare()
+            if token is not None:
+                token.undeclare()
             queryable.undeclare()
     log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
     return rc
