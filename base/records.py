@@ -153,6 +153,13 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     flocking_verdict: str | None = None  # the same in one line: aligned or not, one group or split, travelled m
     first_split_t_s: float | None = None  # when the flock first split into groups for ≥ 10 s [s sim time]; None: never
     group_gap_m: float | None = None  # at the end, the smallest distance between two UAVs of different groups [m]
+    # each agent's flocking instants (row i = agent i): how many it flew, how many went without
+    # a reference taken (silent, or late past the next instant), how many of its references
+    # the gate refused (off the terrain, under it): with the agents' controller_errors, the
+    # share the controller failed at (world/verdict.py's CONTROLLER_FAILED_MAX_SHARE)
+    agent_flock_instants: list[int] | None = None
+    agent_missed_instants: list[int] | None = None
+    agent_refused_references: list[int] | None = None
     # added by the launcher
     processes: dict[str, int | list[int]] | None = None
     agent_exit_codes: dict[str, int | None] | None = None
@@ -169,6 +176,10 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agent_radio_sent: dict[str, int] | None = None  # radio packets each agent put on air
     agent_radio_heard: dict[str, dict[str, int]] | None = None  # direct radio: what each agent received, by sender
     agent_controller_errors: dict[str, int] | None = None  # controller_errors of each agent that had any
+    # (controller errors + missed instants + refused references) / flocking instants, over all
+    # agents; controller_failed: above CONTROLLER_FAILED_MAX_SHARE (zswarm run exits 4)
+    failed_instant_share: float | None = None
+    controller_failed: bool | None = None
     faults_not_done: list[str] | None = None  # scripted faults timed after the run ended ("t=190 kill agent=3")
     realtime_behind_s: float | None = None  # realtime: the most the world's sim time fell behind the wall clock [s]
     agents_stopped: list[int] | None = None  # agents the launcher had to stop: still running well after the world exited

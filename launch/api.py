@@ -10,7 +10,8 @@
 
 Bad input raises :class:`~zswarm.config.ScenarioError` (a ``ValueError``) with the
 one-line message ``zswarm run`` prints (where it exits 2); a run that fails (a process
-died, the run did not complete: exit 1 on the command line) raises :class:`RunError`,
+died, the run did not complete: exit 1 on the command line; its controller failed at more
+than 10 % of the flocking instants: exit 4) raises :class:`RunError`,
 which carries the exit code and the :class:`Result` when there is one (``check=False``
 returns it instead). Ctrl-C raises ``KeyboardInterrupt`` after every process is stopped.
 """
@@ -186,7 +187,8 @@ def run(
         raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
     res = Result.read(folder, rc)
     if check and rc != 0:
-        raise RunError(f"the run in {folder} did not complete (exit code {rc}); see {folder / 'logs'}", rc, res)
+        why = "its controller failed at too many instants" if rc == 4 else "it did not complete"
+        raise RunError(f"the run in {folder} failed: {why} (exit code {rc}); see {folder / 'logs'}", rc, res)
     return res
 
 

@@ -20,6 +20,7 @@ from zswarm.config import Scenario
 from zswarm.records import Summary
 from zswarm.wire.messages import Detections, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.core import WorldCore
+from zswarm.world.verdict import controller_health
 
 
 class InProcessLink:
@@ -79,7 +80,10 @@ def run_inprocess(
         summary = core.summary(time.monotonic() - t0)
         errors = {str(b.id): b.controller_errors for b in link.brains if b.controller_errors}
         return core, msgspec.structs.replace(
-            summary, controller_errors=sum(errors.values()), agent_controller_errors=errors or None
+            summary,
+            controller_errors=sum(errors.values()),
+            agent_controller_errors=errors or None,
+            **controller_health(summary, {b.id: b.controller_errors for b in link.brains}),
         )
     finally:
         core.close()

@@ -38,8 +38,13 @@ from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_por
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
 from zswarm.world.metrics import METRIC_COLUMNS
+from zswarm.world.verdict import CONTROLLER_FAILED_MAX_SHARE, controller_health
 
 STOP_GRACE_S = 5.0
+#: ``zswarm run``'s exit codes beyond 0 (complete) and 2 (bad input): the run did not complete
+#: (a process died, records missing); it completed but its controller failed at more than
+#: CONTROLLER_FAILED_MAX_SHARE of the flocking instants (world/verdict.py)
+EXIT_INCOMPLETE, EXIT_CONTROLLER_FAILED = 1, 4
 #: how agents are started: forked from a fork server (launch/zygote.py) or each exec'd
 AGENTS_START = ("fork", "exec")
 #: How long the agents get to leave on their own once the world has exited [s]: a base, and
@@ -281,7 +286,9 @@ class Launcher:
         records.write(self.out / "summary.json", summary)
         if self.show_summary:
             echo(format_summary(summary, self.out))
-        return 0 if summary.complete else 1
+        if not summary.complete:
+            return EXIT_INCOMPLETE
+        return EXIT_CONTROLLER_FAILED if summary.controller_failed else 0
 
     def _await_agents(self) -> list[int]:
         """Let the agents see the end-of-run frame and leave on their own, within a grace that
@@ -356,6 +363,7 @@ class Launcher:
             }
             or None,
             controller_errors=sum(r.controller_errors or 0 for r in agent_records.values() if r is not None),
+            **controller_health(world, {r.agent: r.controller_errors or 0 for r in agent_records.values() if r is not None}),
             agent_controller_errors={
                 name: r.controller_errors for name, r in agent_records.items() if r is not None and r.controller_errors
             }
@@ -665,6 +673,7 @@ def format_summary(summary: records.Summary, out: Path) -> str:
 
     lines = [
         "",
+        *controller_lines(s),
         f"zswarm run summary  ({out})",
         "-" * 60,
         f"agents              {s['agents']}  ({s['sensing']}, {s['mode']}, {s['pace']}), seed {s['seed']}",
@@ -756,9 +765,29 @@ def warning_lines(s: dict) -> list[str]:
         out.append(f"warning: agents {s['agents_stopped']} had to be stopped after the run (they did not exit on their own)")
     if s.get("agent_records_missing"):
         out.append(f"warning: no exit record from agents {s['agent_records_missing']}: the summary lacks their data")
-    if s.get("controller_errors"):
-        out.append(f"warning: the controller failed at {s['controller_errors']} control instant(s) (see logs/)")
     return out
+
+
+def controller_lines(s: dict) -> list[str]:
+    """The summary's first line when the controller failed at any flocking instant: an error
+    above CONTROLLER_FAILED_MAX_SHARE of them (the run's numbers are not the law's), else a warning."""
+    share = s.get("failed_instant_share") or 0.0
+    if share <= 0.0:
+        return []
+    parts = []
+    for key, what in (
+        ("controller_errors", "raised or gave a non-finite command"),
+        ("agent_missed_instants", "went without a reference"),
+        ("agent_refused_references", "had their reference refused"),
+    ):
+        v = s.get(key)
+        count = sum(v) if isinstance(v, list) else (v or 0)
+        if count:
+            parts.append(f"{count} {what}")
+    text = f"the controller failed at {share:.1%} of the flocking instants ({', '.join(parts)}; see logs/)"
+    if s.get("controller_failed"):
+        return [f"error: {text}: above {CONTROLLER_FAILED_MAX_SHARE:.0%}, this run did not fly its law (exit code 4)"]
+    return [f"warning: {text}"]
 
 
 def _kinds(world: dict[str, int], agents: list[records.AgentRecord]) -> dict[str, int]:

@@ -79,9 +79,9 @@ def test_controller_from_a_file_on_the_command_line(tmp_path):
         "run", "-n", "3", "--duration", "3", "--hover", "1", "--no-record", "-q", "--out", str(out),
         "--controller", f"{law}:HoldThenFail", cwd=tmp_path,
     )  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 4, r.stderr  # one agent of three failed at every instant: the controller failed
     s = read_summary(out)
-    assert s["controller"] == f"{law}:HoldThenFail" and s["complete"]
+    assert s["controller"] == f"{law}:HoldThenFail" and s["complete"] and s["controller_failed"]
     assert s["controller_errors"] == s["agent_controller_errors"]["agent-2"] > 5 and set(s["agent_controller_errors"]) == {
         "agent-2"
     }

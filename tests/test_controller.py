@@ -155,6 +155,9 @@ def test_a_run_goes_on_when_the_controller_fails(tmp_path):
     _, s = run_inprocess(sc.replace(controller={"name": f"{f}:Flaky", "params": {"fail_s": 2.0}}))
     assert s.complete and s.collisions == 0
     assert s.controller_errors == 10 and s.agent_controller_errors == {"1": 10}  # 2 s at 5 Hz, agent 1 only
+    assert s.agent_flock_instants is not None and s.failed_instant_share == pytest.approx(
+        10 / sum(s.agent_flock_instants), abs=1e-4
+    )
 
 
 # --- the Vásárhelyi law, pure parts ---------------------------------------------------------

@@ -227,6 +227,13 @@ class WorldCore:
         self._commanded_t = np.full(n, -np.inf)  # sim time of each UAV's last command taken [s]
         self.commands_applied = 0
         self.commands_rejected: dict[str, int] = defaultdict(int)
+        # each agent's flocking instants, and those that failed: no reference taken by its next
+        # instant (silent, late), or the one taken refused by the gate (controller health)
+        self.flock_instants = np.zeros(n, dtype=np.int64)
+        self.missed_instants = np.zeros(n, dtype=np.int64)
+        self.refused_references = np.zeros(n, dtype=np.int64)
+        self._flock_tick = np.full(n, -1, dtype=np.int64)  # the tick of each agent's last flocking instant (-1: none)
+        self._heard_tick = np.full(n, -1, dtype=np.int64)  # the newest tick each agent's reference answered
 
     # -- time ---------------------------------------------------------------------------
 
@@ -305,10 +312,22 @@ class WorldCore:
         )
         for f in frames:
             self.believed[f.agent] = f.position if f.fix_valid else np.nan
+            self._count_instant(f)
         radio = self._radio_for(due, t_now) if self.radio_on else None
         link.send(frames, radio, self.uvdar.detections(due, k, t_now, sw) if self.uvdar_on else None)
         if link.lockstep:
             self._pending.append((g + self.latency_steps, k, due, {f.agent for f in frames if f.radio_slot and f.fix_valid}))
+
+    def _count_instant(self, f: SensorFrame) -> None:
+        """Count agent ``f.agent``'s flocking instant, and whether its last one went without a reference."""
+        i = f.agent
+        if self._flock_tick[i] >= 0 and self._heard_tick[i] < self._flock_tick[i]:
+            self.missed_instants[i] += 1
+        if f.phase == Phase.FLOCK and not self.external[i]:
+            self._flock_tick[i] = f.tick
+            self.flock_instants[i] += 1
+        else:
+            self._flock_tick[i] = -1
 
     def _collect(self, link: AgentLink, g: int | None) -> None:
         """lockstep: wait for the answers due before physics step ``g`` (``None``: all) and apply them."""
@@ -379,6 +398,7 @@ class WorldCore:
         """Take a flight-stack reference; True if the flight stack now flies to it."""
         i = ref.sender
         self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
+        self._heard_tick[i] = max(self._heard_tick[i], ref.tick)
         self.reference[i] = ref.position  # what it asked for, taken or not (for the recorder)
         self.virtual[i] = np.nan
         if self.external[i]:  # flown from outside: the agent is heard, its reference is not taken
@@ -387,6 +407,7 @@ class WorldCore:
             return False
         target = self.gate.target(ref, self.sensors.error[i])
         if target is None:
+            self.refused_references[i] += 1
             return False
         self.swarm.set_goals(i, target, ref.heading)
         self.virtual[i] = ref.motion_heading
@@ -536,6 +557,9 @@ class WorldCore:
             flocking_verdict=verdict.text if acc.heading_start is not None else "did not flock: the swarm never flocked",
             first_split_t_s=rounded(acc.first_split_t, 3),
             group_gap_m=rounded(gap, 3),
+            agent_flock_instants=self.flock_instants.tolist(),
+            agent_missed_instants=self.missed_instants.tolist(),
+            agent_refused_references=self.refused_references.tolist(),
             order_steady_state_motion=rounded(acc.steady_state_order(self.t, acc.order_motion)) if valid else None,
             order_steady_state_velocity=rounded(acc.steady_state_order(self.t, acc.order_velocity)) if valid else None,
             order_final_motion=rounded(last.get("order_motion", float("nan"))),

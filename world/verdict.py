@@ -31,6 +31,43 @@ TRAVEL_MIN_D_DES = 2.0
 HEADING_HELD_MAX_DEG = 10.0
 
 
+#: Controller failed: its agents' failed flocking instants (the controller raised or gave a
+#: non-finite command, the world took no reference by the next instant, or refused the one it
+#: got) are more than this share of all their flocking instants. One in ten is a law that
+#: does not fly the swarm, whatever the swarm's ψ (a held UAV keeps its place in the flock).
+CONTROLLER_FAILED_MAX_SHARE = 0.10
+
+
+def failed_share(errors: list[int], missed: list[int], refused: list[int], instants: list[int]) -> float | None:
+    """The share of all agents' flocking instants that failed (each agent's failures capped at
+    its instants: a held UAV's reference may be refused too); None without an instant."""
+    total = sum(instants)
+    if total == 0:
+        return None
+    failed = sum(min(e + m + r, k) for e, m, r, k in zip(errors, missed, refused, instants))
+    return failed / total
+
+
+def controller_health(world, errors: dict[int, int]) -> dict:
+    """The summary's ``failed_instant_share`` and ``controller_failed`` from the world's
+    summary ``world`` (its ``agent_flock_instants``, ``agent_missed_instants``,
+    ``agent_refused_references``) and each agent's controller errors, by agent id."""
+    instants = world.agent_flock_instants
+    if instants is None:
+        return {}
+    n = len(instants)
+    share = failed_share(
+        [errors.get(i, 0) for i in range(n)],
+        world.agent_missed_instants or [0] * n,
+        world.agent_refused_references or [0] * n,
+        instants,
+    )
+    return {
+        "failed_instant_share": None if share is None else round(share, 4),
+        "controller_failed": share is not None and share > CONTROLLER_FAILED_MAX_SHARE,
+    }
+
+
 @dataclass(frozen=True)
 class Verdict:
     """aligned, one_group, travelled and flocked (all three); ``text`` says it in one line."""
