@@ -189,13 +189,11 @@ class Launcher:
         self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
         self.scenario_path.write_bytes(to_json(sc, provenance()))
         t0 = time.monotonic()
-        auth_args = []
         if self.auth:
             from zswarm.launch import auth
 
             self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
-            auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
-        self.router = self.spawn("router", "router", "--listen", endpoint, *auth_args)
+        self.router = self.spawn("router", *self._router_argv(endpoint))
         if not self._wait_port(port, 15.0, self.router):
             echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
             return 1
@@ -485,8 +483,17 @@ class Launcher:
         self.agents[i] = self._spawn_agent(i)
         return self.agents[i]
 
+    def _router_argv(self, endpoint: str) -> list[str]:
+        """The router's command, the same for every start of it: with ``--auth`` its users
+        and access rules (``auth/router.json``); TLS reaches it through :meth:`spawn`'s
+        environment (``tls_env``: its certificate and key)."""
+        auth_args = ["--auth-config", str(self.out / "auth" / "router.json")] if self.auth else []
+        return ["router", "--listen", endpoint, *auth_args]
+
     def _restart_router(self, endpoint: str) -> Child:
-        self.router = self.spawn("router", "router", "--listen", endpoint)
+        # the first start's command: a router restarted without --auth-config would admit any
+        # client and refuse every process that presents credentials (issue 29)
+        self.router = self.spawn("router", *self._router_argv(endpoint))
         return self.router
 
     def _say(self, msg: str) -> None:

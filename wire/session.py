@@ -38,6 +38,11 @@ ENV_USER, ENV_PASSWORD = "ZSWARM_USER", "ZSWARM_PASSWORD"
 ENV_TLS_CA, ENV_TLS_CERT, ENV_TLS_KEY = "ZSWARM_TLS_CA", "ZSWARM_TLS_CERT", "ZSWARM_TLS_KEY"
 
 
+#: How a client retries a router that is not (or no longer) there [ms]: first after 250 ms,
+#: doubling to at most 500 ms (Zenoh's ``connect/retry``)
+RETRY = {"period_init_ms": 250, "period_max_ms": 500, "period_increase_factor": 2}
+
+
 def endpoint_list(value: Endpoints | None) -> list[str]:
     """Endpoints from a flag or an environment variable: one string may hold several,
     separated by commas or whitespace (``tcp/10.0.0.1:7447,tcp/10.0.0.2:7447``)."""
@@ -97,6 +102,11 @@ def client_config(
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     conf.insert_json5("connect/timeout_ms", str(connect_timeout_ms))
+    # re-link within half a second of a router's return: Zenoh's default retry (1 s doubling
+    # to 4 s) re-linked 3.6-3.8 s after a restart, so a 3 s outage outlasted the world's
+    # 5 s silence deadline and every UAV landed; a refused TCP connect to a router that
+    # is down costs microseconds, so trying twice a second costs nothing
+    conf.insert_json5("connect/retry", json.dumps(RETRY))
     if endpoint_list(listen):
         conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
     return conf
