@@ -4,13 +4,19 @@ authenticated process out for long, and what ``--tls`` alone leaves open is what
 
 import json
 import os
+import selectors
+import socket
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 import zenoh
 
-from zswarm.wire.session import client_config
+from zswarm.launch import auth
+from zswarm.launch.processes import free_port
+from zswarm.wire.session import ACCEPT_PENDING, ACCEPT_TIMEOUT_MS, client_config
 
 from conftest import read_summary, wait_flocking, wait_for
 
@@ -39,6 +45,24 @@ def _refused(endpoint: str, **env: str) -> bool:
     except zenoh.ZError:
         return True
     return False
+
+
+def _router(tmp_path, endpoint: str, *args: str, env: dict | None = None) -> subprocess.Popen:
+    """A real ``zswarm router`` on ``endpoint``, up (its port open)."""
+    port = int(endpoint.rsplit(":", 1)[1].split("#")[0])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "router", "--listen", endpoint, *args],
+        stdout=open(tmp_path / f"router-{port}.log", "w"),
+        stderr=subprocess.STDOUT,
+        env={**os.environ, **(env or {})},
+    )
+
+    def up():
+        with socket.socket() as s:
+            return proc.poll() is None and s.connect_ex(("127.0.0.1", port)) == 0
+
+    assert wait_for(up, 20), (tmp_path / f"router-{port}.log").read_text()
+    return proc
 
 
 def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
@@ -88,3 +112,49 @@ def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
     assert not [e for e in s["events"] if e["kind"] == "failsafe_land"]
     assert s["flying_final"] == n and s["crashed_agents"] == []
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(n)}
+
+
+def test_a_flood_of_idle_connections_does_not_keep_an_authenticated_client_out(tmp_path):
+    """More idle TCP connections than the router's handshake bound (ACCEPT_PENDING), held
+    open: the router closes those beyond the bound at once and the rest after
+    ACCEPT_TIMEOUT_MS, and an authenticated client that started to connect during the flood
+    has its session seconds later. With the 2000 / 60 s the router had before, 2,100 such
+    connections kept that client out for 69 s."""
+    creds = auth.make(tmp_path / "auth", "r1", 1)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = _router(tmp_path, endpoint, "--auth-config", str(tmp_path / "auth" / "router.json"))
+    port = int(endpoint.rsplit(":", 1)[1])
+    socks: list[socket.socket] = []
+    try:
+        t0 = time.monotonic()
+        for _ in range(ACCEPT_PENDING + 150):
+            socks.append(socket.create_connection(("127.0.0.1", port), timeout=5))
+        closed_at: list[float] = []
+
+        def watch():  # when the router closes each idle connection [s from the flood's start]
+            sel = selectors.DefaultSelector()
+            for s in socks:
+                sel.register(s, selectors.EVENT_READ)
+            while len(closed_at) < len(socks) and time.monotonic() - t0 < 60:
+                for key, _ in sel.select(timeout=0.5):
+                    closed_at.append(time.monotonic() - t0)
+                    sel.unregister(key.fileobj)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        t1 = time.monotonic()
+        with _open(endpoint, 30000, **creds["agent-0"]):
+            waited = time.monotonic() - t1
+        # the bound is in force: the connections beyond it were closed at once
+        assert len([t for t in closed_at if t < 1.0]) >= 100, sorted(closed_at)[:10]
+        # ACCEPT_TIMEOUT_MS (3 s) for the held ones, the router's accepting them one by one (a few ms
+        # each: ~220 a second here), a retry (RETRY, 0.5 s): seconds, not the minute it was
+        assert waited < ACCEPT_TIMEOUT_MS / 1000 + 7.0, waited
+        watcher.join(timeout=ACCEPT_TIMEOUT_MS / 1000 + 15)
+        assert len(closed_at) == len(socks) and max(closed_at) < ACCEPT_TIMEOUT_MS / 1000 + 8.0, (len(closed_at), closed_at[-1:])
+        assert _refused(endpoint)  # and a stranger is still refused
+    finally:
+        for s in socks:
+            s.close()
+        router.terminate()
+        router.wait(timeout=10)

@@ -38,6 +38,27 @@ ENV_USER, ENV_PASSWORD = "ZSWARM_USER", "ZSWARM_PASSWORD"
 ENV_TLS_CA, ENV_TLS_CERT, ENV_TLS_KEY = "ZSWARM_TLS_CA", "ZSWARM_TLS_CERT", "ZSWARM_TLS_KEY"
 
 
+#: A router's bound on handshakes in progress, and the time each may take [ms]. Anyone who
+#: can reach the port can open TCP connections and say nothing: each holds a handshake slot,
+#: and while every slot is held the router closes each new link at once, an authenticated
+#: one too. So a slot is held 3 s at most: a session opens in 4 ms (median; 33 ms at most)
+#: on these two cores with 100 agents flying, and a handshake that runs out is retried
+#: (RETRY), not lost. The router accepts and drops links one by one (~220 a second here),
+#: so a one-shot flood of K connections keeps a client out for about 3 s + K / 220 s: the
+#: smaller the bound, the sooner it drains. 256 is above every burst zswarm makes itself
+#: (the launcher starts a few agents per core at a time; after a router restart every
+#: process re-links at once, and beyond 256 they retry within RETRY's half second) and,
+#: with the sessions, below the usual 1024 open-file limit, so a flood meets this bound
+#: (closed at once) before the process's limit (accept failing). Measured on loopback: 2,100
+#: idle connections kept an authenticated client out 69 s with the 2000 / 60 s of before,
+#: 6.1-6.3 s with these; 406 of them 3.2 s (tests/test_bus_guard.py). Neither stops a flood
+#: that is kept up (256 new connections every 3 s): Zenoh has no per-source limit; a
+#: firewall in front of the router must (docs/usage.md).
+ACCEPT_PENDING = 256
+ACCEPT_TIMEOUT_MS = 3000
+#: A ``tls/`` listener's time for the TLS handshake, before the one above [ms] (Zenoh's 10 s)
+TLS_HANDSHAKE_TIMEOUT_MS = 3000
+
 #: How a client retries a router that is not (or no longer) there [ms]: first after 250 ms,
 #: doubling to at most 500 ms (Zenoh's ``connect/retry``)
 RETRY = {"period_init_ms": 250, "period_max_ms": 500, "period_increase_factor": 2}
@@ -74,16 +95,22 @@ def router_config(listen: Endpoints, connect: Endpoints = (), auth_file: str | N
         extra = json.loads(open(auth_file).read())
         conf.insert_json5("transport/auth", json.dumps(extra["transport"]["auth"]))
         conf.insert_json5("access_control", json.dumps(extra["access_control"]))
-    conf.insert_json5("listen/endpoints", json.dumps(endpoint_list(listen)))
+    conf.insert_json5("listen/endpoints", json.dumps([_bounded_tls(e) for e in endpoint_list(listen)]))
     if endpoint_list(connect):
         conf.insert_json5("connect/endpoints", json.dumps(endpoint_list(connect)))
         conf.insert_json5("connect/timeout_ms", "-1")
         conf.insert_json5("connect/exit_on_failure", "false")
-    # hundreds of clients on a few busy cores: Zenoh's defaults (100 handshakes pending,
-    # each given 10 s) refuse or time out the late ones while the first are still importing
-    conf.insert_json5("transport/unicast/accept_pending", "2000")
-    conf.insert_json5("transport/unicast/accept_timeout", "60000")
+    conf.insert_json5("transport/unicast/accept_pending", str(ACCEPT_PENDING))
+    conf.insert_json5("transport/unicast/accept_timeout", str(ACCEPT_TIMEOUT_MS))
     return conf
+
+
+def _bounded_tls(endpoint: str) -> str:
+    """A ``tls/`` listen endpoint with TLS_HANDSHAKE_TIMEOUT_MS (unless it sets its own);
+    other endpoints as they are."""
+    if not endpoint.startswith("tls/") or "tls_handshake_timeout_ms" in endpoint:
+        return endpoint
+    return f"{endpoint}{';' if '#' in endpoint else '#'}tls_handshake_timeout_ms={TLS_HANDSHAKE_TIMEOUT_MS}"
 
 
 def client_config(
