@@ -186,6 +186,12 @@ class Launcher:
             from zswarm.launch import auth as _auth
 
             self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
+            if not self.auth:
+                echo(
+                    "warning: --tls without --auth encrypts the traffic but authenticates no client: "
+                    "any process that reaches the router's port gets a session (docs/usage.md)",
+                    err=True,
+                )
         self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
         self.scenario_path.write_bytes(to_json(sc, provenance()))
         t0 = time.monotonic()

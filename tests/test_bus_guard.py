@@ -6,6 +6,7 @@ import json
 import os
 import selectors
 import socket
+import ssl
 import subprocess
 import sys
 import threading
@@ -98,6 +99,7 @@ def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
+    assert "--tls without --auth" not in err  # the warning is for --tls alone
     # both routers started with authentication and access control, on the TLS endpoint
     starts = [line for line in router_log.read_text().splitlines() if "listening on" in line]
     assert len(starts) == 2 and all("with authentication and access control" in s and "tls/" in s for s in starts), starts
@@ -112,6 +114,11 @@ def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
     assert not [e for e in s["events"] if e["kind"] == "failsafe_land"]
     assert s["flying_final"] == n and s["crashed_agents"] == []
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(n)}
+    # the key files: the router's key for its owner only, the CA's key gone once it had signed
+    tls = run_dir / "auth" / "tls"
+    assert (os.stat(tls / "router.key").st_mode & 0o777) == 0o600
+    assert not (tls / "ca.key").exists()
+    assert (os.stat(tls).st_mode & 0o777) == 0o700 and (os.stat(run_dir / "auth").st_mode & 0o777) == 0o700
 
 
 def test_a_flood_of_idle_connections_does_not_keep_an_authenticated_client_out(tmp_path):
@@ -158,3 +165,55 @@ def test_a_flood_of_idle_connections_does_not_keep_an_authenticated_client_out(t
             s.close()
         router.terminate()
         router.wait(timeout=10)
+
+
+def test_tls_alone_authenticates_no_client(tmp_path):
+    """What docs/usage.md says of --tls without --auth: the router asks no client for
+    anything, so a process with neither credentials nor the CA gets a session through a
+    TLS proxy that checks nothing (the CA file protects the clients from a false router,
+    never the router from a client). With --auth the same proxy gets nothing."""
+    tls_env = auth.make_tls(tmp_path / "tls")
+    creds = auth.make(tmp_path / "auth", "r1", 1)
+    ctx = ssl.create_default_context()
+    ctx.check_hostname, ctx.verify_mode = False, ssl.CERT_NONE  # trusts any certificate: needs no CA file
+
+    def proxy_to(port: int) -> int:
+        """A local TCP port that forwards to the TLS router on ``port``, verifying nothing."""
+        lst = socket.create_server(("127.0.0.1", 0))
+
+        def pipe(a, b):
+            try:
+                while data := a.recv(65536):
+                    b.sendall(data)
+            except OSError:
+                pass
+            finally:
+                a.close()
+                b.close()
+
+        def serve():
+            while True:
+                client, _ = lst.accept()
+                upstream = ctx.wrap_socket(socket.create_connection(("127.0.0.1", port)), server_hostname="localhost")
+                threading.Thread(target=pipe, args=(client, upstream), daemon=True).start()
+                threading.Thread(target=pipe, args=(upstream, client), daemon=True).start()
+
+        threading.Thread(target=serve, daemon=True).start()
+        return lst.getsockname()[1]
+
+    for with_auth in (False, True):
+        port = free_port()
+        args = ["--auth-config", str(tmp_path / "auth" / "router.json")] if with_auth else []
+        router = _router(tmp_path, f"tls/localhost:{port}", *args, env=tls_env)
+        try:
+            stranger = f"tcp/127.0.0.1:{proxy_to(port)}"  # no credentials, no CA
+            if with_auth:
+                assert _refused(stranger)
+                with _open(stranger, 5000, **creds["agent-0"]):  # the proxy itself works
+                    pass
+            else:
+                with _open(stranger, 5000) as s:
+                    assert list(s.info.routers_zid())  # a session with the router
+        finally:
+            router.terminate()
+            router.wait(timeout=10)
