@@ -190,10 +190,13 @@ def test_the_stock_zenohd_config_routes_as_zswarm_router_does(tmp_path):
     import zenoh
 
     from zswarm.launch.processes import free_port
-    from zswarm.wire.session import LEASE_MS, open_client
+    from zswarm.wire.session import ACCEPT_PENDING, ACCEPT_TIMEOUT_MS, LEASE_MS, open_client
 
     conf = zenoh.Config.from_file(str(ROOT / "compose" / "zenohd.json5"))
     assert _json.loads(conf.get_json("transport/link/tx/lease")) == LEASE_MS
+    # the same bound on handshakes as zswarm router's (a flood of idle connections drains in seconds)
+    assert _json.loads(conf.get_json("transport/unicast/accept_pending")) == ACCEPT_PENDING
+    assert _json.loads(conf.get_json("transport/unicast/accept_timeout")) == ACCEPT_TIMEOUT_MS
     assert _json.loads(conf.get_json("scouting/multicast/enabled")) is False
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     conf.insert_json5("listen/endpoints", _json.dumps([endpoint]))
