@@ -49,6 +49,22 @@ HEADLINE_KEYS: tuple[str, ...] = (
     "real_time_factor",
 )
 
+#: Every value of ``Summary.ended_by``: the flight's own ends first (the world's), then how a
+#: run stopped early (the launcher's, or ``zswarm report``'s when it rebuilds a summary).
+#: ``in_flight`` is only ever in the world's periodic record, while it flies.
+ENDINGS: dict[str, str] = {
+    "duration": "the flocking flew its whole --duration",
+    "arena": "a UAV reached the arena's border",
+    "stopped": "the world was stopped (SIGTERM or Ctrl-C to the world process itself)",
+    "interrupted": "SIGINT (Ctrl-C) to zswarm run",
+    "terminated": "SIGTERM to zswarm run",
+    "router_died": "the Zenoh router died (or did not start)",
+    "world_died": "the world process died or exited with an error",
+    "disk_full": "the run folder's disk filled up",
+    "launcher_died": "zswarm run itself died (SIGKILL, a crash); zswarm report rebuilt the summary",
+    "in_flight": "the world's periodic record: the flight was still going when it was written",
+}
+
 #: headline keys that describe the run rather than its outcome (one value for all seeds)
 RUN_KEYS: tuple[str, ...] = ("agents", "sensing", "mode", "pace", "duration_s", "seed")
 
@@ -70,7 +86,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     seed: int
     order_steady_state: float | None  # μ̄: mean order over the last 100 s of flocking (all of it if shorter)
     order_window_s: float  # the flocking time μ̄ covers [s]: 100, or less when the run ended early
-    ended_by: str  # duration, arena (a UAV reached the border), or stopped
+    ended_by: str  # how the run ended: one of ENDINGS (docs/usage.md, *How a run ends*)
     arena_exit_agents: list[int]  # who reached the arena's border
     order_final: float | None
     groups_final: int
@@ -174,6 +190,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     agents_stopped: list[int] | None = None  # agents the launcher had to stop: still running well after the world exited
     agent_records_missing: list[int] | None = None  # agents that left no exit record (and were not killed by a scripted fault)
     ros2_bridge: dict[str, Any] | None = None  # the ROS 2 bridge's exit record (zswarm run --ros2): what it published and dropped
+    ended_detail: str | None = None  # how the run ended, in words (who stopped it, which process died, at what sim time)
 
 
 class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
@@ -195,11 +212,27 @@ class AgentRecord(Struct, kw_only=True, forbid_unknown_fields=True):
 
 
 def write(path: Path, record: Struct) -> None:
-    """Write a record as indented JSON, atomically (a reader never sees half a file)."""
+    """Write a record as indented JSON, atomically (a reader never sees half a file).
+
+    OSError when it cannot be written (a full disk, a folder that is not writable): the
+    file is then as it was, and no ``.tmp`` is left behind."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(msgspec.json.format(msgspec.json.encode(record), indent=2) + b"\n")
-    tmp.replace(path)
+    try:
+        tmp.write_bytes(encode(record))
+        tmp.replace(path)
+    except BaseException:
+        # a full disk leaves an empty or cut .tmp: nobody must mistake it for a record
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise
+
+
+def encode(record: Struct) -> bytes:
+    """A record as the indented JSON :func:`write` puts in its file."""
+    return msgspec.json.format(msgspec.json.encode(record), indent=2) + b"\n"
 
 
 def read_summary(path: Path) -> Summary:
