@@ -12,6 +12,7 @@ callbacks only decode and enqueue; the main loop does everything else.
 
 from __future__ import annotations
 
+import errno
 import logging
 import queue
 import resource
@@ -48,6 +49,15 @@ from zswarm.world.latency import ReplyClock
 log = logging.getLogger("zswarm.world")
 
 EXIT_OK, EXIT_ERROR, EXIT_AGENTS_MISSING = 0, 1, 3
+#: How often the world rewrites its record while it flies [s of wall time]: a world killed
+#: hard (SIGKILL, the OOM killer) still leaves everything flown up to then. A record costs
+#: a few ms (3–20 UAVs: ~6 ms, 0.3 % of the wall time); a long, large flight's costs more
+#: (its radio delay percentiles grow with the flight), so the records are spaced out to
+#: keep their share of the wall time under RECORD_MAX_SHARE.
+RECORD_EVERY_S = 2.0
+RECORD_MAX_SHARE = 0.005
+#: OSError numbers that mean the run folder's disk is full
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 class _Inbox:
@@ -269,6 +279,44 @@ class ZenohLink:
             self._warn_behind_s *= 2.0
 
 
+class _Record:
+    """The world's record: rewritten every RECORD_EVERY_S of wall time while it flies
+    (``complete: false``, ``ended_by: in_flight``), and once at the end. A write that fails
+    (a full disk) is logged in one line, never raised: the flight goes on, or ends, as it would."""
+
+    def __init__(self, path: Path, build):
+        """``build(ended_by)``: the summary so far; ``ended_by`` None: the world's own."""
+        self.path = path
+        self.build = build
+        self.next = time.monotonic() + RECORD_EVERY_S  # when the next is due (monotonic clock [s])
+        self.written = 0
+        self.cost_s = 0.0  # wall time spent on the periodic records [s]
+        self._failed = False
+
+    def maybe(self) -> None:
+        """Write the record so far if it is due."""
+        if time.monotonic() < self.next:
+            return
+        t = time.perf_counter()
+        self.write(self.build("in_flight"))
+        cost = time.perf_counter() - t
+        self.cost_s += cost
+        self.written += 1
+        self.next = time.monotonic() + max(RECORD_EVERY_S, cost / RECORD_MAX_SHARE)
+
+    def write(self, summary: records.Summary, path: Path | None = None, final: bool = False) -> bool:
+        """Write ``summary`` to ``path`` (default: the periodic record's); False if it failed."""
+        path = path or self.path
+        try:
+            records.write(path, summary)
+            return True
+        except OSError as e:
+            if final or not self._failed:  # a full disk fails every periodic write after the first: one line
+                log.error("could not write the world's record %s: %s", path, e.strerror or e)
+            self._failed = True
+            return False
+
+
 def run_world(
     sc: Scenario,
     connect: Endpoints,
@@ -297,7 +345,11 @@ def run_world(
     recorder = _recorder(sc, core, out_dir)
     rc = EXIT_OK
     wall = 0.0
+    t0: float | None = None  # when the flight started (every agent up)
+    ended_by: str | None = None  # set when the world ends the flight itself for a reason of its own (disk_full)
     served = to_json(sc)
+    if record_path is None:
+        (out_dir / "logs").mkdir(parents=True, exist_ok=True)
 
     def serve_scenario(query: zenoh.Query) -> None:
         try:
@@ -311,6 +363,28 @@ def run_world(
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
         link = ZenohLink(session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop)
+
+        def summary_so_far(ending: str | None, wall_s: float | None = None) -> records.Summary:
+            """The world's record now; ``ending``: its ended_by (and then not complete), None: the core's."""
+            if wall_s is None:
+                wall_s = 0.0 if t0 is None else time.monotonic() - t0
+            summary = core.summary(
+                wall_s,
+                rejected_by_kind=dict(inbox.rejects.counts),
+                wall_breakdown=lockstep,
+                max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            )
+            return msgspec.structs.replace(
+                summary,
+                **link.clock.stats(time.monotonic()),
+                realtime_behind_s=None if lockstep else round(link.max_behind_s, 3),
+                world_cpu_s=records.cpu_seconds(),
+                provenance=provenance(),
+                **({} if ending is None else {"ended_by": ending, "complete": False}),
+            )
+
+        # beside the launcher: its --record file; on its own, beside its log (summary.json is the final record)
+        periodic = _Record(record_path or out_dir / "logs" / "world.record.json", summary_so_far)
         # the ground truth, for observers (the ROS 2 bridge): encoded only while one listens
         truth_pub = session.declare_publisher(keys.truth(run))
         commands = _Commands(inbox.rejects)
@@ -332,41 +406,56 @@ def run_world(
             log.info("all %d agents alive; starting (%s)", n, sc.pace)
             t0 = time.monotonic()
             link.start()
-            while not core.done and not stop.is_set():
-                for ref in commands.drain():
-                    core.apply_command(ref)
-                m = core.tick(link)
-                if _matching(truth_pub):
-                    truth_pub.put(core.truth(m).encode())
-                if recorder is not None:
-                    t_rec = time.perf_counter()
-                    recorder.tick(core.view(m))
-                    core.wall["recording_s"] += time.perf_counter() - t_rec  # the recorder's share of the loop
-                if core.tick_count % 25 == 0:
-                    log.info(
-                        "t=%.1f s phase=%s order=%.3f groups=%d alive=%d", core.t, m["phase"], m["order"], m["groups"], m["alive"]
-                    )
+            periodic.next = t0  # the first record at the first tick: a world killed at any point of its flight leaves one
+            provenance()  # computed once per process (git, library versions: ~25 ms): not in the first record's cost
+            try:
+                while not core.done and not stop.is_set():
+                    for ref in commands.drain():
+                        core.apply_command(ref)
+                    m = core.tick(link)
+                    if _matching(truth_pub):
+                        truth_pub.put(core.truth(m).encode())
+                    if recorder is not None:
+                        t_rec = time.perf_counter()
+                        recorder.tick(core.view(m))
+                        core.wall["recording_s"] += time.perf_counter() - t_rec  # the recorder's share of the loop
+                    if core.tick_count % 25 == 0:
+                        log.info(
+                            "t=%.1f s phase=%s order=%.3f groups=%d alive=%d",
+                            core.t, m["phase"], m["order"], m["groups"], m["alive"],
+                        )  # fmt: skip
+                    periodic.maybe()
+            except OSError as e:
+                if e.errno not in DISK_FULL:
+                    raise
+                # metrics.csv or trajectory.csv could not be written: flying on would leave
+                # a flight nobody can read back
+                ended_by = "disk_full"
+                log.error("the disk of %s is full (%s): the flight stops at t=%.1f s", out_dir, e.strerror, core.t)
+                rc = EXIT_ERROR
             wall = time.monotonic() - t0
             link.send_final(core.final_frames())
             if stop.is_set():
                 log.warning("stopped at t=%.1f s", core.t)
                 rc = EXIT_ERROR
         finally:
-            summary = core.summary(
-                wall,
-                rejected_by_kind=dict(inbox.rejects.counts),
-                wall_breakdown=lockstep,
-                max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-            )
-            summary = msgspec.structs.replace(
-                summary,
-                **link.clock.stats(time.monotonic()),
-                realtime_behind_s=None if lockstep else round(link.max_behind_s, 3),
-                world_cpu_s=records.cpu_seconds(),
-                provenance=provenance(),
-            )
-            records.write(record_path or out_dir / "summary.json", summary)
-            core.close()
+            final = summary_so_far(ended_by, wall or None)  # (wall 0: it did not get to the end of its loop)
+            target = record_path or out_dir / "summary.json"
+            if periodic.path != target:  # on its own: the periodic record is not left saying in_flight
+                periodic.write(final, final=True)
+            if not periodic.write(final, target, final=True):
+                rc = EXIT_ERROR
+            if periodic.written:
+                log.info(
+                    "periodic records: %d written, %.1f ms each on average (%.3f %% of the wall time)",
+                    periodic.written,
+                    1e3 * periodic.cost_s / periodic.written,
+                    100 * periodic.cost_s / max(time.monotonic() - (t0 or t_build), 1e-9),
+                )
+            try:
+                core.close()
+            except OSError as e:  # the last rows of a full disk's metrics.csv: lost, and said so
+                log.error("could not close metrics.csv and trajectory.csv: %s", e.strerror or e)
             if recorder is not None:
                 # stopped (SIGTERM, Ctrl-C): the launcher's grace is 5 s, too short to compact safely
                 recorder.close(compact_file=not stop.is_set())
