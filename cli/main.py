@@ -183,6 +183,8 @@ def run(
         out_dir = api.run_folder(out, sc)
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
+    except OSError as e:  # --out under /proc, on a read-only disk, in a folder of another user
+        raise click.UsageError(f"--out {out}: cannot make the run folder: {e.strerror or e}") from None
 
     viewer = _start_live_viewer() if view else None
     view_url = viewer[1] if viewer else None
@@ -208,24 +210,32 @@ def run(
                 rc = rc or rc_one
                 if (folder / "summary.json").exists():
                     done.append(folder)
-    except KeyboardInterrupt:
-        echo("\ninterrupted: stopping every process", err=True)
+    except KeyboardInterrupt as e:
+        if not getattr(e, "reported", False):  # (the launcher says it itself when it stops a run)
+            echo("\ninterrupted: stopping every process", err=True)
+            if seeds is None:  # before the launcher took the signals: the folder still says how the run ended
+                from zswarm.launch.launcher import summary_if_none
+
+                summary_if_none(out_dir, sc, "SIGTERM" if e.args == ("SIGTERM",) else "SIGINT")
         rc = 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
-    if seeds is not None and done:
-        table, report_path = api.tabulate_seeds(done, out_dir, make_report)
-        echo(table)
-        if report_path is not None:
-            echo(f"report: {report_path}")
-    if viewer is not None:
-        echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
-        try:
+        if viewer is None or rc == 130:
+            signal.signal(signal.SIGTERM, previous)
+    try:
+        if seeds is not None and done:
+            table, report_path = api.tabulate_seeds(done, out_dir, make_report)
+            echo(table)
+            if report_path is not None:
+                echo(f"report: {report_path}")
+        if viewer is not None and rc != 130:  # a stopped run takes its viewer with it
+            echo("the viewer keeps running; stop it with Ctrl-C" if viewer[0].poll() is None else "")
             viewer[0].wait()
-        except KeyboardInterrupt:
-            pass
-        finally:
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM (still ours while the viewer runs) closes it: the run's exit code stands
+        pass
+    finally:
+        if viewer is not None:
             _stop_group(viewer[0])
+            signal.signal(signal.SIGTERM, previous)
     sys.exit(rc)
 
 
@@ -418,7 +428,7 @@ def _start_live_viewer():
 
 
 def _raise_interrupt(*_):
-    raise KeyboardInterrupt
+    raise KeyboardInterrupt("SIGTERM")
 
 
 @cli.command()
@@ -492,10 +502,28 @@ def report(run_dir, fmt, wait_s):
             time.sleep(1.0)
     if not run_dir.is_dir():
         raise click.UsageError(f"{run_dir}: no such run folder")
+    if not (run_dir / "summary.json").exists() and (run_dir / "logs" / "world.record.json").exists():
+        _rebuild_summary(run_dir)
     try:
         echo(str(write_report(run_dir, fmt)))
     except ReportError as e:
         raise click.UsageError(str(e)) from None
+
+
+def _rebuild_summary(run_dir: Path) -> None:
+    """A run whose launcher died left no summary.json: rebuild it from what was flown (the
+    world's last record, the agents' records), or say in one line why not."""
+    from zswarm.launch.launcher import RebuildError, rebuild_summary
+
+    try:
+        s = rebuild_summary(run_dir)
+    except RebuildError as e:
+        echo(f"warning: {e}; reporting from what is there", err=True)
+        return
+    except OSError as e:
+        echo(f"warning: could not write {run_dir / 'summary.json'}: {e.strerror or e}; reporting from what is there", err=True)
+        return
+    echo(f"rebuilt {run_dir / 'summary.json'} from what was flown: ended by {s.ended_by} at sim t={s.sim_time_s:g} s", err=True)
 
 
 def _written_since(path: Path, t: float) -> bool:
@@ -751,6 +779,10 @@ def main(argv=None) -> None:
     except click.ClickException as e:
         echo(f"zswarm: error: {e.format_message()}", err=True)
         sys.exit(2)
+    except OSError as e:  # a full disk, a folder taken away: one line, never a traceback
+        where = f" {e.filename}" if e.filename else ""
+        echo(f"zswarm: error:{where} {e.strerror or e}", err=True)
+        sys.exit(1)
     sys.exit(rc or 0)
 
 

@@ -3,7 +3,9 @@ show progress, wait, and print the summary.
 
 Every child gets its own process group and log file, and a parent-death signal, so no
 child outlives the launcher: Ctrl-C, SIGTERM, a crash of the world or of the launcher
-itself all end every child. The launcher opens no Zenoh session of its own (it never
+itself all end every child, and each of them leaves a ``summary.json`` whose ``ended_by``
+says how the run ended (docs/usage.md, *How a run ends*; a killed launcher's is rebuilt
+by ``zswarm report``: :func:`rebuild_summary`). The launcher opens no Zenoh session of its own (it never
 forks with one open): a small ``zswarm watch`` child reports the liveliness tokens it
 sees (:mod:`zswarm.launch.readiness`), and the launcher follows the flight through the
 world's ``metrics.csv``.
@@ -16,6 +18,7 @@ launch → every agent up.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -24,6 +27,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -31,7 +35,7 @@ from typing import Any
 import msgspec
 
 from zswarm import records
-from zswarm.config import Scenario, to_json
+from zswarm.config import Scenario, ScenarioError, from_json, to_json
 from zswarm.launch.console import echo
 from zswarm.launch.process_faults import Processes, ProcessFaults
 from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_port, signal_group
@@ -54,6 +58,36 @@ AGENT_EXIT_PER_AGENT_S = 0.1
 WORLD_BUILD_TIMEOUT_S = 600.0
 #: How long the ROS 2 bridge may take to come up (imports rosbags, declares its topics) [s].
 BRIDGE_UP_TIMEOUT_S = 60.0
+
+
+#: OSError numbers that mean the run folder's disk is full
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+#: Below this much free space [bytes], a world that died is taken to have died of a full disk
+DISK_FULL_BELOW_BYTES = 64 * 1024
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped ``zswarm run`` (``signum``); raised once every process is
+    stopped and the summary written (``reported``: the launcher already said so)."""
+
+    reported = True
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _Stop(Exception):
+    """A signal came: the launcher stops the run at this safe point."""
+
+
+def _disk_full(path: Path) -> bool:
+    """Is the disk that holds ``path`` (all but) full?"""
+    try:
+        st = os.statvfs(path)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < DISK_FULL_BELOW_BYTES
 
 
 def _child_env() -> dict:
@@ -137,6 +171,7 @@ class Launcher:
     def _wait_port(self, port: int, timeout: float, router: Child) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            self._check()
             if router.proc.poll() is not None:
                 return False
             with socket.socket() as s:
@@ -180,52 +215,80 @@ class Launcher:
     # -- the run --------------------------------------------------------------------
 
     def run(self) -> int:
+        """Fly the run and write ``summary.json``; the exit code (0: complete, 1: not).
+
+        Every ending leaves a summary that says how it ended (``ended_by``; docs/usage.md,
+        *How a run ends*). SIGINT or SIGTERM stops the run: the world and the agents are
+        stopped so that each writes its record, the summary is written and shown, then
+        :class:`Interrupted` (a KeyboardInterrupt) is raised."""
+        held = self._take_signals()
+        try:
+            rc = self._run()
+        finally:
+            self._give_back_signals(held)
+        if self.signal_received is not None:
+            raise Interrupted(self.signal_received)
+        return rc
+
+    # -- signals: noted by the handler, acted on at the launcher's next safe point -------
+
+    def _take_signals(self) -> dict[int, Any]:
+        """Install the launcher's SIGINT/SIGTERM handler (main thread only; a SIGINT that is
+        ignored, as in a background job, stays ignored); the handlers it replaced."""
+        self.signal_received: int | None = None
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        held = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                held[sig] = signal.signal(sig, self._on_signal)
+        return held
+
+    @staticmethod
+    def _give_back_signals(held: dict[int, Any]) -> None:
+        for sig, handler in held.items():
+            signal.signal(sig, handler)
+
+    def _on_signal(self, signum: int, _frame) -> None:
+        # only note it: the loops below stop at their next safe point, and a second signal
+        # while the run winds down (at most a few seconds) is not let cut the summary short
+        if self.signal_received is None:
+            self.signal_received = signum
+
+    def _check(self) -> None:
+        """Raise _Stop if a signal came (called between the launcher's steps)."""
+        if self.signal_received is not None and self.ended is None:
+            raise _Stop
+
+    # -- the run --------------------------------------------------------------------
+
+    def _run(self) -> int:
+        self.t0 = t0 = time.monotonic()
+        self.ended: str | None = None  # how the launcher ended the run early (records.ENDINGS), None: the world ended it
+        self.ended_detail: str | None = None
+        self.agents: dict[int, Child] = {}
+        self.startup_s: float | None = None
         port = free_port()
         endpoint = f"tls/localhost:{port}" if self.tls else f"tcp/127.0.0.1:{port}"
-        if self.tls:
-            from zswarm.launch import auth as _auth
+        try:
+            (self.logs / "launcher.pid").write_text(f"{os.getpid()}\n")  # zswarm report: is this run's launcher alive?
+            if self.tls:
+                from zswarm.launch import auth as _auth
 
-            self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
-        self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
-        self.scenario_path.write_bytes(to_json(sc, provenance()))
-        t0 = time.monotonic()
-        auth_args = []
-        if self.auth:
-            from zswarm.launch import auth
+                self.tls_env = _auth.make_tls(self.out / "auth" / "tls")
+            self.sc = sc = msgspec.structs.replace(self.sc, endpoint=endpoint)
+            self.scenario_path.write_bytes(to_json(sc, provenance()))
+            auth_args = []
+            if self.auth:
+                from zswarm.launch import auth
 
-            self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
-            auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
-        self.router = self.spawn("router", "router", "--listen", endpoint, *auth_args)
-        if not self._wait_port(port, 15.0, self.router):
-            echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
+                self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
+                auth_args = ["--auth-config", str(self.out / "auth" / "router.json")]
+        except OSError as e:  # a full disk, a folder taken away: nothing can be flown, nothing written
+            echo(f"error: cannot write the run folder {self.out}: {e.strerror or e}", err=True)
             return 1
-        self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
-        world_record = self.logs / "world.record.json"
-        world = self.spawn(
-            "world",
-            "world",
-            "--scenario",
-            str(self.scenario_path),
-            "--connect",
-            endpoint,
-            "--out",
-            str(self.out),
-            "--record",
-            str(world_record),
-        )
-        self.agents = {}
-        self.startup_s: float | None = None
-        if self._await_world(world):
-            if self.ros2 is not None:
-                self._start_bridge(endpoint)
-            self._start_agents(world, t0)
-        agents = list(self.agents.values())
-        if agents:
-            self._say(
-                f"run {sc.run_id}: router + world + {len(agents)} agents started "
-                f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
-            )
-        progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
+        world: Child | None = None
+        progress: _Progress | None = None
         self.faults = ProcessFaults(
             sc.launcher_faults(),
             Processes(
@@ -237,16 +300,51 @@ class Launcher:
             quiet=self.quiet,
         )
         try:
+            self._check()
+            self.router = self.spawn("router", "router", "--listen", endpoint, *auth_args)
+            if not self._wait_port(port, 15.0, self.router):
+                self._check()
+                echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
+                self._end("router_died", f"the Zenoh router did not start (exit code {self.router.proc.poll()})")
+                return self._finish(None, None)
+            self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
+            world = self.spawn(
+                "world",
+                "world",
+                "--scenario",
+                str(self.scenario_path),
+                "--connect",
+                endpoint,
+                "--out",
+                str(self.out),
+                "--record",
+                str(self.logs / "world.record.json"),
+            )
+            if self._await_world(world):
+                if self.ros2 is not None:
+                    self._start_bridge(endpoint)
+                self._start_agents(world, t0)
+            agents = list(self.agents.values())
+            if agents:
+                self._say(
+                    f"run {sc.run_id}: router + world + {len(agents)} agents started "
+                    f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
+                )
+            progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
             while world.proc.poll() is None:
+                self._check()
                 if self.startup_s is None and len(self.ready.up("agent")) >= sc.agents:
                     self.startup_s = time.monotonic() - t0
                 if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
                     self.router.exit_reported = True
+                    if progress is not None:
+                        progress.clear()
                     echo(
                         f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}",
                         err=True,
                     )
-                    return 1
+                    self._end("router_died", f"the Zenoh router died (exit code {self.router.proc.returncode})")
+                    break
                 for a in self.agents.values():
                     if a.proc.poll() not in (None, 0) and not a.exit_reported:
                         a.exit_reported = True
@@ -256,44 +354,137 @@ class Launcher:
                 if t_sim is not None:
                     self.faults.step(t_sim)
                 time.sleep(0.05 if self.faults.pending else 0.25)
-            # the world has exited: its record (if it wrote one) is final, read once here
-            world_summary = records.read_summary(world_record) if world_record.exists() else None
-            progress.update(final=True, rtf=world_summary and world_summary.real_time_factor)  # the summary's, last
+        except _Stop:
+            name = "SIGINT" if self.signal_received == signal.SIGINT else "SIGTERM"
+            if progress is not None:
+                progress.clear()
+            echo(f"\n{'interrupted' if name == 'SIGINT' else 'terminated'} ({name}): stopping every process", err=True)
+            self._end("interrupted" if name == "SIGINT" else "terminated", f"{name} to zswarm run (pid {os.getpid()})")
+        return self._finish(world, progress)
+
+    def _end(self, ended_by: str, detail: str) -> None:
+        """The launcher ends the run: ``ended_by`` one of records.ENDINGS, ``detail`` in words."""
+        self.ended, self.ended_detail = ended_by, detail
+
+    def _finish(self, world: Child | None, progress: _Progress | None) -> int:
+        """However the run ended: stop what still runs (each process writes its record),
+        build the summary from the records, write it, show it; the exit code."""
+        try:
+            if world is not None and self.ended is not None and world.proc.poll() is None:
+                self._stop_world(world)
+            world_summary = self._world_record()
+            if world is not None and self.ended is None and world.proc.returncode != 0:
+                rc = world.proc.returncode
+                what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
+                if progress is not None:
+                    progress.clear()
+                since = "" if world_summary is None else f"; its last record is from sim t={world_summary.sim_time_s:g} s"
+                if (world_summary is not None and world_summary.ended_by == "disk_full") or _disk_full(self.out):
+                    echo(f"error: the disk of {self.out} is full: the world stopped ({what}); see {world.log_path}", err=True)
+                    self._end("disk_full", f"the disk of {self.out} is full: the world stopped ({what}){since}")
+                else:
+                    echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
+                    self._end("world_died", f"the world process died ({what}){since}")
+            if progress is not None:
+                ended = self.ended or (world_summary.ended_by if world_summary is not None else None)
+                progress.update(final=True, rtf=world_summary and world_summary.real_time_factor, ended=ended)
         finally:
-            progress.close()
+            if progress is not None:
+                progress.close()
             self.faults.release()
-            self.ready.close()
-        rc = world.proc.returncode
-        if rc != 0:
-            what = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
-            echo(f"error: the world process died ({what}); see {world.log_path}", err=True)
-            if world_summary is not None:  # it stopped, but wrote what it had
-                records.write(self.out / "summary.json", self._summary(world_summary, t0))
-            return 1
-        stopped = self._await_agents()
-        summary = self._summary(world_summary if world_summary is not None else records.read_summary(world_record), t0, stopped)
-        if summary.faults_not_done:
+            ready: Readiness | None = getattr(self, "ready", None)  # (none when the router did not start)
+            if ready is not None:
+                ready.close()
+        if self.ended is None:
+            stopped: list[int] | None = self._await_agents()
+        else:
+            self._stop_agents()
+            stopped = []  # stopped with the run: not "had to be stopped after it"
+        base = world_summary if world_summary is not None else self._no_world_record()
+        summary = self._summary(base, self.t0, stopped)
+        if self.ended is not None:
+            summary = msgspec.structs.replace(summary, ended_by=self.ended, complete=False, ended_detail=self.ended_detail)
+        elif summary.faults_not_done:
             echo(
                 f"warning: the run ended at t={summary.sim_time_s:.1f} s, before {len(summary.faults_not_done)} scripted fault(s): "
                 + "; ".join(summary.faults_not_done),
                 err=True,
             )
-        records.write(self.out / "summary.json", summary)
+        return self._write_summary(summary)
+
+    def _write_summary(self, summary: records.Summary) -> int:
+        """summary.json, shown unless quiet; when it cannot be written (a full disk), one line
+        says so and the summary is printed instead (JSON on stdout: the only copy)."""
+        path = self.out / "summary.json"
+        try:
+            records.write(path, summary)
+            written = True
+        except OSError as e:
+            written = False
+            if e.errno in DISK_FULL:
+                summary = msgspec.structs.replace(
+                    summary,
+                    ended_by="disk_full" if self.ended is None else summary.ended_by,
+                    ended_detail=summary.ended_detail or f"the disk of {self.out} is full: summary.json could not be written",
+                    complete=False,
+                )
+            echo(f"error: could not write {path}: {e.strerror or e}; the summary follows on stdout", err=True)
         if self.show_summary:
             echo(format_summary(summary, self.out))
-        return 0 if summary.complete else 1
+        if not written:
+            echo(records.encode(summary).decode(), nl=False)
+        return 0 if summary.complete and written else 1
+
+    def _world_record(self) -> records.Summary | None:
+        """The world's record: its last (final once it has exited, else its latest periodic
+        one); None if it wrote none."""
+        try:
+            return records.read_summary(self.logs / "world.record.json")
+        except (OSError, msgspec.DecodeError):  # (ValidationError is a DecodeError)
+            return None
+
+    def _stop_world(self, world: Child) -> None:
+        """SIGTERM the world: it ends its flight, sends the end-of-run frame and writes its
+        record; SIGKILL after STOP_GRACE_S (its last periodic record is then what it flew)."""
+        signal_group(world.proc, signal.SIGTERM)
+        try:
+            world.proc.wait(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            signal_group(world.proc, signal.SIGKILL)
+            world.proc.wait()
+
+    def _stop_agents(self) -> None:
+        """The run was stopped: SIGTERM every agent still running (each writes its record as
+        it leaves), SIGKILL after STOP_GRACE_S."""
+        live = [a for a in self.agents.values() if a.proc.poll() is None]
+        for a in live:
+            signal_group(a.proc, signal.SIGTERM)
+        until = time.monotonic() + STOP_GRACE_S
+        for a in live:
+            try:
+                a.proc.wait(timeout=max(0.0, until - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                signal_group(a.proc, signal.SIGKILL)
+                a.proc.wait(timeout=STOP_GRACE_S)
+
+    def _no_world_record(self) -> records.Summary:
+        """The summary of a run whose world left no record (it never got to fly: the router
+        did not start, an interrupt during start-up, a world killed while it built)."""
+        return empty_summary(self.sc)
 
     def _await_agents(self) -> list[int]:
         """Let the agents see the end-of-run frame and leave on their own, within a grace that
-        grows with their number; then stop (SIGTERM, SIGKILL after STOP_GRACE_S) those still
-        running. Returns the ids of the stopped ones."""
+        grows with their number (a signal cuts it short); then stop (SIGTERM, SIGKILL after
+        STOP_GRACE_S) those still running. Returns the ids of the stopped ones."""
         grace = AGENT_EXIT_BASE_S + AGENT_EXIT_PER_AGENT_S * len(self.agents)
         deadline = time.monotonic() + grace
         for a in self.agents.values():
-            try:
-                a.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
+            while self.signal_received is None and time.monotonic() < deadline:
+                try:
+                    a.proc.wait(timeout=min(0.1, max(0.0, deadline - time.monotonic())))
+                    break
+                except subprocess.TimeoutExpired:
+                    pass
         stopped = sorted(i for i, a in self.agents.items() if a.proc.poll() is None)
         if stopped:
             echo(
@@ -319,10 +510,6 @@ class Launcher:
         for c in self.children:
             pids.setdefault(c.name, []).append(c.pid)
         agent_records = {a.name: records.read_agent(self._record_path(i)) for i, a in self.agents.items()}
-        by_process = {
-            "world": world.rejected_messages,
-            **{name: r.rejected if r is not None else 0 for name, r in agent_records.items()},
-        }
         events = sorted([*world.events, *(records.EventRecord(**e) for e in self.faults.events)], key=lambda e: e.t)
         missing = sorted(i for i, a in self.agents.items() if agent_records[a.name] is None and a.pid not in self.faults.killed)
         unknown = sorted(i for i, a in self.agents.items() if a.proc.poll() is None)
@@ -338,27 +525,9 @@ class Launcher:
             agents_stopped=stopped or None,
             agent_records_missing=missing or None,
             events=events,
-            rejected_messages=sum(by_process.values()),
             processes={k: v[0] if len(v) == 1 else v for k, v in pids.items()},
             agent_exit_codes={a.name: a.proc.returncode for a in self.agents.values()},
-            rejected_by_process=by_process,
-            agent_max_rss_mb={name: r.max_rss_mb for name, r in agent_records.items() if r is not None},
-            agent_cpu_s={name: r.cpu_s for name, r in agent_records.items() if r is not None and r.cpu_s is not None},
-            agent_pss_mb={name: r.pss_mb for name, r in agent_records.items() if r is not None and r.pss_mb is not None},
-            agent_uss_mb={name: r.uss_mb for name, r in agent_records.items() if r is not None and r.uss_mb is not None},
-            agent_instant_cpu_us=_median_parts([r.instant_cpu_us for r in agent_records.values() if r is not None]),
-            agent_radio_sent={
-                name: r.radio_sent for name, r in agent_records.items() if r is not None and r.radio_sent is not None
-            },
-            agent_radio_heard={
-                name: r.radio_heard for name, r in agent_records.items() if r is not None and r.radio_heard is not None
-            }
-            or None,
-            controller_errors=sum(r.controller_errors or 0 for r in agent_records.values() if r is not None),
-            agent_controller_errors={
-                name: r.controller_errors for name, r in agent_records.items() if r is not None and r.controller_errors
-            }
-            or None,
+            **_agents_part(world, agent_records),
             faults_not_done=[f"t={f.t:g} {f.describe()}" for f in self.sc.faults if f.t > (world.sim_time_s or 0.0)] or None,
             launcher_wall_time_s=round(time.monotonic() - t0, 3),
             startup_s=None if self.startup_s is None else round(self.startup_s, 3),
@@ -369,6 +538,7 @@ class Launcher:
         """Wait until the world's token is up (its terrain and bodies are built); False if it died."""
         deadline = time.monotonic() + WORLD_BUILD_TIMEOUT_S
         while not self.ready.is_up("world", 0):
+            self._check()
             if world.proc.poll() is not None:
                 return False
             if time.monotonic() > deadline:
@@ -429,6 +599,7 @@ class Launcher:
         todo = list(range(self.sc.agents))
         shown = time.monotonic()
         while todo and world.proc.poll() is None:
+            self._check()
             up = self.ready.up("agent")
             starting = [i for i, a in self.agents.items() if i not in up and a.proc.poll() is None]
             while todo and len(starting) < window:
@@ -494,6 +665,10 @@ class Launcher:
             echo(msg)
 
 
+#: The endings that are the flight's own: the progress then ends on its 100 % line.
+FLIGHT_ENDS = ("duration", "arena")
+
+
 class _Progress:
     """Progress from the tail of metrics.csv: a tqdm bar on a terminal (stderr, at most 80
     columns, with an ETA), one log line every 10 % of sim time otherwise (CI, files).
@@ -556,9 +731,16 @@ class _Progress:
         wall = time.monotonic() - self.first[1]
         return (t - self.first[0]) / wall if wall > 0.2 else None
 
-    def update(self, final: bool = False, rtf: float | None = None) -> float | None:
+    def clear(self) -> None:
+        """Clear the bar (on a terminal) before a line of our own."""
+        if self.bar is not None:
+            self.bar.clear()
+
+    def update(self, final: bool = False, rtf: float | None = None, ended: str | None = None) -> float | None:
         """Show progress; return the sim time of the last metrics row (None before the first).
-        ``rtf``: the real-time factor to show (at the end, the world's own)."""
+        ``rtf``: the real-time factor to show (at the end, the world's own); ``ended``: at the
+        end, how the run ended (records.ENDINGS): a flight that did not end by itself
+        (duration, arena) ends on a line that says so, at the share it got to, never 100 %."""
         rows = self._new_rows()
         if rows and self.first is None:
             self.first = (rows[0]["t"], time.monotonic())
@@ -571,18 +753,43 @@ class _Progress:
         if rows:
             self.row = rows[-1]
         row = self.row
+        cut = final and ended is not None and ended not in FLIGHT_ENDS
         if row is None:
+            if cut and not self.quiet:
+                echo(f"progress ended before the first tick: ended by {ended}")
             return None
         self._check_pace(row["t"])  # also when no row came: a stalled world is behind too
         t = row["t"]
         if self.quiet:
             return t
-        if self.tty:
+        if cut:
+            self._cut(row, rtf, ended or "")
+        elif self.tty:
             self._bar(row, final, rtf)
         elif final:
             self.next_decile = 10  # the run's end is the 100 % line, whatever the estimate said
             self._lines(row, rtf, final=True)
         return t
+
+    def _cut(self, row: dict, rtf: float | None, ended: str) -> None:
+        """The last line of a flight that was cut short: where it got to, and why it ended."""
+        t = row["t"]
+        share = 100.0 * min(t / self.total, 0.999) if self.total > 0 else 0.0
+        x, _ = self._text(row, rtf)
+        if self.tty:
+            if self.bar is None:
+                self._bar(row, False, rtf)
+            assert self.bar is not None
+            self.bar.total = max(round(self.total, 1), round(t, 1))
+            self.bar.n = round(t, 1)
+            self.bar.set_postfix_str(f"{x}{row['phase']}, ended: {ended}", refresh=False)
+            self.bar.refresh()
+            return
+        echo(
+            f"progress ended at {share:.0f} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
+            f"{x or 'x? '}real time, flock psi {row['order_moving']:.3f}, groups {row['groups']}, alive {row['alive']}, "
+            f"flying {row.get('flying', row['alive'])}; ended by {ended}"
+        )
 
     def _check_pace(self, t: float) -> None:
         """Real time: note when the world's sim time falls 1, 2, 4 … s behind the wall clock."""
@@ -766,3 +973,119 @@ def _median_parts(per_agent: list[dict[str, float] | None]) -> dict[str, float] 
     if not known:
         return None
     return {k: round(float(statistics.median(d[k] for d in known if k in d)), 1) for k in known[0]}
+
+
+def _agents_part(world: records.Summary, agent_records: dict[str, records.AgentRecord | None]) -> dict[str, Any]:
+    """The summary's fields that come from the agents' exit records (by process name)."""
+    by_process = {
+        "world": world.rejected_messages,
+        **{name: r.rejected if r is not None else 0 for name, r in agent_records.items()},
+    }
+    known = {name: r for name, r in agent_records.items() if r is not None}
+    return dict(
+        rejected_messages=sum(by_process.values()),
+        rejected_by_process=by_process,
+        agent_max_rss_mb={name: r.max_rss_mb for name, r in known.items()},
+        agent_cpu_s={name: r.cpu_s for name, r in known.items() if r.cpu_s is not None},
+        agent_pss_mb={name: r.pss_mb for name, r in known.items() if r.pss_mb is not None},
+        agent_uss_mb={name: r.uss_mb for name, r in known.items() if r.uss_mb is not None},
+        agent_instant_cpu_us=_median_parts([r.instant_cpu_us for r in known.values()]),
+        agent_radio_sent={name: r.radio_sent for name, r in known.items() if r.radio_sent is not None},
+        agent_radio_heard={name: r.radio_heard for name, r in known.items() if r.radio_heard is not None} or None,
+        controller_errors=sum(r.controller_errors or 0 for r in known.values()),
+        agent_controller_errors={name: r.controller_errors for name, r in known.items() if r.controller_errors} or None,
+    )
+
+
+def empty_summary(sc: Scenario) -> records.Summary:
+    """The summary of a run that flew nothing (no world record): the scenario's settings, zero
+    ticks, nothing measured; not complete, ended_by ``stopped`` until the caller says how."""
+    return records.Summary(
+        agents=sc.agents, sensing=sc.sensing, mode=sc.resolved_mode, pace=sc.pace, duration_s=sc.duration_s, seed=sc.seed,
+        order_steady_state=None, order_window_s=0.0, ended_by="stopped", arena_exit_agents=[], order_final=None,
+        groups_final=0, min_pair_distance_m=None, collisions=0, crashed_agents=[], min_terrain_clearance_m=None,
+        wall_time_s=0.0, real_time_factor=None, sim_time_s=0.0, flight_time_s=0.0, takeoff_time_s=None, ticks=0,
+        landed_agents=[], references_clamped=0, control_final={}, silent_agent_ticks=0, radio_sent=0, radio_delivered=0,
+        radio_in_flight=0, radio_loss_measured=None, radio_delay_p50_ms=None, radio_delay_p99_ms=None,
+        neighbour_age_mean_s=None, neighbour_age_p50_s=None, neighbour_age_p90_s=None, uvdar_detections=0,
+        uvdar_id_swaps=0, uvdar_reported=0, uvdar_phantoms=0, uvdar_detections_by_agent=[0] * sc.agents, events=[],
+        rejected_messages=0, rejected_by_kind={}, wall_breakdown_s={}, world_max_rss_mb=0.0, complete=False,
+        controller=sc.controller.name, order_valid=False, order_invalid_reason="the run flew no tick",
+        flocked=False, flocking_verdict="did not flock: the run flew no tick",
+    )  # fmt: skip
+
+
+def summary_if_none(out: Path, sc: Scenario, signal_name: str) -> None:
+    """A run stopped by ``signal_name`` (SIGINT or SIGTERM) before its launcher flew anything:
+    a summary.json that says so, unless there is one (a failure to write it is let go: the
+    run folder may be what failed)."""
+    path = Path(out) / "summary.json"
+    if path.exists():
+        return
+    how = "interrupted" if signal_name == "SIGINT" else "terminated"
+    summary = msgspec.structs.replace(
+        empty_summary(sc), ended_by=how, ended_detail=f"{signal_name} to zswarm run before its processes started"
+    )
+    try:
+        records.write(path, summary)
+    except OSError:
+        pass
+
+
+class RebuildError(ValueError):
+    """``zswarm report`` cannot (or must not) rebuild this folder's summary.json."""
+
+
+def launcher_alive(run_dir: Path) -> int | None:
+    """The pid of the ``zswarm run`` that flies ``run_dir``, if it is still running."""
+    try:
+        pid = int((Path(run_dir) / "logs" / "launcher.pid").read_text().split()[0])
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except (OSError, ValueError, IndexError):
+        return None
+    return pid if b"zswarm" in cmd else None
+
+
+def rebuild_summary(run_dir: Path) -> records.Summary:
+    """summary.json for a run folder that has none (``zswarm run`` was killed, or the world
+    flew without a launcher and died): the world's last record (``logs/world.record.json``,
+    its final or its latest periodic one) with the agents' exit records, as the launcher
+    would have built it; ``complete: false`` and ``ended_by`` saying how it ended. Writes
+    it and returns it; RebuildError when there is nothing to build it from or the run is
+    still going."""
+    run_dir = Path(run_dir)
+    pid = launcher_alive(run_dir)
+    if pid is not None:
+        raise RebuildError(f"{run_dir}: the run is still going (zswarm run, pid {pid}): no summary yet")
+    try:
+        world = records.read_summary(run_dir / "logs" / "world.record.json")
+        sc = from_json((run_dir / "scenario.json").read_bytes())
+    except OSError as e:
+        raise RebuildError(f"{run_dir}: nothing to rebuild summary.json from ({e.strerror}: {e.filename})") from None
+    except (msgspec.DecodeError, ScenarioError) as e:
+        raise RebuildError(f"{run_dir}: cannot rebuild summary.json: {e}") from None
+    launched = (run_dir / "logs" / "launcher.pid").exists() or (run_dir / "logs" / "router.log").exists()
+    if world.ended_by == "in_flight":
+        ended_by, detail = "world_died", f"the world process died; its last periodic record is from sim t={world.sim_time_s:g} s"
+        if launched:
+            detail += "; zswarm run left no summary either"
+    elif world.ended_by == "stopped" and launched:
+        ended_by, detail = "launcher_died", f"zswarm run died (the world was stopped at sim t={world.sim_time_s:g} s)"
+    else:
+        ended_by, detail = world.ended_by, f"ended by {world.ended_by} at sim t={world.sim_time_s:g} s"
+        if launched:
+            detail += ", but zswarm run died before it wrote summary.json"
+    agent_records = {f"agent-{i}": records.read_agent(run_dir / "logs" / f"agent-{i}.record.json") for i in range(sc.agents)}
+    missing = sorted(i for i in range(sc.agents) if agent_records[f"agent-{i}"] is None)
+    summary = msgspec.structs.replace(
+        world,
+        complete=False,
+        ended_by=ended_by,
+        ended_detail=detail + "; rebuilt by zswarm report",
+        agent_records_missing=missing or None,
+        agent_exit_codes={name: (r.exit_code if r is not None else None) for name, r in agent_records.items()},
+        **_agents_part(world, agent_records),
+        faults_not_done=[f"t={f.t:g} {f.describe()}" for f in sc.faults if f.t > (world.sim_time_s or 0.0)] or None,
+    )
+    records.write(run_dir / "summary.json", summary)
+    return summary

@@ -420,6 +420,12 @@ def _window_label(window: float) -> str:
 # -- report.md -----------------------------------------------------------------------------
 
 
+def _cut_short(summary: dict | None) -> bool:
+    """Did the run end other than by its flight's own end (a signal, a process that died, a
+    full disk: zswarm.records.ENDINGS)? Its report then quotes the logs too."""
+    return summary is not None and summary.get("ended_by") not in ("duration", "arena")
+
+
 def _log_excerpt(run_dir: Path) -> list[str]:
     """What the logs say about a run that did not finish: the tail of world.log and the
     error lines of every log."""
@@ -559,7 +565,12 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
             "",
         ]
     elif run.summary is not None and run.summary.get("complete") is False:
-        lines += [f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`.", ""]
+        detail = run.summary.get("ended_detail")
+        lines += [
+            f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`"
+            + (f" ({detail})." if detail else "."),
+            "",
+        ]
     if sc.description.strip():
         lines += [sc.description.strip(), ""]
     values = run.summary if run.summary is not None else _metrics_summary(run, m, mu if mu is not None else float("nan"), window)
@@ -591,7 +602,7 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
         lines += ["## Events", "", "| t [s] | event | detail |", "|---:|---|---|"]
         lines += [f"| {e['t']} | {e['kind']} | {e['detail']} |" for e in events]
         lines += [""]
-    if not run.finished:
+    if not run.finished or _cut_short(run.summary):
         lines += ["## What the logs say", "", *_log_excerpt(run_dir)]
     lines += ["## Provenance", "", *_provenance_lines(run.provenance)]
     out = run_dir / "report.md"

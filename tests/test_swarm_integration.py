@@ -194,12 +194,13 @@ def test_world_death_is_reported_and_leaves_no_orphans(run_dir):
     # the metrics written before the crash are readable
     rows = list(csv.reader(open(run_dir / "metrics.csv")))
     assert rows[0][0] == "t" and len(rows) > 20
-    # and the report of what is there says the run did not finish, quoting the world's log
-    assert not (run_dir / "summary.json").exists()
+    # the summary says how it ended (from the world's last periodic record: tests/test_endings.py),
+    # and the report says the run did not complete, quoting the world's log
+    assert read_summary(run_dir)["ended_by"] == "world_died"
     res = zswarm("report", run_dir)
     assert res.returncode == 0, res.stderr
     md = (run_dir / "report.md").read_text()
-    assert md.split("\n\n")[1].startswith("> **This run did not finish**")
+    assert md.split("\n\n")[1].startswith("> **This run did not complete**: it ended by `world_died`")
     world_log = (run_dir / "logs" / "world.log").read_text().splitlines()
     assert "Last lines of logs/world.log" in md and world_log[-1] in md
     assert (run_dir / "order.png").exists() and (run_dir / "trajectories_xy.png").exists()
