@@ -24,7 +24,23 @@ def _exe() -> list[str]:
         import rerun  # noqa: F401
     except ImportError:
         raise ViewerError("rerun-sdk is not installed (pip install 'zswarm[viz]')") from None
-    return [sys.executable, "-m", "rerun"]
+    binary = _binary()
+    return [binary] if binary is not None else [sys.executable, "-m", "rerun"]
+
+
+def _binary() -> str | None:
+    """The viewer binary that rerun-sdk ships (``rerun_cli/rerun``, or ``RERUN_CLI_PATH`` as
+    ``python -m rerun`` honours it), started directly: ``python -m rerun`` runs it as a child
+    of its own, which a parent-death signal does not reach, so a launcher killed hard left
+    the viewer running. None: not found (then ``python -m rerun``)."""
+    path = os.environ.get("RERUN_CLI_PATH")
+    if not path:
+        try:
+            import rerun_cli
+        except ImportError:
+            return None
+        path = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")
+    return path if os.path.isfile(path) and os.access(path, os.X_OK) else None
 
 
 def disable_analytics() -> None:
@@ -58,10 +74,10 @@ def grpc_sink_url(grpc_port: int) -> str:
 def start(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> subprocess.Popen:
     """Start the viewer (analytics off) on ``rrd``, or waiting for a live stream when None.
 
-    It dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal). ``python -m
-    rerun`` starts the viewer binary as its own child, so it runs in a process group of its
-    own and the caller stops the whole group, or the binary outlives us. ViewerError when
-    the viewer is not installed."""
+    It dies with us (SIGTERM, Ctrl-C; SIGKILL through the parent-death signal, which the
+    binary, started directly, gets itself). It runs in a process group of its own and the
+    caller stops the whole group (with ``python -m rerun``, the fallback, the binary is that
+    wrapper's child). ViewerError when the viewer is not installed."""
     disable_analytics()
     return subprocess.Popen(
         viewer_command(rrd, web, web_port, grpc_port),
