@@ -239,3 +239,32 @@ def memory_mb() -> tuple[float | None, float | None]:
     pss = fields.get("Pss")
     uss = fields.get("Private_Clean", 0) + fields.get("Private_Dirty", 0)
     return (None if pss is None else round(pss / 1024, 1)), round(uss / 1024, 1)
+
+
+#: Run-folder files of a world started on its own (``zswarm world --out DIR``, no ``--record``):
+#: its marker, left when it starts (one JSON object: run, pid, host, started_at [s since the epoch], starts)
+WORLD_STARTED = "logs/world.started"
+#: the record a world started again into a folder where its run already flew leaves when it refuses to fly it twice
+WORLD_REFUSED = "logs/world.refused.json"
+
+
+class WorldRefusal(Struct, kw_only=True, forbid_unknown_fields=True):
+    """Why a world refused to fly its run (``logs/world.refused.json``): the run had already
+    flown into this folder, and a world flies a run once (a crash and a restart must not fly
+    it again from t = 0 over what the first flight wrote)."""
+
+    run: str
+    refused_at: float  # when [s since the epoch]
+    exit_code: int  # the refusing world's (zswarm.world.node.EXIT_ALREADY_FLOWN)
+    detail: str  # the log line, in words
+    crashed: bool  # the earlier flight left no summary.json: its world ended without one (SIGKILL, the OOM killer)
+    flown_until_s: float | None  # the last sim time in metrics.csv [s]; None: no row
+    earlier_start: dict[str, Any] | None  # the marker (WORLD_STARTED) the earlier start left
+
+
+def read_refusal(path: Path) -> WorldRefusal | None:
+    """A world's refusal record, or None if there is none (or it cannot be read)."""
+    try:
+        return msgspec.json.decode(Path(path).read_bytes(), type=WorldRefusal)
+    except (OSError, msgspec.DecodeError, msgspec.ValidationError):
+        return None

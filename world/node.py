@@ -12,10 +12,13 @@ callbacks only decode and enqueue; the main loop does everything else.
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import queue
 import resource
 import signal
+import socket
 import sys
 import threading
 import time
@@ -48,6 +51,9 @@ from zswarm.world.latency import ReplyClock
 log = logging.getLogger("zswarm.world")
 
 EXIT_OK, EXIT_ERROR, EXIT_AGENTS_MISSING = 0, 1, 3
+#: Exit code of a world on its own started into a run folder where its run already flew
+#: (crashed and restarted, say): it refuses to fly the run a second time (2: a bad scenario).
+EXIT_ALREADY_FLOWN = 5
 
 
 class _Inbox:
@@ -400,6 +406,73 @@ def _recorder(sc: Scenario, core: WorldCore, out_dir: Path):
         return None
 
 
+def _last_sim_time(metrics: Path) -> float | None:
+    """The sim time of metrics.csv's last complete row [s]; None without a data row."""
+    try:
+        lines = metrics.read_bytes().splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[1:]):  # the last line may be half written (a crash mid-write)
+        try:
+            return float(line.split(b",", 1)[0])
+        except ValueError:
+            continue
+    return None
+
+
+def _earlier_flight(sc: Scenario, out_dir: Path) -> records.WorldRefusal | None:
+    """Why this world must not fly: ``out_dir`` holds the marker of an earlier start of a
+    world on its own and that start flew (metrics.csv has a row, or it left a summary).
+    None: fly (no marker, or the earlier start ended before its first tick)."""
+    try:
+        earlier = json.loads((out_dir / records.WORLD_STARTED).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(earlier, dict):
+        earlier = {}
+    until = _last_sim_time(out_dir / "metrics.csv")
+    summary = (out_dir / "summary.json").exists()
+    if until is None and not summary:
+        log.warning(
+            "an earlier start of this world (pid %s, %s) never flew: flying the run now", earlier.get("pid"), earlier.get("host")
+        )
+        return None
+    run = earlier.get("run", "?")
+    if not summary:
+        how = f"flew until t = {until:g} s and ended without a summary (a crash: killed, or the OOM killer)"
+    else:
+        how = "flew and left its summary"
+    detail = (
+        f"run {run} already flew into {out_dir}: its world (pid {earlier.get('pid')} on {earlier.get('host')}) {how}; "
+        f"refusing to fly run {sc.run_id} a second time into the same folder (exit {EXIT_ALREADY_FLOWN}): "
+        "remove the folder, or give another run id, to fly anew"
+    )
+    return records.WorldRefusal(
+        run=sc.run_id,
+        refused_at=round(time.time(), 3),
+        exit_code=EXIT_ALREADY_FLOWN,
+        detail=detail,
+        crashed=not summary,
+        flown_until_s=until,
+        earlier_start=earlier or None,
+    )
+
+
+def _mark_start(sc: Scenario, out_dir: Path) -> None:
+    """Leave the marker a restarted world finds (:data:`records.WORLD_STARTED`), before the
+    folder holds anything of this flight; a refusal left by an earlier start goes."""
+    marker = out_dir / records.WORLD_STARTED
+    try:
+        starts = int(json.loads(marker.read_text()).get("starts", 0))
+    except (OSError, ValueError, AttributeError, TypeError):
+        starts = 0
+    mark = {"run": sc.run_id, "pid": os.getpid(), "host": socket.gethostname(), "started_at": round(time.time(), 3)}
+    tmp = marker.with_name(marker.name + ".tmp")
+    tmp.write_text(json.dumps({**mark, "starts": starts + 1}) + "\n")
+    tmp.replace(marker)
+    (out_dir / records.WORLD_REFUSED).unlink(missing_ok=True)
+
+
 def main(
     scenario_path: Path,
     connect: Endpoints,
@@ -421,9 +494,18 @@ def main(
     if record_path is None:
         # on its own (a container, another host): the run folder the launcher would leave,
         # with what the world knows — the resolved scenario and its own log
-        (out_dir / "scenario.json").write_bytes(to_json(sc, provenance()))
         (out_dir / "logs").mkdir(exist_ok=True)
         handler = logging.FileHandler(out_dir / "logs" / "world.log")
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
         logging.getLogger().addHandler(handler)
+        # a restart (restart: on-failure after a crash) would fly the run again from t = 0
+        # over what the first flight wrote, and its summary would say complete: refuse,
+        # before touching anything of the folder, and leave a record the report reads
+        refusal = _earlier_flight(sc, out_dir)
+        if refusal is not None:
+            log.error("%s", refusal.detail)
+            records.write(out_dir / records.WORLD_REFUSED, refusal)
+            return EXIT_ALREADY_FLOWN
+        _mark_start(sc, out_dir)
+        (out_dir / "scenario.json").write_bytes(to_json(sc, provenance()))
     return run_world(sc, connect, out_dir, stop, record_path, listen)
