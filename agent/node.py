@@ -51,6 +51,9 @@ log = logging.getLogger("zswarm.agent")
 
 #: How long an agent waits for a world it has lost, while the router is there, before it exits [s].
 WORLD_GRACE_S = 10.0
+#: Exit code of an agent whose world was gone for WORLD_GRACE_S: its run cannot end well
+#: (0 would tell a container runtime or a Job that the agent finished its run).
+EXIT_WORLD_LOST = 4
 #: How long an agent waits for a lost router (its session re-links by itself) before it exits [s].
 ROUTER_GRACE_S = 120.0
 #: Lease of a direct-radio session of its own [ms]: a lossy link must not drop it.
@@ -268,7 +271,8 @@ def run_agent(
                             break
                         world.lost_at = time.monotonic()
                     elif time.monotonic() - world.lost_at > WORLD_GRACE_S:
-                        log.warning("world gone for %.0f s; exiting", WORLD_GRACE_S)
+                        log.warning("world gone for %.0f s; exiting (exit code %d)", WORLD_GRACE_S, EXIT_WORLD_LOST)
+                        rc = EXIT_WORLD_LOST
                         break
                     else:
                         router_lost_at = None
