@@ -471,38 +471,55 @@ def _stop_group(proc: subprocess.Popen) -> None:
     type=click.FloatRange(min=0),
     default=0.0,
     show_default=True,
-    help="wait up to this long [s] for the run to finish (a RUN_DIR/summary.json written after this command started): a report job started beside the world",
+    help="wait up to this long [s] for the run to end (its RUN_DIR/summary.json: one written while waiting, or a complete one of the run RUN_DIR holds): a report job started beside the world",
 )
-def report(run_dir, fmt, wait_s):
+@click.option(
+    "--connect",
+    multiple=True,
+    envvar="ZSWARM_CONNECT",
+    help="with --wait: watch the world's liveliness token through this router (env ZSWARM_CONNECT): a lost world ends the wait within seconds, exit 4",
+)
+@click.option(
+    "--run", "run_id", default=None, envvar="ZSWARM_RUN", help="with --connect: the run id  [default: RUN_DIR/scenario.json's]"
+)
+def report(run_dir, fmt, wait_s, connect, run_id):
     """Write figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder).
 
     A run that did not finish (no summary.json) is reported from metrics.csv,
-    trajectory.csv and the logs, and report.md says so at the top."""
+    trajectory.csv and the logs, and report.md says so at the top. With --wait, a run that
+    ended without a summary (its world lost, or refusing to fly the run again after a
+    crash) is reported so too, and the exit code is 4."""
     from zswarm.results.report import ReportError, write_report
+    from zswarm.results.wait import wait_for_end
 
+    notes: list[str] = []
+    ended = None
     if wait_s > 0:
-        # a summary written after we started: a re-run into the same folder must not be
-        # reported from the previous run's summary
-        started, deadline = time.time(), time.monotonic() + wait_s
         echo(f"waiting for {run_dir}/summary.json (up to {wait_s:g} s)")
-        while not _written_since(run_dir / "summary.json", started):
-            if time.monotonic() > deadline:
-                echo(f"zswarm: error: {run_dir}: the run did not finish within {wait_s:g} s (no summary.json)", err=True)
-                sys.exit(1)
-            time.sleep(1.0)
+        ended = wait_for_end(run_dir, wait_s, _endpoints(connect, "--connect", False), run_id)
+        if ended.how == "timeout":
+            echo(f"zswarm: error: {run_dir}: {ended.detail}", err=True)
+            sys.exit(1)
+        if ended.how == "lost":
+            notes.append(f"**The world was lost**: {ended.detail} (seen by `zswarm report --wait`).")
     if not run_dir.is_dir():
         raise click.UsageError(f"{run_dir}: no such run folder")
+    without_summary = ended is not None and ended.how in ("lost", "refused") and not (run_dir / "summary.json").exists()
     try:
-        echo(str(write_report(run_dir, fmt)))
+        written = str(write_report(run_dir, fmt, notes=notes))
     except ReportError as e:
-        raise click.UsageError(str(e)) from None
+        if not without_summary:
+            raise click.UsageError(str(e)) from None
+        written = f"no report: {e}"
+    if without_summary:
+        # the run ended with no summary: a job or a script must not take it for a finished run
+        echo(f"zswarm: error: {run_dir}: {ended.detail}; {written}", err=True)
+        sys.exit(EXIT_WORLD_LOST)
+    echo(written)
 
 
-def _written_since(path: Path, t: float) -> bool:
-    try:
-        return path.stat().st_mtime >= t
-    except OSError:
-        return False
+#: ``zswarm report --wait``: the run ended without a summary (its world lost, or refusing to fly again)
+EXIT_WORLD_LOST = 4
 
 
 _CONNECT = click.option(

@@ -505,8 +505,25 @@ def _provenance_lines(p: dict | None) -> list[str]:
 SUMMARY_KEYS = records.HEADLINE_KEYS
 
 
-def write_report(run_dir: Path, fmt: str = "png") -> Path:
-    """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md."""
+def _refusal_lines(run_dir: Path) -> list[str]:
+    """What a world that refused to fly the run again (records.WORLD_REFUSED) says, for report.md."""
+    r = records.read_refusal(run_dir / records.WORLD_REFUSED)
+    if r is None:
+        return []
+    e = r.earlier_start or {}
+    who = f"pid {e.get('pid')} on {e.get('host')}"
+    if r.crashed:
+        until = "before its first metrics row" if r.flown_until_s is None else f"at t = {r.flown_until_s:g} s of sim time"
+        head = f"**The world crashed** {until} (its process, {who}, ended without a summary: killed, or the OOM killer)"
+    else:
+        head = f"**A world was started again** after this run's flight (flown by the world, {who})"
+    tail = f"the new world refused to fly the run a second time into this folder (exit {r.exit_code}, {records.WORLD_REFUSED})"
+    return [f"> {head} and was started again; {tail}." if r.crashed else f"> {head}; {tail}.", ""]
+
+
+def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, ...] = ()) -> Path:
+    """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md.
+    ``notes``: lines (markdown) said at the top, under the run's state (``zswarm report --wait``: the world was lost)."""
     run_dir = Path(run_dir)
     names = figure_names(fmt)
     if (run_dir / "seeds.csv").exists() and not (run_dir / "summary.json").exists():
@@ -560,6 +577,8 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
         ]
     elif run.summary is not None and run.summary.get("complete") is False:
         lines += [f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`.", ""]
+    lines += [line for note in notes for line in (f"> {note}", "")]
+    lines += _refusal_lines(run_dir)
     if sc.description.strip():
         lines += [sc.description.strip(), ""]
     values = run.summary if run.summary is not None else _metrics_summary(run, m, mu if mu is not None else float("nan"), window)

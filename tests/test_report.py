@@ -199,8 +199,9 @@ def test_cli_format_option(finished):
 
 def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_path):
     """`zswarm report RUN --wait S`, as the compose and Kubernetes report jobs run it: a
-    summary older than the command (a previous run into the same folder) is not taken;
-    one written while it waits is; none within S is exit 1 with one line."""
+    summary older than the command and than the folder's scenario.json (a previous flight
+    into the same folder) is not taken; one written while it waits is; none within S is
+    exit 1 with one line."""
     import os
     import subprocess
     import sys
@@ -208,7 +209,7 @@ def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_
 
     run = tmp_path / "run"
     shutil.copytree(finished, run)
-    old = time.time() - 60
+    old = (run / "scenario.json").stat().st_mtime - 60  # a complete summary newer than it would be this run's
     os.utime(run / "summary.json", (old, old))
     proc = subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", "report", str(run), "--wait", "60"],
