@@ -351,8 +351,10 @@ def compose_cmd(
     header = (
         f"# zswarm swarm of {sc.agents} UAVs, run {sc.run_id} ({sc.sensing}, {sc.resolved_mode}, {sc.pace}).\n"
         "# Written by zswarm compose, with scenario.json beside it (the world's config).\n"
-        "# docker compose -f THIS up --exit-code-from report --abort-on-container-failure    (Compose >= 2.27)\n"
-        "# podman-compose -f THIS up    |    docker stack deploy -c THIS zswarm\n"
+        f"# podman-compose -f THIS up -d; podman wait {doc['name']}_report_1    (the report's exit code: 0 the run ended\n"
+        "#   with its summary, 4 its world was lost; an agent container that dies does not stop the run; docs/deploy.md)\n"
+        "# podman-compose -f THIS up --abort-on-container-failure    (the first container that fails stops the whole run)\n"
+        "# docker compose -f THIS up -d    |    docker stack deploy -c THIS zswarm\n"
     )
     (out.parent / "scenario.json").write_bytes(to_json(sc))
     where = f"volume {volume}"
@@ -500,8 +502,8 @@ def report(run_dir, fmt, wait_s, connect, run_id):
         if ended.how == "timeout":
             echo(f"zswarm: error: {run_dir}: {ended.detail}", err=True)
             sys.exit(1)
-        if ended.how == "lost":
-            notes.append(f"**The world was lost**: {ended.detail} (seen by `zswarm report --wait`).")
+        if ended.note:
+            notes.append(ended.note)
     if not run_dir.is_dir():
         raise click.UsageError(f"{run_dir}: no such run folder")
     without_summary = ended is not None and ended.how in ("lost", "refused") and not (run_dir / "summary.json").exists()

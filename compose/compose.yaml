@@ -1,7 +1,9 @@
 # zswarm swarm of 9 UAVs, run desert9 (gnss, 3d, lockstep).
 # Written by zswarm compose, with scenario.json beside it (the world's config).
-# docker compose -f THIS up --exit-code-from report --abort-on-container-failure    (Compose >= 2.27)
-# podman-compose -f THIS up    |    docker stack deploy -c THIS zswarm
+# podman-compose -f THIS up -d; podman wait zswarm-desert9_report_1    (the report's exit code: 0 the run ended
+#   with its summary, 4 its world was lost; an agent container that dies does not stop the run; docs/deploy.md)
+# podman-compose -f THIS up --abort-on-container-failure    (the first container that fails stops the whole run)
+# docker compose -f THIS up -d    |    docker stack deploy -c THIS zswarm
 name: "zswarm-desert9"
 services:
   router:
@@ -53,7 +55,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -74,7 +76,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -98,7 +100,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -122,7 +124,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -146,7 +148,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -170,7 +172,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -194,7 +196,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -218,7 +220,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -242,7 +244,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -266,7 +268,7 @@ services:
     depends_on:
       router:
         condition: "service_healthy"
-    restart: "on-failure"
+    restart: "on-failure:5"
     deploy:
       restart_policy:
         condition: "on-failure"
@@ -288,6 +290,9 @@ services:
       - "/runs/desert9"
       - "--wait"
       - "3600"
+    environment:
+      ZSWARM_RUN: "desert9"
+      ZSWARM_CONNECT: "tcp/router:7447"
     volumes:
       - "./runs:/runs"
     restart: "no"

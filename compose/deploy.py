@@ -23,8 +23,12 @@ ROUTER_PORT = 7447
 SCENARIO_IN_CONTAINER = "/etc/zswarm/scenario.json"
 #: where the images' processes touch their heartbeat (the Dockerfile sets ZSWARM_HEARTBEAT to it)
 HEARTBEAT_IN_CONTAINER = "/tmp/zswarm.heartbeat"
-#: how long the report job waits for the world's summary [s]
+#: how long the report job waits for the world's summary [s]; a lost world ends the wait within seconds
 REPORT_WAIT_S = 3600
+#: how often compose restarts a world or an agent that exited non-zero (deploy.restart_policy.max_attempts
+#: too): a crashed agent comes back; a restarted world that had flown refuses (exit 5), and an agent
+#: whose world is lost exits 4, so the restarts of a run that cannot go on stop
+RESTARTS = 5
 #: the run folder inside the world and report containers
 RUNS_IN_CONTAINER = "/runs"
 
@@ -62,7 +66,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
         return {"context": context, "dockerfile": "compose/Dockerfile", "target": target}
 
     def deploy(condition: str, memory: str | None = None) -> dict:
-        d: dict[str, Any] = {"restart_policy": {"condition": condition, "delay": "2s", "max_attempts": 5}}
+        d: dict[str, Any] = {"restart_policy": {"condition": condition, "delay": "2s", "max_attempts": RESTARTS}}
         if memory:
             d["resources"] = {"limits": {"memory": memory}}
         return d
@@ -86,7 +90,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
             "environment": dict(env),
             "volumes": [f"./scenario.json:{SCENARIO_IN_CONTAINER}:ro", runs],
             "depends_on": dict(router_up),
-            "restart": "on-failure",
+            "restart": f"on-failure:{RESTARTS}",
             "deploy": deploy("on-failure"),
         },
     }
@@ -98,7 +102,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
             "hostname": f"agent-{i}",
             "environment": {**env, "ZSWARM_AGENT_ID": str(i)},
             "depends_on": dict(router_up),
-            "restart": "on-failure",
+            "restart": f"on-failure:{RESTARTS}",
             "deploy": deploy("on-failure", "160M"),
         }
     services["report"] = {
@@ -109,6 +113,8 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
         # (podman-compose does not wait for service_completed_successfully, and podman 4.3
         # cannot start a container whose dependency has exited)
         "entrypoint": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+        # the run and the router: it watches the world's liveliness token, so a lost world ends its wait
+        "environment": dict(env),
         "volumes": [runs],
         "restart": "no",
         "deploy": deploy("none"),
@@ -288,6 +294,7 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
             "image": f"{image_prefix}-report:latest",
             "imagePullPolicy": "IfNotPresent",
             "command": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+            "env": env[:2],  # the run and the router: a lost world ends the wait (no heartbeat: no probe)
             "volumeMounts": [runs_mount],
             "resources": RESOURCES["report"],
         },

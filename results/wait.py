@@ -48,6 +48,7 @@ class Ended:
     how: str
     detail: str
     refusal: records.WorldRefusal | None = None
+    note: str | None = None  # for report.md (markdown), when it has more to say than the summary or the refusal record
 
 
 def _mtime(path: Path) -> float | None:
@@ -171,10 +172,14 @@ def wait_for_end(run_dir: Path, wait_s: float, connect: list[str], run: str | No
                 gone = watch.lost_for()
                 grace = WORLD_LOST_S if watch.linked() else WORLD_LOST_NO_ROUTER_S
                 if gone is not None and gone > grace:
+                    why = (
+                        f"its liveliness token has been gone for {gone:.0f} s"
+                        f" ({'the router still there' if watch.linked() else 'no router reached'}), and there is no summary.json"
+                    )
                     return Ended(
                         "lost",
-                        f"the world of run {watch.run} was lost: its liveliness token has been gone for {gone:.0f} s"
-                        f" ({'the router still there' if watch.linked() else 'no router reached'}), and there is no summary.json",
+                        f"the world of run {watch.run} was lost: {why}",
+                        note=f"**The world was lost**: {why} (seen by `zswarm report --wait`).",
                     )
             if time.monotonic() > deadline:
                 return Ended("timeout", f"the run did not finish within {wait_s:g} s (no summary.json of this run)")

@@ -31,6 +31,11 @@ spec:
             - "/runs/kube100"
             - "--wait"
             - "3600"
+          env:
+            - name: "ZSWARM_RUN"
+              value: "kube100"
+            - name: "ZSWARM_CONNECT"
+              value: "tcp/zswarm-router:7447"
           volumeMounts:
             - name: "runs"
               mountPath: "/runs"
