@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from zswarm.compose.deploy import RESTARTS
+
 from conftest import ROOT_DIR, wait_for, zswarm
 
 pytestmark = [pytest.mark.containers, pytest.mark.integration]  # never in the fast set either
@@ -164,6 +166,29 @@ def _summary(folder: Path, run: str) -> dict:
     return json.loads((folder / "runs" / run / "summary.json").read_text())
 
 
+def _flocking_for(metrics: Path, seconds: float) -> bool:
+    """Has the swarm whose world writes ``metrics`` flocked for ``seconds`` [s of sim time]?"""
+    if not metrics.exists():
+        return False
+    rows = [r.split(",") for r in metrics.read_text().splitlines()]
+    phase = rows[0].index("phase")
+    flock = [float(r[0]) for r in rows[1:] if len(r) == len(rows[0]) and r[phase] == "flock"]
+    return bool(flock) and flock[-1] - flock[0] >= seconds
+
+
+def _log(env, container: str) -> str:
+    r = subprocess.run(["podman", "logs", container], env=env, capture_output=True, text=True)
+    return r.stdout + r.stderr
+
+
+def _up_attached(env, file: Path, *args) -> subprocess.Popen:
+    """``podman-compose up`` in the foreground, as a user runs it (its output in up.log beside the file)."""
+    return subprocess.Popen(
+        ["podman-compose", "-f", str(file), "up", *args],
+        cwd=file.parent, env=env, stdout=open(file.parent / "up.log", "w"), stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+
 def test_a_compose_swarm_flies_to_its_report_in_containers_and_down_leaves_nothing(podman, tmp_path):
     from zswarm.config import from_json
     from zswarm.launch.inprocess import run_inprocess
@@ -200,25 +225,17 @@ def test_a_compose_swarm_flies_to_its_report_in_containers_and_down_leaves_nothi
 
 
 def test_faults_done_to_containers(podman, tmp_path):
-    """Mid-flight, realtime: `podman kill` of agent 1's container (a stop, so no restart):
-    UAV 1 fails safe (hovers, lands) and the run completes; agent 2's process crashes
-    (SIGKILL from the host): `restart: on-failure` brings it back and it flies again."""
+    """Mid-flight, realtime, under the documented ``podman-compose up`` that keeps a run
+    going: `podman kill` of agent 1's container (a stop, so no restart): UAV 1 fails safe
+    (hovers, lands) and the run completes; agent 2's process crashes (SIGKILL from the
+    host): `restart: on-failure` brings it back and it flies again. `up` returns 0 at the
+    run's end, and the report's exit code (`podman wait`) is 0."""
     run = "ci3f"
     file = _compose(tmp_path, run, "-n", 3, "--pace", "realtime", "--duration", 40, "--set", "hover_s=2", "--no-record")
     metrics = tmp_path / "runs" / run / "metrics.csv"
+    up = _up_attached(podman, file)
     try:
-        up = _pc(podman, file, "up", "-d")
-        assert up.returncode == 0, up.stderr[-2000:]
-
-        def flocking_for(seconds: float) -> bool:
-            if not metrics.exists():
-                return False
-            rows = [r.split(",") for r in metrics.read_text().splitlines()]
-            phase = rows[0].index("phase")
-            flock = [float(r[0]) for r in rows[1:] if len(r) == len(rows[0]) and r[phase] == "flock"]
-            return bool(flock) and flock[-1] - flock[0] >= seconds
-
-        assert wait_for(lambda: flocking_for(5.0), 240), "the swarm never flocked"
+        assert wait_for(lambda: _flocking_for(metrics, 5.0), 240), "the swarm never flocked"
         state = _containers(podman, run)
         subprocess.run(["podman", "kill", state["agent-1"]["name"]], env=podman, check=True, capture_output=True)
         os.kill(state["agent-2"]["pid"], 9)  # the container's init: the container exits 137, a crash
@@ -226,26 +243,138 @@ def test_faults_done_to_containers(podman, tmp_path):
         report = _containers(podman, run)["report"]["name"]
         rc = subprocess.run(["podman", "wait", report], env=podman, capture_output=True, text=True, timeout=600)
         assert rc.stdout.strip() == "0", rc.stdout + rc.stderr
+        assert up.wait(timeout=120) == 0, (tmp_path / "up.log").read_text()[-3000:]  # the run went on to its end
         state = _containers(podman, run)
         s = _summary(tmp_path, run)
         assert s["complete"] and s["collisions"] == 0 and s["crashed_agents"] == []
         assert state["agent-1"]["exit_code"] == 137 and state["agent-1"]["restarts"] == 0  # killed: stays down
         assert 1 in s["landed_agents"] and s["control_final"]["1"] != "agent"  # its UAV failed safe
-        log2 = subprocess.run(["podman", "logs", state["agent-2"]["name"]], env=podman, capture_output=True, text=True)
+        log2 = _log(podman, state["agent-2"]["name"])
         assert state["agent-2"]["restarts"] >= 1  # brought back by restart: on-failure
-        if s["control_final"]["2"] != "agent" and "no router at tcp/router:7447" in log2.stdout + log2.stderr:
+        if s["control_final"]["2"] != "agent" and "no router at tcp/router:7447" in log2:
             # seen in ~2 of 20 restarts here (podman 4.3.1, netavark 1.4): the restarted container
             # cannot reach the router that the others still reach, from any new session either
             pytest.xfail("the restarted agent-2 container could not reach the router (podman/netavark here); see its log")
         assert s["control_final"]["2"] == "agent", (  # back, and flying its UAV
             [e for e in s["events"] if "agent 2" in e["detail"]],
-            (log2.stdout + log2.stderr)[-3000:],
+            log2[-3000:],
         )
         events = " ".join(e["detail"] for e in s["events"])
         assert "agent 1" in events
     finally:
+        if up.poll() is None:
+            up.terminate()
+            up.wait(timeout=60)
         _save_logs(podman, run, tmp_path)
         down = _pc(podman, file, "down", "-t", "5")
     assert down.returncode == 0, down.stderr[-2000:]
     assert _leftovers(podman, run) == []
+    _say("times [s]: " + json.dumps(TIMES))
+
+
+def test_abort_on_container_failure_stops_the_run_when_an_agent_container_dies(podman, tmp_path):
+    """The documented command that stops a run at the first container that fails:
+    ``podman-compose up --abort-on-container-failure``. `podman kill` of one agent's
+    container mid-flight: `up` returns that container's code (137) within seconds, the
+    world stops (its summary: not complete, ended by `stopped`) and is not flown again."""
+    run = "ci2a"
+    file = _compose(tmp_path, run, "-n", 2, "--pace", "realtime", "--duration", 60, "--set", "hover_s=2", "--no-record")
+    folder = tmp_path / "runs" / run
+    up = _up_attached(podman, file, "--abort-on-container-failure")
+    try:
+        assert wait_for(lambda: _flocking_for(folder / "metrics.csv", 3.0), 240), "the swarm never flocked"
+        subprocess.run(
+            ["podman", "kill", _containers(podman, run)["agent-1"]["name"]], env=podman, check=True, capture_output=True
+        )
+        t_kill = time.monotonic()
+        rc = up.wait(timeout=120)
+        TIMES["abort: agent-1 killed to up's return"] = t_up = round(time.monotonic() - t_kill, 1)
+        _say(f"abort: up returned {rc} {t_up} s after the kill")
+        assert rc == 137, (tmp_path / "up.log").read_text()[-3000:]
+        assert wait_for(lambda: not any(c["running"] for c in _containers(podman, run).values()), 60)
+        s = _summary(tmp_path, run)
+        assert not s["complete"] and s["ended_by"] == "stopped" and s["sim_time_s"] < 60
+        assert (folder / "logs" / "world.log").read_text().count("agents alive; starting") == 1  # flown once
+    finally:
+        if up.poll() is None:
+            up.terminate()
+            up.wait(timeout=60)
+        _save_logs(podman, run, tmp_path)
+        down = _pc(podman, file, "down", "-t", "5")
+    assert down.returncode == 0, down.stderr[-2000:]
+    assert _leftovers(podman, run) == []
+
+
+def _world_fault_run(podman, tmp_path, run: str, fault, settled=lambda world: not world["running"]) -> tuple[dict, float]:
+    """Fly 2 UAVs (realtime, `up -d`), do ``fault(state)`` to the world mid-flight, and
+    wait for the report container: (the containers' state once ``settled(world's state)``,
+    seconds from the fault to the report's exit). Asserts the report exits 4 and the
+    agents 4 (their first exit)."""
+    file = _compose(tmp_path, run, "-n", 2, "--pace", "realtime", "--duration", 60, "--set", "hover_s=2", "--no-record")
+    folder = tmp_path / "runs" / run
+    try:
+        up = _pc(podman, file, "up", "-d")
+        assert up.returncode == 0, up.stderr[-2000:]
+        assert wait_for(lambda: _flocking_for(folder / "metrics.csv", 3.0), 240), "the swarm never flocked"
+        state = _containers(podman, run)
+        fault(state)
+        t_fault = time.monotonic()
+        rc = subprocess.run(["podman", "wait", state["report"]["name"]], env=podman, capture_output=True, text=True, timeout=600)
+        t_report = round(time.monotonic() - t_fault, 1)
+        assert rc.stdout.strip() == "4", (rc.stdout, _log(podman, state["report"]["name"])[-3000:])
+        # each agent, its world gone for 10 s, exits 4 (then restart: on-failure starts it again, to no world)
+        for i in range(2):
+            assert wait_for(lambda i=i: "exiting (exit code 4)" in _log(podman, state[f"agent-{i}"]["name"]), 60), i
+        assert not (folder / "summary.json").exists()
+        assert wait_for(lambda: settled(_containers(podman, run)["world"]), 120), _containers(podman, run)["world"]
+        return _containers(podman, run), t_report
+    finally:
+        _save_logs(podman, run, tmp_path)
+        down = _pc(podman, file, "down", "-t", "5")
+        assert down.returncode == 0, down.stderr[-2000:]
+        assert _leftovers(podman, run) == []
+
+
+def test_a_crashed_world_restarted_by_compose_is_not_flown_twice(podman, tmp_path):
+    """The world's process killed from the host (a crash, exit 137): `restart: on-failure`
+    starts it again; it finds the run flown in its folder and refuses (exit 5, one log
+    line; before: it flew the run again from t = 0 and its summary said complete). The
+    report exits 4 within seconds and says the world crashed."""
+    run = "ci2c"
+    folder = tmp_path / "runs" / run
+    state, t_report = _world_fault_run(
+        podman,
+        tmp_path,
+        run,
+        lambda st: os.kill(st["world"]["pid"], 9),
+        settled=lambda world: not world["running"] and world["restarts"] >= RESTARTS,  # its restarts spent
+    )
+    TIMES["world crash to the report's exit"] = t_report
+    _say(f"world crash: the report exited 4 after {t_report} s; world restarts {state['world']['restarts']}")
+    assert t_report < 30
+    assert state["world"]["exit_code"] == 5 and state["world"]["restarts"] == RESTARTS  # each restart refused
+    log = (folder / "logs" / "world.log").read_text()
+    assert log.count("agents alive; starting") == 1 and "refusing to fly run ci2c a second time" in log
+    refusal = json.loads((folder / "logs" / "world.refused.json").read_text())
+    assert refusal["crashed"] and refusal["exit_code"] == 5
+    md = (folder / "report.md").read_text()
+    assert "> **This run did not finish**" in md and "**The world crashed** at t = " in md
+
+
+def test_a_killed_world_ends_its_run_in_seconds(podman, tmp_path):
+    """`podman kill` of the world's container (a stop: no restart): the report, watching
+    the world's liveliness token, exits 4 within seconds of the agents (exit 4; before:
+    agents and router exited 0 and the report waited its whole --wait 3600)."""
+    run = "ci2k"
+    folder = tmp_path / "runs" / run
+
+    def kill(st):
+        subprocess.run(["podman", "kill", st["world"]["name"]], env=podman, check=True, capture_output=True)
+
+    state, t_report = _world_fault_run(podman, tmp_path, run, kill)
+    TIMES["world kill to the report's exit"] = t_report
+    _say(f"world killed: the report exited 4 after {t_report} s")
+    assert t_report < 30 and state["world"]["restarts"] == 0
+    md = (folder / "report.md").read_text()
+    assert "> **This run did not finish**" in md and "**The world was lost**" in md
     _say("times [s]: " + json.dumps(TIMES))
