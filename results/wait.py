@@ -7,7 +7,9 @@ run can also end without one, and the wait must see that within seconds, not at 
   into the folder where its run already flew does not fly it again (``zswarm.world.node``);
 - the world was lost: its liveliness token (``keys.alive(run, "world", 0)``), seen once,
   has been gone for :data:`WORLD_LOST_S` while this process's session reaches a router
-  (:data:`WORLD_LOST_NO_ROUTER_S` while it reaches none: then nothing can be told apart).
+  and the world has ticked (metrics.csv has a row); :data:`WORLD_LOST_NO_ROUTER_S` while
+  no router is reached (nothing can be told apart then) or before the first tick (a world
+  restarted before it flew flies: its start may be slow).
 
 Which summary is this run's: one written after the wait began (the world writes it while
 we wait), or a complete one not older than the folder's ``scenario.json``, whenever it was
@@ -31,7 +33,7 @@ log = logging.getLogger("zswarm.report")
 #: How long the world's token may be gone, while the router is reached, before the world is lost [s]
 #: (as an agent's WORLD_GRACE_S: a world restarted after a crash is back, or has refused, well within it).
 WORLD_LOST_S = 10.0
-#: The same while no router is reached: its restart (restart: on-failure) is seconds [s].
+#: The same while no router is reached (its restart, restart: on-failure, is seconds), or before the world's first tick [s].
 WORLD_LOST_NO_ROUTER_S = 60.0
 #: How long one session waits to reach a router before a new one tries [ms] (agent/node.py FETCH_CONNECT_MS).
 CONNECT_MS = 10000
@@ -64,6 +66,15 @@ def _run_id(run_dir: Path) -> str | None:
     except (OSError, ValueError, AttributeError):
         return None
     return run if isinstance(run, str) and run else None
+
+
+def _has_rows(csv: Path) -> bool:
+    """Has this CSV file a line after its header (the world's first tick)?"""
+    try:
+        with open(csv, "rb") as f:
+            return f.read(65536).count(b"\n") >= 2
+    except OSError:
+        return False
 
 
 def summary_of_this_run(run_dir: Path, since: float) -> bool:
@@ -170,7 +181,7 @@ def wait_for_end(run_dir: Path, wait_s: float, connect: list[str], run: str | No
                     watch = WorldWatch(connect, run)
             if watch is not None:
                 gone = watch.lost_for()
-                grace = WORLD_LOST_S if watch.linked() else WORLD_LOST_NO_ROUTER_S
+                grace = WORLD_LOST_S if watch.linked() and _has_rows(run_dir / "metrics.csv") else WORLD_LOST_NO_ROUTER_S
                 if gone is not None and gone > grace:
                     why = (
                         f"its liveliness token has been gone for {gone:.0f} s"
