@@ -52,6 +52,9 @@ log = logging.getLogger("zswarm.agent")
 
 #: How long an agent waits for a world it has lost, while the router is there, before it exits [s].
 WORLD_GRACE_S = 10.0
+#: Exit code of an agent whose world was gone for WORLD_GRACE_S: its run cannot end well
+#: (0 would tell a container runtime or a Job that the agent finished its run).
+EXIT_WORLD_LOST = 4
 #: How long an agent waits for a lost router (its session re-links by itself) before it exits [s].
 ROUTER_GRACE_S = 120.0
 #: Lease of a direct-radio session of its own [ms]: a lossy link must not drop it.
@@ -321,7 +324,8 @@ def run_agent(
                             break
                         world.lost_at = time.monotonic()
                     elif time.monotonic() - world.lost_at > WORLD_GRACE_S:
-                        log.warning("world gone for %.0f s; exiting", WORLD_GRACE_S)
+                        log.warning("world gone for %.0f s; exiting (exit code %d)", WORLD_GRACE_S, EXIT_WORLD_LOST)
+                        rc = EXIT_WORLD_LOST
                         break
                     else:
                         router_lost_at = None
@@ -339,24 +343,28 @@ def run_agent(
     pss_mb, uss_mb = records.memory_mb()
     log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
     if record_path is not None:
-        records.write(
-            record_path,
-            records.AgentRecord(
-                agent=agent_id,
-                exit_code=rc,
-                rejected=rejects.total,
-                rejected_by_kind=dict(rejects.counts),
-                max_rss_mb=round(rss_mb, 1),
-                references_sent=answer.sent,
-                controller_errors=brain.controller_errors,
-                instant_cpu_us=answer.costs.per_instant_us(),
-                radio_sent=answer.radio_sent,
-                radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
-                cpu_s=records.cpu_seconds(),
-                pss_mb=pss_mb,
-                uss_mb=uss_mb,
-            ),
-        )
+        try:
+            records.write(
+                record_path,
+                records.AgentRecord(
+                    agent=agent_id,
+                    exit_code=rc,
+                    rejected=rejects.total,
+                    rejected_by_kind=dict(rejects.counts),
+                    max_rss_mb=round(rss_mb, 1),
+                    references_sent=answer.sent,
+                    controller_errors=brain.controller_errors,
+                    instant_cpu_us=answer.costs.per_instant_us(),
+                    radio_sent=answer.radio_sent,
+                    radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
+                    cpu_s=records.cpu_seconds(),
+                    pss_mb=pss_mb,
+                    uss_mb=uss_mb,
+                ),
+            )
+        except OSError as e:  # a full disk, say: one line, not a traceback; the launcher counts the record missing
+            log.error("agent %d: could not write its exit record %s: %s", agent_id, record_path, e.strerror or e)
+            rc = rc or 1
     return rc
 
 

@@ -361,8 +361,10 @@ def compose_cmd(
     header = (
         f"# zswarm swarm of {sc.agents} UAVs, run {sc.run_id} ({sc.sensing}, {sc.resolved_mode}, {sc.pace}).\n"
         "# Written by zswarm compose, with scenario.json beside it (the world's config).\n"
-        "# docker compose -f THIS up --exit-code-from report --abort-on-container-failure    (Compose >= 2.27)\n"
-        "# podman-compose -f THIS up    |    docker stack deploy -c THIS zswarm\n"
+        f"# podman-compose -f THIS up -d; podman wait {doc['name']}_report_1    (the report's exit code: 0 the run ended\n"
+        "#   with its summary, 4 its world was lost; an agent container that dies does not stop the run; docs/deploy.md)\n"
+        "# podman-compose -f THIS up --abort-on-container-failure    (the first container that fails stops the whole run)\n"
+        "# docker compose -f THIS up -d    |    docker stack deploy -c THIS zswarm\n"
     )
     (out.parent / "scenario.json").write_bytes(to_json(sc))
     where = f"volume {volume}"
@@ -481,42 +483,68 @@ def _stop_group(proc: subprocess.Popen) -> None:
     type=click.FloatRange(min=0),
     default=0.0,
     show_default=True,
-    help="wait up to this long [s] for the run to finish (a RUN_DIR/summary.json written after this command started): a report job started beside the world",
+    help="wait up to this long [s] for the run to end (its RUN_DIR/summary.json: one written while waiting, or a complete one of the run RUN_DIR holds): a report job started beside the world",
 )
-def report(run_dir, fmt, wait_s):
+@click.option(
+    "--connect",
+    multiple=True,
+    envvar="ZSWARM_CONNECT",
+    help="with --wait: watch the world's liveliness token through this router (env ZSWARM_CONNECT): a lost world ends the wait within seconds, exit 4",
+)
+@click.option(
+    "--run", "run_id", default=None, envvar="ZSWARM_RUN", help="with --connect: the run id  [default: RUN_DIR/scenario.json's]"
+)
+def report(run_dir, fmt, wait_s, connect, run_id):
     """Write figures like the paper's and report.md into RUN_DIR (a run, or a --seeds folder).
 
     A run that did not finish (no summary.json) is reported from metrics.csv,
-    trajectory.csv and the logs, and report.md says so at the top."""
+    trajectory.csv and the logs, and report.md says so at the top. With --wait, a run that
+    ended without a summary (its world lost, or refusing to fly the run again after a
+    crash) is reported so too, and the exit code is 4."""
     from zswarm.results.report import ReportError, write_report
+    from zswarm.results.wait import wait_for_end
 
+    notes: list[str] = []
+    ended = None
     if wait_s > 0:
-        # a summary written after we started: a re-run into the same folder must not be
-        # reported from the previous run's summary
-        started, deadline = time.time(), time.monotonic() + wait_s
         echo(f"waiting for {run_dir}/summary.json (up to {wait_s:g} s)")
-        while not _written_since(run_dir / "summary.json", started):
-            if time.monotonic() > deadline:
-                echo(f"zswarm: error: {run_dir}: the run did not finish within {wait_s:g} s (no summary.json)", err=True)
-                sys.exit(1)
-            time.sleep(1.0)
+        ended = wait_for_end(run_dir, wait_s, _endpoints(connect, "--connect", False), run_id)
+        if ended.how == "timeout":
+            echo(f"zswarm: error: {run_dir}: {ended.detail}", err=True)
+            sys.exit(1)
+        if ended.note:
+            notes.append(ended.note)
     if not run_dir.is_dir():
         raise click.UsageError(f"{run_dir}: no such run folder")
+    # the run ended without a summary of its own (a summary there is one zswarm report rebuilt)
+    without_summary = ended is not None and ended.how in ("lost", "refused")
     if not (run_dir / "summary.json").exists() and (run_dir / "logs" / "world.record.json").exists():
-        _rebuild_summary(run_dir)
+        _rebuild_summary(run_dir, world_gone=without_summary)
     try:
-        echo(str(write_report(run_dir, fmt)))
+        written = str(write_report(run_dir, fmt, notes=notes))
     except ReportError as e:
-        raise click.UsageError(str(e)) from None
+        if not without_summary:
+            raise click.UsageError(str(e)) from None
+        written = f"no report: {e}"
+    if without_summary:
+        # the run ended with no summary: a job or a script must not take it for a finished run
+        assert ended is not None
+        echo(f"zswarm: error: {run_dir}: {ended.detail}; {written}", err=True)
+        sys.exit(EXIT_WORLD_LOST)
+    echo(written)
 
 
-def _rebuild_summary(run_dir: Path) -> None:
+#: ``zswarm report --wait``: the run ended without a summary (its world lost, or refusing to fly again)
+EXIT_WORLD_LOST = 4
+
+
+def _rebuild_summary(run_dir: Path, world_gone: bool = False) -> None:
     """A run whose launcher died left no summary.json: rebuild it from what was flown (the
     world's last record, the agents' records), or say in one line why not."""
     from zswarm.launch.launcher import RebuildError, rebuild_summary
 
     try:
-        s = rebuild_summary(run_dir)
+        s = rebuild_summary(run_dir, world_gone)
     except RebuildError as e:
         echo(f"warning: {e}; reporting from what is there", err=True)
         return

@@ -1098,13 +1098,19 @@ def launcher_alive(run_dir: Path) -> int | None:
     return pid if b"zswarm" in cmd else None
 
 
-def rebuild_summary(run_dir: Path) -> records.Summary:
+#: A world's periodic record younger than this [s] may be from a world still flying (its
+#: records come every 2 s, spaced out to tens of seconds for a long, large flight).
+REBUILD_RECORD_AGE_S = 60.0
+
+
+def rebuild_summary(run_dir: Path, world_gone: bool = False) -> records.Summary:
     """summary.json for a run folder that has none (``zswarm run`` was killed, or the world
     flew without a launcher and died): the world's last record (``logs/world.record.json``,
     its final or its latest periodic one) with the agents' exit records, as the launcher
     would have built it; ``complete: false`` and ``ended_by`` saying how it ended. Writes
     it and returns it; RebuildError when there is nothing to build it from or the run is
-    still going."""
+    still going. ``world_gone``: the caller saw the world's end (``report --wait``: its token
+    gone, or a restarted world refusing), so a fresh record of one in flight is its last."""
     run_dir = Path(run_dir)
     pid = launcher_alive(run_dir)
     if pid is not None:
@@ -1117,6 +1123,11 @@ def rebuild_summary(run_dir: Path) -> records.Summary:
     except (msgspec.DecodeError, ScenarioError) as e:
         raise RebuildError(f"{run_dir}: cannot rebuild summary.json: {e}") from None
     launched = (run_dir / "logs" / "launcher.pid").exists() or (run_dir / "logs" / "router.log").exists()
+    if world.ended_by == "in_flight" and not world_gone:
+        # a world on its own (a container) writes no launcher.pid: a fresh record may be a live flight's
+        age = time.time() - (run_dir / "logs" / "world.record.json").stat().st_mtime
+        if age < REBUILD_RECORD_AGE_S:
+            raise RebuildError(f"{run_dir}: the world's record is {age:.0f} s old: its world may still be flying")
     if world.ended_by == "in_flight":
         ended_by, detail = "world_died", f"the world process died; its last periodic record is from sim t={world.sim_time_s:g} s"
         if launched:

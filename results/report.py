@@ -511,8 +511,25 @@ def _provenance_lines(p: dict | None) -> list[str]:
 SUMMARY_KEYS = records.HEADLINE_KEYS
 
 
-def write_report(run_dir: Path, fmt: str = "png") -> Path:
-    """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md."""
+def _refusal_lines(run_dir: Path) -> list[str]:
+    """What a world that refused to fly the run again (records.WORLD_REFUSED) says, for report.md."""
+    r = records.read_refusal(run_dir / records.WORLD_REFUSED)
+    if r is None:
+        return []
+    e = r.earlier_start or {}
+    who = f"pid {e.get('pid')} on {e.get('host')}"
+    if r.crashed:
+        until = "before its first metrics row" if r.flown_until_s is None else f"at t = {r.flown_until_s:g} s of sim time"
+        head = f"**The world crashed** {until} (its process, {who}, ended without a summary: killed, or the OOM killer)"
+    else:
+        head = f"**A world was started again** after this run's flight (flown by the world, {who})"
+    tail = f"the new world refused to fly the run a second time into this folder (exit {r.exit_code}, {records.WORLD_REFUSED})"
+    return [f"> {head} and was started again; {tail}." if r.crashed else f"> {head}; {tail}.", ""]
+
+
+def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, ...] = ()) -> Path:
+    """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md.
+    ``notes``: lines (markdown) said at the top, under the run's state (``zswarm report --wait``: the world was lost)."""
     run_dir = Path(run_dir)
     names = figure_names(fmt)
     if (run_dir / "seeds.csv").exists() and not (run_dir / "summary.json").exists():
@@ -571,6 +588,8 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
             + (f" ({detail})." if detail else "."),
             "",
         ]
+    lines += [line for note in notes for line in (f"> {note}", "")]
+    lines += _refusal_lines(run_dir)
     if sc.description.strip():
         lines += [sc.description.strip(), ""]
     values = run.summary if run.summary is not None else _metrics_summary(run, m, mu if mu is not None else float("nan"), window)
@@ -585,17 +604,17 @@ def write_report(run_dir: Path, fmt: str = "png") -> Path:
     lines += ["| metric | value |", "|---|---|", *[f"| {labels.get(k, k)} | {values.get(k)} |" for k in keys if k in values], ""]
     link = "[{title}]({name})" if fmt == "pdf" else "![{title}]({name})"
     has_mu = mu is not None and np.isfinite(mu)
-    notes = {
+    captions = {
         names[2]: f"μ̄ (dashed) is the mean of the headline ψ (of the velocities) over {_window_label(window)}.",
         names[3]: "Nearest-neighbour distances of the flying UAVs.",
     }
     if not has_mu:
         why = (run.summary or {}).get("order_invalid_reason")
-        notes[names[2]] = f"No μ̄: {why}." if why else "No μ̄: the run did not reach flocking."
+        captions[names[2]] = f"No μ̄: {why}." if why else "No μ̄: the run did not reach flocking."
     for name, title in made.items():
         lines += [f"## {title}", "", link.format(title=title, name=name), ""]
-        if name in notes:
-            lines += [notes[name], ""]
+        if name in captions:
+            lines += [captions[name], ""]
     events = run.summary.get("events", []) if run.summary is not None else _events_from_metrics(m)
     events = [e for e in events if e["kind"] not in ("takeoff_complete", "flocking_started")]
     if events:
