@@ -96,7 +96,9 @@ def test_a_crashed_world_is_not_flown_again_and_its_agents_and_report_end_in_sec
     assert time.monotonic() - t0 < 20  # no Zenoh session, no world built: it refuses at once
     errors = [ln for ln in again.stdout.splitlines() if " ERROR " in ln]
     assert len(errors) == 1 and "refusing to fly run crash1 a second time" in errors[0] and "Traceback" not in again.stdout
-    assert "ended without a summary" in errors[0] and "died" in errors[0] and errors[0] in (out / "logs" / "world.log").read_text()
+    assert (
+        "ended without a summary" in errors[0] and "died" in errors[0] and errors[0] in (out / "logs" / "world.log").read_text()
+    )
     assert {f: (out / f).read_bytes() for f in before} == before  # nothing of the first flight overwritten
     refusal = records.read_refusal(out / records.WORLD_REFUSED)
     assert refusal is not None and refusal.crashed and refusal.exit_code == EXIT_ALREADY_FLOWN and refusal.run == "crash1"
