@@ -127,37 +127,32 @@ class FrameGuard:
         last = self.last
         return last is None or -self._allowed_ahead(wall) <= tick - last.tick <= self._allowed_ahead(wall)
 
+    def _batch(self, tick: int, t: float, ids: np.ndarray, times: np.ndarray, wall: float) -> str | None:
+        """What a delivery and UVDAR tracks share: their tick's time, near the last frame,
+        neighbour ids within the run, no fix or measurement newer than the message."""
+        if not time_fits_tick(tick, t, self.dt):
+            return "time"
+        if not self._near(tick, wall):
+            return "tick"
+        if len(ids) and int(ids.max()) >= self.n:
+            return "sender"
+        if len(times) and float(times.max()) > t + EPS_S:
+            return "time"
+        return None
+
     def delivery(self, d: RadioDelivery, wall: float) -> str | None:
         """Why the world's radio delivery ``d`` is refused, or None."""
-        if not time_fits_tick(d.tick, d.t, self.dt):
-            return "time"
-        if not self._near(d.tick, wall):
-            return "tick"
         rx = d.packets
-        if len(rx):
-            if int(rx["sender"].max()) >= self.n:
-                return "sender"
-            if float(rx["t"].max()) > d.t + EPS_S:
-                return "time"
-            if not (np.abs(rx["position"][:, :2]).max() <= self._half and rx["position"][:, 2].min() >= MIN_Z_M):
+        why = self._batch(d.tick, d.t, rx["sender"], rx["t"], wall)
+        if why is None and len(rx):
+            p = rx["position"]
+            if not (np.abs(p[:, :2]).max() <= self._half and MIN_Z_M <= p[:, 2].min() and p[:, 2].max() <= MAX_Z_M):
                 return "position"
-            if rx["position"][:, 2].max() > MAX_Z_M:
-                return "position"
-        return None
+        return why
 
     def detections(self, d: Detections, wall: float) -> str | None:
         """Why the world's UVDAR tracks ``d`` are refused, or None."""
-        if not time_fits_tick(d.tick, d.t, self.dt):
-            return "time"
-        if not self._near(d.tick, wall):
-            return "tick"
-        tr = d.tracks
-        if len(tr):
-            if int(tr["id"].max()) >= self.n:
-                return "sender"
-            if float(tr["t"].max()) > d.t + EPS_S:
-                return "time"
-        return None
+        return self._batch(d.tick, d.t, d.tracks["id"], d.tracks["t"], wall)
 
     def direct(self, pkt: RadioPacket) -> str | None:
         """Why another agent's packet, heard directly (direct radio), is refused, or None."""

@@ -467,16 +467,7 @@ class Launcher:
     def _stop_agents(self) -> None:
         """The run was stopped: SIGTERM every agent still running (each writes its record as
         it leaves), SIGKILL after STOP_GRACE_S."""
-        live = [a for a in self.agents.values() if a.proc.poll() is None]
-        for a in live:
-            signal_group(a.proc, signal.SIGTERM)
-        until = time.monotonic() + STOP_GRACE_S
-        for a in live:
-            try:
-                a.proc.wait(timeout=max(0.0, until - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                signal_group(a.proc, signal.SIGKILL)
-                a.proc.wait(timeout=STOP_GRACE_S)
+        _term_then_kill([a for a in self.agents.values() if a.proc.poll() is None])
 
     def _no_world_record(self) -> records.Summary:
         """The summary of a run whose world left no record (it never got to fly: the router
@@ -502,15 +493,7 @@ class Launcher:
                 f"warning: agents {stopped} had not exited {grace:.0f} s after the world; stopping them",
                 err=True,
             )
-            for i in stopped:
-                signal_group(self.agents[i].proc, signal.SIGTERM)
-            until = time.monotonic() + STOP_GRACE_S
-            for i in stopped:
-                try:
-                    self.agents[i].proc.wait(timeout=max(0.0, until - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    signal_group(self.agents[i].proc, signal.SIGKILL)
-                    self.agents[i].proc.wait()
+            _term_then_kill([self.agents[i] for i in stopped])
         return stopped
 
     def _summary(self, world: records.Summary, t0: float, stopped: list[int] | None = None) -> records.Summary:
@@ -1006,6 +989,20 @@ def controller_lines(s: dict) -> list[str]:
     if s.get("controller_failed"):
         return [f"error: {text}: above {CONTROLLER_FAILED_MAX_SHARE:.0%}, this run did not fly its law (exit code 4)"]
     return [f"warning: {text}"]
+
+
+def _term_then_kill(children: list[Child]) -> None:
+    """SIGTERM each child's process group (each writes its record as it leaves), SIGKILL
+    those still running STOP_GRACE_S later."""
+    for c in children:
+        signal_group(c.proc, signal.SIGTERM)
+    until = time.monotonic() + STOP_GRACE_S
+    for c in children:
+        try:
+            c.proc.wait(timeout=max(0.0, until - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            signal_group(c.proc, signal.SIGKILL)
+            c.proc.wait(timeout=STOP_GRACE_S)
 
 
 def _kinds(world: dict[str, int], agents: list[records.AgentRecord]) -> dict[str, int]:
