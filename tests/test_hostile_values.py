@@ -138,6 +138,11 @@ def attacked(tmp_path_factory):
                 frames = snoop.frames[0][-10:]
             put(keys.reference(run, 0), replayed, "ref_replay")
             put(keys.sensors(run, 0), frames, "frame_replay")
+            # 8. 50,000 well-formed references of agent 1 for tick + 10⁶, time to match (once kept in a
+            #    list the real-time world scanned twice per physics step: 0.09× real time)
+            k = snoop.frame(1).tick + 10**6
+            put(keys.reference(run, 1), [Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()] * 50_000, "flood")
+            time.sleep(2.0)  # a closing session drops what it has not sent yet
             snoop.sub.undeclare()
         _, err = proc.communicate(timeout=120)
     finally:
@@ -236,44 +241,7 @@ def test_lockstep_refuses_an_id_outside_the_run_and_counts_it(tmp_path):
     assert _kind(s, "reference_sender") == 10 and _kind(s, "radio_sender") == 10
 
 
-def test_a_flood_of_references_for_far_future_ticks_does_not_slow_real_time(tmp_path):
-    """50,000 well-formed references for tick + 10⁶ (time to match): once kept in a list the
-    real-time world scanned twice per physics step (0.09× real time)."""
-    import zenoh
-
-    from zswarm.wire import keys
-    from zswarm.wire.messages import Reference, decode_sensors
-    from zswarm.wire.session import open_client
-
-    proc = _start(tmp_path, "--pace", "realtime", "--duration", 14)
-    try:
-        wait_flocking(tmp_path, proc)
-        sc = json.loads((tmp_path / "scenario.json").read_text())
-        run = sc["run_id"]
-        with open_client(sc["endpoint"]) as session:
-            got = []
-            sub = session.declare_subscriber(keys.sensors(run, 1), lambda s: got.append(decode_sensors(s.payload.to_bytes())))
-            assert wait_for_list(got)
-            sub.undeclare()
-            k = got[-1].tick + 10**6
-            data = Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()
-            pub = session.declare_publisher(keys.reference(run, 1), congestion_control=zenoh.CongestionControl.BLOCK)
-            for _ in range(50_000):
-                pub.put(data)
-            time.sleep(2.0)  # a closing session drops what it has not sent yet
-            pub.undeclare()
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, err
-    s = read_summary(tmp_path)
-    assert _kind(s, "reference_tick") == 50_000, (s["rejected_by_kind"], s["real_time_factor"], s["rejected_by_process"])
-    assert s["complete"] and s["real_time_factor"] > 0.8  # was 0.09
-
-
-def wait_for_list(items: list, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not items and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return bool(items)
+def test_a_flood_of_references_for_far_future_ticks_does_not_slow_real_time(attacked):
+    s, sent = attacked
+    assert _kind(s, "reference_tick") == sent["flood"] == 50_000
+    assert s["real_time_factor"] > 0.8  # was 0.09
