@@ -325,7 +325,9 @@ def _world_fault_run(podman, tmp_path, run: str, fault, settled=lambda world: no
         # each agent, its world gone for 10 s, exits 4 (then restart: on-failure starts it again, to no world)
         for i in range(2):
             assert wait_for(lambda i=i: "exiting (exit code 4)" in _log(podman, state[f"agent-{i}"]["name"]), 60), i
-        assert not (folder / "summary.json").exists()
+        # no summary of its own: the report rebuilt one from the world's last periodic record
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["ended_by"] == "world_died" and summary["complete"] is False, summary["ended_by"]
         assert wait_for(lambda: settled(_containers(podman, run)["world"]), 120), _containers(podman, run)["world"]
         return _containers(podman, run), t_report
     finally:

@@ -18,6 +18,9 @@ import pytest
 
 from conftest import processes_mentioning, read_summary, wait_flocking, wait_for, zswarm
 
+# real runs, all but the last few (records.write on a full tmpfs, the bad --out): started processes
+pytestmark = pytest.mark.integration
+
 #: two agents, lockstep, a flight far longer than any test waits: it ends only the way the test ends it
 RUN = ["run", "-n", "2", "--duration", "300", "--hover", "1", "--no-record"]
 
