@@ -24,12 +24,13 @@ import numpy as np
 
 from zswarm.wire.messages import RadioPacket, Reference
 
+# a radio packet may place its sender as far beyond the terrain's edge, and within the
+# heights, that a reference may go (the reference gate's bounds)
+from zswarm.world.references import EDGE_MARGIN_M, MAX_Z_M, MIN_Z_M
+
 #: How many of each agent's latest frames an answer may still answer [ticks] (1 s at 5 Hz):
 #: in real time an answer that comes later than this is refused as ``late``.
 ANSWER_WINDOW_TICKS = 5
-#: A radio packet may place its sender this far beyond the terrain's edge [m], within these heights [m]
-#: (the reference gate's bounds, ``zswarm.world.references``).
-EDGE_MARGIN_M, MIN_Z_M, MAX_Z_M = 50.0, -10.0, 1000.0
 
 
 class AnswerGuard:
