@@ -169,6 +169,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     flocking_verdict: str | None = None  # the same in one line: aligned or not, one group or split, travelled m
     first_split_t_s: float | None = None  # when the flock first split into groups for ≥ 10 s [s sim time]; None: never
     group_gap_m: float | None = None  # at the end, the smallest distance between two UAVs of different groups [m]
+    group_link_m: float | None = None  # two UAVs closer than this are in one group (flocking.d_lim) [m]
     # each agent's flocking instants (row i = agent i): how many it flew, how many went without
     # a reference taken (silent, or late past the next instant), how many of its references
     # the gate refused (off the terrain, under it): with the agents' controller_errors, the

@@ -57,6 +57,8 @@ AGENTS_START = ("fork", "exec")
 #: factor is below REALTIME_MIN_RTF, says so (summary warning, progress, world log)
 REALTIME_SLACK_S = 0.5
 REALTIME_MIN_RTF = 0.98
+#: a real-time world whose record has not changed for this long is noted as maybe stuck [s]
+STALL_NOTE_S = 10.0
 AGENT_EXIT_BASE_S = 5.0
 AGENT_EXIT_PER_AGENT_S = 0.1
 #: How long the world may take to build its terrain and bodies before the run fails [s].
@@ -339,7 +341,7 @@ class Launcher:
                     f"run {sc.run_id}: router + world + {len(agents)} agents started "
                     f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
                 )
-            progress = _Progress(self.out / "metrics.csv", sc, self.quiet)
+            progress = _Progress(self.out / "metrics.csv", sc, self.quiet, record=self.logs / "world.record.json")
             while world.proc.poll() is None:
                 self._check()
                 if self.startup_s is None and len(self.ready.up("agent")) >= sc.agents:
@@ -674,24 +676,35 @@ FLIGHT_ENDS = ("duration", "arena")
 
 class _Progress:
     """Progress from the tail of metrics.csv: a tqdm bar on a terminal (stderr, at most 80
-    columns, with an ETA), one log line every 10 % of sim time otherwise (CI, files).
+    columns), one log line every 10 % of the longest sim time otherwise (CI, files).
 
-    The real-time factor is sim time over wall time since the first row, as the world
-    measures it for the summary (from its first tick, not from the launch)."""
+    A run with a border ends when a UAV reaches it or at its longest time, whichever comes
+    first: its progress shows the sim time and that rule (``until the border or 1216 s``),
+    never a share or a time left that the border would make wrong. A run without one shows
+    its share and the time left at the world's real-time factor.
 
-    def __init__(self, metrics: Path, sc: Scenario, quiet: bool):
+    The real-time factor and the lag behind the wall clock are the world's own (its periodic
+    record, ``record``: sim time over wall time since its first tick, the most its sim time
+    fell behind), the very numbers its summary ends with, so that the warnings and the summary agree."""
+
+    def __init__(self, metrics: Path, sc: Scenario, quiet: bool, record: Path | None = None):
         self.path = metrics
+        self.record = record
         # the run's sim time: estimated at the start, known once the hover starts (take-off
         # takes what it takes), exact once flocking starts
         self.total = sc.takeoff_altitude_m / sc.tracker.vertical_speed_mps + 3.0 + sc.hover_s + sc.duration_s
         self.hover_s, self.duration_s = sc.hover_s, sc.duration_s
+        self.border = bool(sc.arena.polygon_m)  # a UAV at the border ends the run (before self.total)
         self.phases_seen: set[str] = set()
         self.tty = sys.stderr.isatty()
         self.quiet = quiet
-        self.first: tuple[float, float] | None = None  # (sim t, wall) of the first row seen
         self.next_decile = 1
         self.realtime = sc.pace == "realtime"
         self._warn_behind_s = 1.0  # the next lag behind the wall clock that is noted (doubling)
+        self.world_rtf: float | None = None  # the world's real-time factor, from its latest record
+        self._record_mtime = 0.0
+        self._record_seen = time.monotonic()  # when the record last changed (monotonic clock [s])
+        self._stall_noted = False
         self.bar = None
         self._offset = 0  # how far metrics.csv has been read [bytes]
         self.row: dict | None = None  # the last row read
@@ -727,13 +740,6 @@ class _Progress:
         if self.bar is not None:
             self.bar.refresh()
 
-    def rtf(self, t: float) -> float | None:
-        """Real-time factor since the first row (None until there is a second)."""
-        if self.first is None:
-            return None
-        wall = time.monotonic() - self.first[1]
-        return (t - self.first[0]) / wall if wall > 0.2 else None
-
     def clear(self) -> None:
         """Clear the bar (on a terminal) before a line of our own."""
         if self.bar is not None:
@@ -743,16 +749,15 @@ class _Progress:
         """Show progress; return the sim time of the last metrics row (None before the first).
         ``rtf``: the real-time factor to show (at the end, the world's own); ``ended``: at the
         end, how the run ended (records.ENDINGS): a flight that did not end by itself
-        (duration, arena) ends on a line that says so, at the share it got to, never 100 %."""
+        (duration, arena) ends on a line that says so, at the sim time it got to."""
+        self._read_record()
+        if rtf is not None:
+            self.world_rtf = rtf
         rows = self._new_rows()
-        if rows and self.first is None:
-            self.first = (rows[0]["t"], time.monotonic())
-        # one real-time factor for the batch: the rows came in together, so their read times say nothing
-        batch_rtf = rtf if rtf is not None or not rows else self.rtf(rows[-1]["t"])
         for row in rows:
             self._follow_phase(row)
             if not self.quiet and not self.tty:
-                self._lines(row, batch_rtf)
+                self._lines(row)
         if rows:
             self.row = rows[-1]
         row = self.row
@@ -761,52 +766,49 @@ class _Progress:
             if cut and not self.quiet:
                 echo(f"progress ended before the first tick: ended by {ended}")
             return None
-        self._check_pace(row["t"])  # also when no row came: a stalled world is behind too
         t = row["t"]
         if self.quiet:
             return t
         if cut:
-            self._cut(row, rtf, ended or "")
+            self._cut(row, ended or "")
         elif self.tty:
-            self._bar(row, final, rtf)
+            self._bar(row, final)
         elif final:
-            self.next_decile = 10  # the run's end is the 100 % line, whatever the estimate said
-            self._lines(row, rtf, final=True)
+            self.next_decile = 10  # the run's end is the last line, whatever the estimate said
+            self._lines(row, final=True, ended=ended)
         return t
 
-    def _cut(self, row: dict, rtf: float | None, ended: str) -> None:
-        """The last line of a flight that was cut short: where it got to, and why it ended."""
-        t = row["t"]
-        share = 100.0 * min(t / self.total, 0.999) if self.total > 0 else 0.0
-        x, _ = self._text(row, rtf)
-        if self.tty:
-            if self.bar is None:
-                self._bar(row, False, rtf)
-            assert self.bar is not None
-            self.bar.total = max(round(self.total, 1), round(t, 1))
-            self.bar.n = round(t, 1)
-            self.bar.set_postfix_str(f"{x}{row['phase']}, ended: {ended}", refresh=False)
-            self.bar.refresh()
+    def _read_record(self) -> None:
+        """The world's real-time factor and lag from its periodic record, when it changed;
+        in real time, a note at each doubling of the lag, and one when the record stops coming."""
+        if self.record is None:
             return
-        echo(
-            f"progress ended at {share:.0f} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
-            f"{x or 'x? '}real time, flock psi {row['order_moving']:.3f}, groups {row['groups']}, alive {row['alive']}, "
-            f"flying {row.get('flying', row['alive'])}; ended by {ended}"
-        )
-
-    def _check_pace(self, t: float) -> None:
-        """Real time: note when the world's sim time falls 1, 2, 4 … s behind the wall clock."""
-        if not self.realtime or self.first is None:
+        try:
+            mtime = self.record.stat().st_mtime
+        except OSError:
             return
-        behind = (time.monotonic() - self.first[1]) - (t - self.first[0])
-        if behind >= self._warn_behind_s:
-            rtf = self.rtf(t)
+        now = time.monotonic()
+        if mtime == self._record_mtime:
+            stale = now - self._record_seen
+            if self.realtime and self.row is not None and stale > STALL_NOTE_S and not self._stall_noted:
+                self._stall_noted = True
+                self.note(f"the world has written no record for {stale:.0f} s (sim t={self.row['t']:.0f} s): it may be stuck")
+            return
+        try:
+            rec = records.read_summary(self.record)
+        except (OSError, ValueError, msgspec.MsgspecError):
+            return  # being rewritten: the next call reads it
+        self._record_mtime, self._record_seen, self._stall_noted = mtime, now, False
+        self.world_rtf = rec.real_time_factor
+        behind = rec.realtime_behind_s
+        if self.realtime and behind is not None and behind >= self._warn_behind_s:
             self.note(
-                f"the world is {behind:.1f} s behind real time at sim t={t:.0f} s"
-                + ("" if rtf is None else f" (real-time factor {rtf:.2f})")
+                f"the world is {behind:.1f} s behind real time at sim t={rec.sim_time_s:.0f} s"
+                + ("" if rec.real_time_factor is None else f" (real-time factor {rec.real_time_factor:.2f} so far)")
                 + ": this run is not keeping real time"
             )
-            self._warn_behind_s *= 2.0
+            while self._warn_behind_s <= behind:
+                self._warn_behind_s *= 2.0
 
     def _follow_phase(self, row: dict) -> None:
         phase, t = row["phase"], row["t"]
@@ -817,44 +819,78 @@ class _Progress:
             elif phase == "flock":
                 self.total = t + self.duration_s
 
-    def _text(self, row: dict, rtf: float | None) -> tuple[str, float | None]:
-        rtf = rtf if rtf is not None else self.rtf(row["t"])
-        return ("" if rtf is None else f"x{rtf:.1f} "), rtf
+    def _speed(self) -> str:
+        return "x? real time" if self.world_rtf is None else f"x{self.world_rtf:.1f} real time"
 
-    def _lines(self, row: dict, rtf: float | None, final: bool = False) -> None:
-        """Off a terminal: a line for each 10 % of sim time this row reaches."""
+    def _state(self, row: dict) -> str:
+        return (
+            f"{row['phase']}, {self._speed()}, flock psi {row['order_moving']:.3f}, groups {row['groups']}, "
+            f"alive {row['alive']}, flying {row.get('flying', row['alive'])}"
+        )
+
+    def _until(self) -> str:
+        """What ends the run: the border or the longest sim time (or that time alone)."""
+        return f"until the border or {self.total:.0f} s" if self.border else f"of {self.total:.0f} s"
+
+    def _cut(self, row: dict, ended: str) -> None:
+        """The last line of a flight that was cut short: where it got to, and why it ended."""
         t = row["t"]
-        frac = 1.0 if final else t / self.total
-        while self.next_decile <= 10 and frac >= self.next_decile / 10 - 1e-9:
-            x, r = self._text(row, rtf)
-            eta = "" if r is None or r <= 0 or final else f", about {max(0.0, self.total - t) / r:.0f} s left"
-            echo(
-                f"progress {self.next_decile * 10:3d} %: sim {t:.1f} of ~{self.total:.0f} s, {row['phase']}, "
-                f"{x or 'x? '}real time, flock psi {row['order_moving']:.3f}, groups {row['groups']}, alive {row['alive']}, "
-                f"flying {row.get('flying', row['alive'])}{eta}"
-            )
+        if self.tty:
+            if self.bar is None:
+                self._bar(row, False)
+            assert self.bar is not None
+            self.bar.n = round(min(t, self.bar.total or t), 1)
+            self.bar.set_postfix_str(f"{row['phase']}, ended: {ended}", refresh=False)
+            self.bar.refresh()
+            return
+        echo(f"progress ended: sim {t:.1f} s {self._until()}, {self._state(row)}; ended by {ended}")
+
+    def _lines(self, row: dict, final: bool = False, ended: str | None = None) -> None:
+        """Off a terminal: a line for each 10 % of the longest sim time this row reaches (the
+        time left only where no border can end the run sooner), and the end's line."""
+        t = row["t"]
+        if final:
+            how = "the border reached" if ended == "arena" else "the longest time flown" if ended == "duration" else "done"
+            echo(f"progress done: sim {t:.1f} s {self._until()}: {how}; {self._state(row)}")
+            return
+        frac = t / self.total
+        while self.next_decile <= 9 and frac >= self.next_decile / 10 - 1e-9:
+            if self.border:
+                echo(f"progress: sim {t:.1f} s {self._until()}, {self._state(row)}")
+            else:
+                r = self.world_rtf
+                eta = "" if r is None or r <= 0 else f", about {max(0.0, self.total - t) / r:.0f} s left"
+                echo(f"progress {self.next_decile * 10:3d} %: sim {t:.1f} {self._until()}, {self._state(row)}{eta}")
             self.next_decile += 1
 
-    def _bar(self, row: dict, final: bool, rtf: float | None) -> None:
-        """On a terminal: a tqdm bar, at most 80 columns, with the time left."""
+    def _bar(self, row: dict, final: bool) -> None:
+        """On a terminal: a tqdm bar, at most 80 columns; the share and time left only for a
+        run no border can end sooner, else the sim time and what ends the run."""
         t = row["t"]
         if self.bar is None:
             from tqdm import tqdm
 
             size = shutil.get_terminal_size((80, 24))  # (0, 0) on a fresh pty: the fallback
+            fmt = (
+                "sim {n:.0f} s {desc}, {elapsed}{postfix}"
+                if self.border
+                else "{percentage:3.0f}%|{bar}| sim {n:.0f}/{total:.0f} s, {remaining} left{postfix}"
+            )
             self.bar = tqdm(
                 total=round(self.total, 1),
                 initial=round(t, 1),
                 unit="s",
                 ncols=min(80, size.columns),
                 nrows=max(size.lines, 2),  # tqdm hides a bar beyond the screen's height
-                bar_format="{percentage:3.0f}%|{bar}| sim {n:.0f}/{total:.0f} s, {remaining} left{postfix}",
+                bar_format=fmt,
+                desc=self._until(),
                 dynamic_ncols=False,
                 leave=True,
             )
         self.bar.total = max(round(self.total, 1), round(t, 1))
-        self.bar.n = round(self.bar.total if final else t, 1)
-        x, _ = self._text(row, rtf)
+        self.bar.set_description_str(self._until(), refresh=False)
+        self.bar.n = round(t if self.border or not final else self.bar.total, 1)
+        x = "" if self.world_rtf is None else f"x{self.world_rtf:.1f} "
         self.bar.set_postfix_str(
             f"{x}{row['phase']} ψv{row['order_moving']:.2f} g{row['groups']} f{row.get('flying', '?')}", refresh=False
         )
@@ -878,6 +914,7 @@ def format_summary(summary: records.Summary, out: Path) -> str:
         f"zswarm run summary  ({out})",
         "-" * 60,
         f"agents              {s['agents']}  ({s['sensing']}, {s['mode']}, {s['pace']}), seed {s['seed']}",
+        f"controller          {s.get('controller') or 'n/a'}{heading_law_text(s)}",
         f"flight              {f(s.get('flight_time_s'), 1)} s flocking (at most {f(s['duration_s'], 1)}) after take-off and hover; {f(s.get('sim_time_s'), 1)} s simulated",
         order_line(s),
         f"verdict             {s.get('flocking_verdict') or 'n/a'}",
@@ -901,17 +938,30 @@ def format_summary(summary: records.Summary, out: Path) -> str:
 
 
 def split_text(s: dict) -> str:
-    """When the flock first split, and how far apart its groups ended (absent when it never split)."""
-    t, gap = s.get("first_split_t_s"), s.get("group_gap_m")
+    """Whether the flock split, when it first did, and how far apart its groups ended against
+    the distance that links two UAVs into one group (absent when it never split)."""
+    t, gap, link = s.get("first_split_t_s"), s.get("group_gap_m"), s.get("group_link_m")
+    groups = s.get("groups_final") or 0
     if t is None and gap is None:
-        return ""
-    return ("" if t is None else f"   first split at t={t:.1f} s") + ("" if gap is None else f"; groups {gap:.1f} m apart")
+        return "   (one group: no two UAVs farther apart than the link distance)" if groups == 1 and link else ""
+    text = f"   the flock split into {groups} groups" if groups > 1 else "   the flock split, and joined again"
+    text += "" if t is None else f", first at t={t:.1f} s"
+    if gap is not None:
+        text += f"; the nearest UAVs of two groups {gap:.1f} m apart"
+        text += "" if link is None else f" (one group: closer than {link:.1f} m)"
+    return text
 
 
 def climbs_text(s: dict) -> str:
     """How often the MPC's collision avoidance lifted a UAV over another (absent when it was off)."""
     n = s.get("avoidance_climbs")
-    return "" if n is None else f"; avoidance climbs: {n}"
+    return "" if n is None else f"; avoidance climbs: {n} (times the collision avoidance lifted a UAV over another)"
+
+
+def heading_law_text(s: dict) -> str:
+    """The heading law the controller flew, where it has one (flocking.heading_law)."""
+    law = s.get("heading_law")
+    return "" if not law else f"   heading law: {law}"
 
 
 def order_line(s: dict) -> str:

@@ -203,28 +203,50 @@ def _progress_on_a_terminal(args: list[str], columns: int) -> str:
     return re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", b"".join(chunks).decode(errors="replace"))
 
 
-def test_progress_bar_on_a_terminal_fits_80_columns_with_an_eta(tmp_path):
+def test_progress_bar_on_a_terminal_fits_80_columns_and_says_what_ends_the_run(tmp_path):
     out = tmp_path / "run"
     text = _progress_on_a_terminal(["run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out)], 120)
-    bars = [p for line in text.split("\n") for p in line.split("\r") if "%|" in p]
+    bars = [p for line in text.split("\n") for p in line.split("\r") if p.startswith("sim ")]
     assert bars and max(len(b) for b in bars) <= 80
-    assert all(" left" in b and "sim " in b for b in bars)
+    # a border can end the run before its longest time: no share, no time left, the rule instead
+    assert all("until the border or " in b and "%" not in b and " left" not in b for b in bars), bars
     rtf = read_summary(out)["real_time_factor"]
-    assert bars[-1].startswith("100%") and f"x{rtf:.1f}" in bars[-1]  # the last figure is the summary's
+    assert f"x{rtf:.1f}" in bars[-1]  # the last figure is the summary's
 
 
-def test_progress_off_a_terminal_is_a_line_every_10_percent(tmp_path):
-    out = tmp_path / "run"
-    r = zswarm("run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out))
+def _progress_lines(r) -> list[str]:
     assert r.returncode == 0, r.stderr
-    lines = [line for line in r.stdout.splitlines() if line.startswith("progress")]
-    deciles = [int(line.split()[1]) for line in lines]
-    # every row of metrics.csv is read (not only the last at each poll): each 10 % gets its line
-    assert deciles == list(range(10, 101, 10))
-    sim = [float(line.split("sim ")[1].split()[0]) for line in lines]
-    assert sim == sorted(sim) and sim[-1] == read_summary(out)["sim_time_s"]
-    assert f"x{read_summary(out)['real_time_factor']:.1f} real time" in lines[-1]
     assert "\r" not in r.stdout and "\r" not in r.stderr
+    return [line for line in r.stdout.splitlines() if line.startswith("progress")]
+
+
+def _sim(line: str) -> float:
+    return float(line.split("sim ")[1].split()[0])
+
+
+def test_progress_off_a_terminal_is_a_line_every_10_percent_of_the_longest_time(tmp_path):
+    out = tmp_path / "run"
+    lines = _progress_lines(zswarm("run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out)))
+    s = read_summary(out)
+    # every row of metrics.csv is read (not only the last at each poll): each 10 % gets its line,
+    # then the end's, which says how the run ended; with a border, no share and no time left
+    assert len(lines) == 10 and all(line.startswith("progress: sim ") for line in lines[:-1]), lines
+    assert all("until the border or " in line and " left" not in line and "%" not in line for line in lines), lines
+    assert lines[-1].startswith("progress done: ") and "the longest time flown" in lines[-1], lines[-1]
+    sim = [_sim(line) for line in lines]
+    assert sim == sorted(sim) and sim[-1] == s["sim_time_s"]
+    assert f"x{s['real_time_factor']:.1f} real time" in lines[-1]
+
+
+def test_progress_without_a_border_shows_the_share_and_the_time_left(tmp_path):
+    out = tmp_path / "run"
+    r = zswarm(
+        "run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--set", "arena.polygon_m=[]", "--out", str(out)
+    )
+    lines = _progress_lines(r)
+    assert [int(line.split()[1]) for line in lines[:-1]] == list(range(10, 100, 10)), lines
+    assert all(" of " in line and "until the border" not in line for line in lines), lines
+    assert lines[-1].startswith("progress done: ") and _sim(lines[-1]) == read_summary(out)["sim_time_s"]
 
 
 def test_a_closed_stdout_does_not_stop_the_run(tmp_path):

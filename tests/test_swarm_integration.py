@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -242,7 +243,9 @@ def test_a_real_time_run_that_falls_behind_says_so(run_dir):
     assert proc.returncode == 0, err
     s = read_summary(run_dir)
     assert world["pace"] == "realtime" and 1.5 <= s["realtime_behind_s"] <= 4.0
-    assert "behind real time" in err  # said during the run
+    assert "behind real time" in err  # said during the run, in the world's own numbers: never more than the summary says
+    said = [float(m) for m in re.findall(r"the world is ([0-9.]+) s behind real time", err)]
+    assert said and max(said) <= s["realtime_behind_s"] + 0.05, (said, s["realtime_behind_s"])  # (said to 0.1 s)
     assert "real time not kept" in out  # and in the summary
 
 

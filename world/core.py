@@ -557,6 +557,7 @@ class WorldCore:
             flocking_verdict=verdict.text if acc.heading_start is not None else "did not flock: the swarm never flocked",
             first_split_t_s=rounded(acc.first_split_t, 3),
             group_gap_m=rounded(gap, 3),
+            group_link_m=rounded(self.d_lim, 3),
             agent_flock_instants=self.flock_instants.tolist(),
             agent_missed_instants=self.missed_instants.tolist(),
             agent_refused_references=self.refused_references.tolist(),
