@@ -36,7 +36,10 @@ ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "scenarios"
 PAPER = {"gnss": 0.9952, "uvdar": 0.8619}
 
-#: (scenario, setting, values): the first value of each row is the scenario's own
+#: (scenario, setting, values): each setting's first row flies the scenario's own value
+#: (read from the scenario when the sweep runs, :func:`_own`), then the others listed. The
+#: UVDAR rows fly desert-uvdar-flown (desert-uvdar for exactly Table 2's 160 s) for cost,
+#: as bench/fidelity.py's do: desert-uvdar flies until the border, up to 1200 s
 SWEEP = [
     ("desert-gnss", "radio_hz", [1.0, 2.5, 5.0]),
     ("desert-gnss", "gnss.sigma", [0.3, 0.1, 0.0]),
@@ -44,16 +47,16 @@ SWEEP = [
     ("desert-gnss", "wifi.delay_ms", [0.0, 300.0]),
     ("desert-gnss", "flocking.heading_law", ["paper", "flown"]),
     ("desert-gnss", "flocking.vertical", ["height", "altitude"]),
-    ("desert-uvdar", "uvdar.range_model", ["visible_leds", "diagonal"]),
-    ("desert-uvdar", "uvdar.range_noise_scale", [1.0, 0.5, 0.0]),
-    ("desert-uvdar", "uvdar.cameras_deg", [[70.0, -70.0, 180.0], [90.0, -90.0]]),
-    ("desert-uvdar", "uvdar.filter", ["kalman", "none"]),
-    ("desert-uvdar", "uvdar.id_swap_rate", [0.01, 0.0, 0.05]),
-    ("desert-uvdar", "uvdar.latency_s", [0.1, 0.0]),
-    ("desert-uvdar", "uvdar.bias_range_rel", [0.05, 0.0, 0.1]),
-    ("desert-uvdar", "uvdar.bias_bearing_deg", [0.5, 0.0]),
-    ("desert-uvdar", "uvdar.false_rate_hz", [0.05, 0.0, 0.5]),
-    ("desert-uvdar", "flocking.altitude_law_2d", ["flown", "paper"]),
+    ("desert-uvdar-flown", "uvdar.range_model", ["visible_leds", "diagonal"]),
+    ("desert-uvdar-flown", "uvdar.range_noise_scale", [1.0, 0.5, 0.0]),
+    ("desert-uvdar-flown", "uvdar.cameras_deg", [[70.0, -70.0, 180.0], [90.0, -90.0]]),
+    ("desert-uvdar-flown", "uvdar.filter", ["kalman", "none"]),
+    ("desert-uvdar-flown", "uvdar.id_swap_rate", [0.01, 0.0, 0.05]),
+    ("desert-uvdar-flown", "uvdar.latency_s", [0.1, 0.0]),
+    ("desert-uvdar-flown", "uvdar.bias_range_rel", [0.05, 0.0, 0.1]),
+    ("desert-uvdar-flown", "uvdar.bias_bearing_deg", [0.5, 0.0]),
+    ("desert-uvdar-flown", "uvdar.false_rate_hz", [0.05, 0.0, 0.5]),
+    ("desert-uvdar-flown", "flocking.altitude_law_2d", ["flown", "paper"]),
 ]
 
 
@@ -74,23 +77,33 @@ def _stat(vals) -> str:
     return f"{a.mean():.4f} ± {sd:.4f}"
 
 
+#: the headline: ψ of the velocities over the last 100 s, a UAV under 5 cm/s counting as 0
+#: (world/metrics.moving_order); order_steady_state, ψ of the physical headings, is the start
+#: alignment under a held heading and is shown beside it, never as μ̄
+MU = "order_steady_state_moving"
+
+
 def _row(name: str, rows: list[dict], paper: float | None) -> str:
-    mu = [r["order_steady_state"] for r in rows]
+    mu = [r.get(MU) for r in rows]
     groups = np.array([r["groups_final"] for r in rows], dtype=float)
     pair = np.array([np.nan if r["min_pair_distance_m"] is None else r["min_pair_distance_m"] for r in rows])
     ended = sum(r.get("ended_by") == "arena" for r in rows)
     window = np.mean([r.get("order_window_s", 100.0) for r in rows])
     lo, hi = np.nanmin(np.array(mu, dtype=float)), np.nanmax(np.array(mu, dtype=float))
+    flocked = sum(bool(r.get("flocked")) for r in rows)
     return (
         f"| {name} | {_stat(mu)} | {lo:.4f} – {hi:.4f} | {paper if paper is not None else ''} | "
+        f"{_stat([r.get('order_steady_state') for r in rows])} | {flocked} of {len(rows)} | "
         f"{groups.mean():.1f}, {groups.max():.0f} | {int((groups > 1).sum())} of {len(rows)} | "
         f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)}, {window:.0f} s |"
     )
 
 
 HEADER = (
-    "| experiment | μ̄ mean ± std | min – max | paper | subgroups at the end (mean, max) | split flocks | "
-    "closest pair [m] (mean, min) | collisions | ended at the border; mean μ̄ window |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    "| experiment | μ̄ (ψ of the velocities) mean ± std | min – max | paper | ψ of the headings | flocked | "
+    "subgroups at the end (mean, max) | split flocks | "
+    "closest pair [m] (mean, min) | collisions | ended at the border; mean μ̄ window |\n"
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
 )
 
 
@@ -148,8 +161,25 @@ def _config(sc: str, key: str, v, seed: int) -> bytes:
     return to_json(resolve(tables))
 
 
+def _own(sc: str, key: str):
+    """The value scenario ``sc`` flies for setting ``key`` (a dotted path of the tree)."""
+    import msgspec
+
+    from zswarm.config import load_file, resolve
+
+    v = msgspec.to_builtins(resolve(load_file(SCEN / f"{sc}.toml")))
+    for part in key.split("."):
+        v = v[part]
+    return v
+
+
 def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]]]:
-    rows = [(sc, key, values) for sc, key, values in SWEEP if sc == which]
+    rows = []
+    for sc, key, values in SWEEP:
+        if sc == which:
+            own = _own(sc, key)
+            own = list(own) if isinstance(own, tuple) else own
+            rows.append((sc, key, [own, *(v for v in values if v != own)]))
     wanted = [(sc, key, v, s) for sc, key, values in rows for v in values for s in range(1, seeds + 1)]
     first: dict[bytes, tuple] = {}
     for job in wanted:
@@ -170,7 +200,7 @@ def run_sweep(seeds: int, which: str) -> list[tuple[str, str, object, list[dict]
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for job, summary in ex.map(go, jobs):
             results[json.dumps(job)] = summary
-            print(f"  {job[0]} {job[1]}={job[2]} seed {job[3]}: μ̄ {summary and summary['order_steady_state']}", flush=True)
+            print(f"  {job[0]} {job[1]}={job[2]} seed {job[3]}: μ̄ {summary and summary.get(MU)}", flush=True)
     for job in wanted:
         summary = results[json.dumps(first[_config(*job)])]
         if summary is not None:
@@ -280,7 +310,7 @@ def main() -> int:
                 subprocess.run(["rm", "-rf", str(folder)])
             save(part, run_realtime(args.seeds, folder))
         else:
-            which = "desert-gnss" if part == "sweep-gnss" else "desert-uvdar"
+            which = "desert-gnss" if part == "sweep-gnss" else "desert-uvdar-flown"
             save(part, [[sc, key, v, rows] for sc, key, v, rows in run_sweep(args.sweep_seeds, which)])
     cached = {p: json.loads((out / f"{p}.json").read_text()) for p in PARTS if (out / f"{p}.json").exists()}
     commits = {c["commit"] for p, c in cached.items() if p not in ("main", "laws")}
@@ -303,10 +333,10 @@ def main() -> int:
         lines.append(_row("UVDAR only, 2D, lockstep", uvdar, PAPER["uvdar"]))
     if gnss and rt:
         pairs = [
-            (a["order_steady_state"], b["order_steady_state"])
+            (a.get(MU), b.get(MU))
             for a in gnss
             for b in rt
-            if a["seed"] == b["seed"] and a["order_steady_state"] is not None and b["order_steady_state"] is not None
+            if a["seed"] == b["seed"] and a.get(MU) is not None and b.get(MU) is not None
         ]
         if pairs:
             d = np.array([b - a for a, b in pairs])
@@ -323,12 +353,12 @@ def main() -> int:
             "",
             "### Sensitivity (one setting changed per row, the first row of each setting its scenario's own; seeds 1–K; in process)",
             "",
-            "| scenario | setting | value | seeds | μ̄ mean ± std | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
-            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+            "| scenario | setting | value | seeds | μ̄ (ψ of the velocities) mean ± std | flocked | subgroups at the end (mean, max) | closest pair [m] (mean, min) | neighbour data age p50 [s] | collisions | ended at the border |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for sc, key, v, rows in sweep:
             if not rows:
-                lines.append(f"| {sc} | `{key}` | {v} | 0 | failed | | | | | |")
+                lines.append(f"| {sc} | `{key}` | {v} | 0 | failed | | | | | | |")
                 continue
             g = np.array([r["groups_final"] for r in rows], dtype=float)
             pair = np.array([np.nan if r["min_pair_distance_m"] is None else r["min_pair_distance_m"] for r in rows])
@@ -336,7 +366,8 @@ def main() -> int:
             age_s = "" if all(a is None for a in age) else f"{np.mean([a for a in age if a is not None]):.2f}"
             ended = sum(r.get("ended_by") == "arena" for r in rows)
             lines.append(
-                f"| {sc} | `{key}` | {v} | {len(rows)} | {_stat([r['order_steady_state'] for r in rows])} | {g.mean():.1f}, {g.max():.0f} | "
+                f"| {sc} | `{key}` | {v} | {len(rows)} | {_stat([r.get(MU) for r in rows])} | "
+                f"{sum(bool(r.get('flocked')) for r in rows)} of {len(rows)} | {g.mean():.1f}, {g.max():.0f} | "
                 f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {age_s} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)} |"
             )
     lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
