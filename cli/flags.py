@@ -18,6 +18,9 @@ import msgspec
 from zswarm.config import (
     Scenario,
     ScenarioError,
+    apply_aliases,
+    canonical_key,
+    check_replaced,
     field_info,
     load_file,
     merge,
@@ -147,7 +150,11 @@ class Sources:
 
     def __init__(self, scenario_file: Path | None):
         self.file = scenario_file
-        self.base: dict = load_file(scenario_file) if scenario_file is not None else {}
+        try:  # one spelling per setting (flocking.lambda is lam), so that a flag replaces the file's value
+            self.base: dict = apply_aliases(load_file(scenario_file)) if scenario_file is not None else {}
+        except ScenarioError as e:
+            msg = str(e)
+            raise ScenarioError(msg if msg.startswith(str(scenario_file)) else f"{scenario_file}: {msg}", e.key) from None
         self.over: dict = {}
         self.origin: dict[str, str] = {}  # dotted key -> the flag that set it
         self._faults: list[tuple[str, dict]] = []
@@ -155,6 +162,7 @@ class Sources:
     def flag(self, name: str, path: str, value) -> None:
         if value is None:
             return
+        path = canonical_key(path)
         self.over = set_path(self.over, path, value)
         self.origin[path] = name
 
@@ -184,7 +192,13 @@ class Sources:
         return merge(t, extra)
 
     def resolve(self, **extra) -> Scenario:
-        """The resolved scenario; a bad setting is a one-line ScenarioError naming its source."""
+        """The resolved scenario; a bad setting is a one-line ScenarioError naming its source.
+        A value in the file is checked even when a flag replaces it (the same message as
+        without the flag)."""
+        try:
+            check_replaced(self.base, self.over)
+        except ScenarioError as e:
+            raise ScenarioError(f"{self.file}: {e}", e.key) from None
         try:
             return resolve(self.tables(**extra))
         except ScenarioError as e:

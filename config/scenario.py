@@ -15,7 +15,7 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal, get_args, get_type_hints
 
 import msgspec
 import numpy as np
@@ -237,20 +237,9 @@ class Scenario(_Section, frozen=True, kw_only=True):
         ``flocking.d_lim`` ``d_des``, ``mode`` the sensing)."""
         if not changes:
             return self
-        tables = msgspec.to_builtins(self)
-        # derived values equal to what their sources give are released, to be derived again
-        if self.terrain.seed == self.seed:
-            tables["terrain"]["seed"] = None
-        if self.start.spacing_m == self.flocking.d_des:
-            tables["start"]["spacing_m"] = None
-        if self.flocking.d_lim_derived:
-            tables["flocking"]["d_lim"] = None
-        if self.mode == ("2d" if self.sensing == "uvdar" else "3d"):
-            tables["mode"] = None
+        tables = release_derived(msgspec.to_builtins(self))
         for key, value in changes.items():
-            section, _, leaf = key.rpartition(".")
-            if leaf in ALIASES.get(section, {}):  # flocking.lambda -> flocking.lam
-                key = f"{section}.{ALIASES[section][leaf]}"
+            key = canonical_key(key)  # flocking.lambda -> flocking.lam
             if isinstance(value, dict) and key in ALIASES:
                 value = {ALIASES[key].get(k, k): v for k, v in value.items()}
             if "." in key:
@@ -289,12 +278,60 @@ def _start_outside_arena(n: int, spacing: float | None, jitter: float, poly) -> 
 # --- reading, merging, resolving ---------------------------------------------------------------
 
 
+def release_derived(tables: dict) -> dict:
+    """Resolved tables (``scenario.json``'s) with each derived value that equals what its
+    source gives set back to None, to be derived again: ``terrain.seed`` (the seed),
+    ``start.spacing_m`` (``flocking.d_des``), ``flocking.d_lim`` (λ·d_des), ``mode`` (the
+    sensing's). A changed seed or d_des then moves them too, as if never written. Anything
+    not of the expected type is left for :func:`decode` to name."""
+
+    def num(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    out = dict(tables)
+    terrain, start, fl = (out.get(k) if isinstance(out.get(k), dict) else None for k in ("terrain", "start", "flocking"))
+    if terrain is not None and num(terrain.get("seed")) and terrain.get("seed") == out.get("seed"):
+        out["terrain"] = {**terrain, "seed": None}
+    if start is not None and fl is not None and num(start.get("spacing_m")) and start.get("spacing_m") == fl.get("d_des"):
+        out["start"] = {**start, "spacing_m": None}
+    if fl is not None and all(num(fl.get(k)) for k in ("d_lim", "lam", "d_des")):
+        if math.isclose(fl["d_lim"], fl["lam"] * fl["d_des"]):
+            out["flocking"] = {**fl, "d_lim": None}
+    if out.get("mode") is not None and out.get("mode") == ("2d" if out.get("sensing") == "uvdar" else "3d"):
+        out["mode"] = None
+    return out
+
+
+#: what the launcher sets for one run: not read from a scenario file (scenario.json carries them)
+RUN_KEYS = ("run_id", "endpoint", "view_url")
+
+
+def _load_json(path: Path | str) -> dict:
+    """A scenario.json that zswarm wrote (``zswarm scenario -o``, ``zswarm compose``, a run
+    folder's) as plain tables, as a TOML file gives them: its ``provenance`` and the run's own
+    keys (:data:`RUN_KEYS`) left out, its derived values released (:func:`release_derived`)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        tree = msgspec.json.decode(data)
+    except msgspec.DecodeError as e:
+        raise ScenarioError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(tree, dict):
+        raise ScenarioError(f"{path}: a scenario is a JSON object of settings, got {type(tree).__name__}")
+    for key in (PROVENANCE_KEY, *RUN_KEYS):
+        tree.pop(key, None)
+    return release_derived(tree)
+
+
 def load_file(path: Path | str, _seen: tuple[str, ...] = ()) -> dict:
-    """Read a TOML scenario file as plain tables; any failure is a one-line ScenarioError naming the file.
+    """Read a scenario file as plain tables: TOML, or (``.json``) a scenario.json that zswarm
+    wrote (:func:`_load_json`); any failure is a one-line ScenarioError naming the file.
 
     ``extends = "other.toml"`` (a path relative to this file) starts from that file's
     tables and merges this file's over them: a preset states only what it changes."""
     try:
+        if str(path).lower().endswith(".json"):
+            return _load_json(path)
         with open(path, "rb") as f:
             tables = tomllib.load(f)
         if isinstance(tables.get("controller"), str):  # controller = "MODULE:CLASS", so that flags merge into it
@@ -343,7 +380,55 @@ def set_path(tables: dict, dotted: str, value) -> dict:
     return merge(tables, over)
 
 
-def _apply_aliases(tables: dict) -> dict:
+def canonical_key(dotted: str) -> str:
+    """``flocking.lambda`` -> ``flocking.lam``: a dotted setting in the spelling the tree uses."""
+    section, _, leaf = dotted.rpartition(".")
+    return f"{section}.{ALIASES[section][leaf]}" if leaf in ALIASES.get(section, {}) else dotted
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return get_type_hints(cls, include_extras=True)
+
+
+def check_replaced(base: dict, over: dict, _path: tuple[str, ...] = ()) -> None:
+    """Check each value of ``base`` (a scenario file's tables, aliases applied) that ``over``
+    (flags, ``--set``) replaces, as :func:`decode` checks it when nothing replaces it: a value
+    the file gives is the file's to get right even when a flag wins. Only its own type and
+    range (cross-field checks are the merged scenario's, which the flag may put right);
+    ScenarioError with decode's one-line message and ``key`` the setting."""
+    if not isinstance(base, dict):
+        return
+    for key, value in over.items():
+        if key not in base:
+            continue
+        path, mine = (*_path, key), base[key]
+        if isinstance(value, dict) and isinstance(mine, dict):
+            check_replaced(mine, value, path)
+        elif not _valid_alone(path, mine):
+            dotted = ".".join(path)
+            try:  # the message decode gives: the value alone, every other setting its default
+                decode(set_path({}, dotted, mine))
+            except ScenarioError as e:
+                raise ScenarioError(str(e), e.key or dotted) from None
+            raise ScenarioError(f"{dotted}: not an allowed value, got {mine!r}", dotted)
+
+
+def _valid_alone(path: tuple[str, ...], value: Any) -> bool:
+    """Whether ``value`` is of the type and in the range of the setting at ``path`` (True
+    for a path the tree does not type: the merged scenario names an unknown one)."""
+    cls = _struct_at(list(path[:-1]))
+    if cls is None or path[-1] not in getattr(cls, "__struct_fields__", ()):
+        return True
+    try:
+        v = msgspec.convert(value, _hints(cls)[path[-1]], strict=True)
+    except msgspec.ValidationError:
+        return False
+    return not (isinstance(v, float) and not math.isfinite(v))
+
+
+def apply_aliases(tables: dict) -> dict:
+    """``tables`` with each alias spelled as the tree does (``flocking.lambda`` -> ``lam``); both: ScenarioError."""
     out = dict(tables)
     for section, aliases in ALIASES.items():
         sec = out.get(section)
@@ -477,7 +562,7 @@ def decode(tables: dict) -> Scenario:
     """Plain tables -> a checked :class:`Scenario` (no defaults resolved yet)."""
     if not isinstance(tables, dict):
         raise ScenarioError("a scenario is a table of settings")
-    tables = _apply_aliases(tables)
+    tables = apply_aliases(tables)
     fl = tables.get("flocking")
     if isinstance(fl, dict):
         tables = {**tables, "flocking": derive_d_lim(fl)}

@@ -187,3 +187,104 @@ def test_presets_extend_their_experiment_and_state_their_sources(tmp_path):
     (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
     with pytest.raises(ScenarioError, match="extends"):
         load_file(tmp_path / "a.toml")
+
+
+def _scenario_cli(capsys, *args) -> tuple[int, str]:
+    """``zswarm scenario ARGS`` through the real entry point, in this process (nothing is
+    flown): its exit code and what it printed on stderr."""
+    from zswarm.cli.main import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["scenario", *map(str, args)])
+    return int(e.value.code or 0), capsys.readouterr().err
+
+
+def _overridable() -> list[tuple[str, str, object, list[str]]]:
+    """Every setting a flag replaces: (flag, its setting, a bad value for the file, the flag's good arguments)."""
+    from zswarm.cli.flags import TREE_FLAGS
+    from zswarm.config import field_info
+
+    none_default = {"mode": "3d", "flocking.d_lim": "10"}
+    rows = []
+    for names, path, _ in TREE_FLAGS:
+        default = field_info(path)[0]
+        good = none_default.get(path, str(default))
+        rows.append((names[0], path, [1, 2], [names[0], good]))  # a list: the wrong type for every one of them
+    return rows + [
+        ("--wifi-burst", "wifi.burst", "often", ["--wifi-burst", "0.1,0.5"]),
+        ("--wifi-burst", "wifi.burst.p_enter", 2.0, ["--wifi-burst", "0.1,0.5"]),
+        ("--wifi-partition", "wifi.partitions", "halves", ["--wifi-partition", "0,1|2"]),
+        ("--uvdar-cameras", "uvdar.cameras_deg", "two", ["--uvdar-cameras", "2"]),
+        ("--no-record", "record", "yes", ["--no-record"]),
+        ("--set", "wifi.loss", 3.0, ["--set", "wifi.loss=0.1"]),
+        ("--set", "flocking.lambda", "big", ["--set", "flocking.lambda=2"]),  # an alias in the file and the flag
+        ("--lambda", "flocking.lambda", float("nan"), ["--lambda", "2"]),
+        ("--duration", "duration_s", float("inf"), ["--duration", "5"]),
+        ("--controller", "controller", 7, ["--controller", "zswarm.agent.vasarhelyi:Vasarhelyi"]),
+    ]
+
+
+def _toml(path: str, value) -> str:
+    import math
+
+    def lit(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return "nan" if math.isnan(v) else "inf"
+        return repr(v).replace("'", '"') if not isinstance(v, bool) else str(v).lower()
+
+    *sections, leaf = path.split(".")
+    return (f"[{'.'.join(sections)}]\n" if sections else "") + f"{leaf} = {lit(value)}\n"
+
+
+@pytest.mark.parametrize("flag, path, bad, args", _overridable(), ids=lambda x: str(x) if isinstance(x, str) else "")
+def test_a_file_value_is_checked_even_when_a_flag_replaces_it(tmp_path, capsys, flag, path, bad, args):
+    f = tmp_path / "bad.toml"
+    f.write_text(_toml(path, bad))
+    rc_alone, err_alone = _scenario_cli(capsys, f)
+    assert rc_alone == 2 and err_alone.startswith(f"zswarm: error: {f}: "), err_alone
+    rc, err = _scenario_cli(capsys, f, *args)
+    assert rc == 2 and err == err_alone, f"{flag}: {err!r} against {err_alone!r} without it"
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_flag_still_wins_over_a_good_file_value_and_fixes_what_only_the_mix_decides(tmp_path, capsys):
+    import json
+
+    f = tmp_path / "ok.toml"
+    # alone: direct radio needs real time, and 300 UAVs start beyond the arena's border
+    f.write_text('agents = 300\ncomms = "direct"\n[flocking]\nlambda = 2.0\n')
+    rc, err = _scenario_cli(capsys, f)
+    assert rc == 2 and "needs pace = 'realtime'" in err
+    rc, err = _scenario_cli(capsys, f, "--pace", "realtime")
+    assert rc == 2 and "arena" in err
+    # the flags put the mix right: each file value is fine on its own
+    from zswarm.cli.main import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["scenario", str(f), "-n", "4", "--pace", "realtime", "--lambda", "3", "-o", str(tmp_path / "s.json")])
+    assert e.value.code in (0, None), capsys.readouterr().err
+    sc = json.loads((tmp_path / "s.json").read_text())
+    assert (sc["agents"], sc["pace"], sc["comms"], sc["flocking"]["lam"]) == (4, "realtime", "direct", 3.0)
+
+
+def test_a_scenario_json_zswarm_wrote_reads_back_as_a_scenario_file(tmp_path):
+    """``zswarm scenario -o x.json`` (or a run folder's scenario.json) is a scenario file:
+    the same tree back, without the run's own keys, and its derived values follow a change."""
+    from zswarm.config import PROVENANCE_KEY, merge
+
+    resolved = resolve(load_file(SCENARIOS / "desert-uvdar.toml"))
+    x = tmp_path / "x.json"
+    tree = msgspec.json.decode(to_json(resolved))
+    tree.update(run_id="r1234", endpoint="tcp/127.0.0.1:7447", **{PROVENANCE_KEY: {"commit": "abc"}})
+    x.write_bytes(msgspec.json.encode(tree))
+    assert resolve(load_file(x)) == resolved  # the run's keys and the provenance left out
+    # derived values follow their sources, as Scenario.replace makes them
+    moved = resolve(merge(load_file(x), {"seed": 5, "flocking": {"d_des": 8.0}}))
+    assert moved == resolved.replace(seed=5, **{"flocking.d_des": 8.0})
+    assert (moved.terrain.seed, moved.start.spacing_m, moved.flocking.d_lim) == (5, 8.0, pytest.approx(3.0 * 8.0))
+    # what is not a scenario is one line naming the file
+    for text, needle in (("[1]", "a JSON object"), ("{x", "not valid JSON"), ('{"agents": "nine"}', None)):
+        x.write_text(text)
+        with pytest.raises(ScenarioError, match=needle or "agents: expected int") as e:
+            resolve(load_file(x))
+        assert "\n" not in str(e.value)
