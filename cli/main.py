@@ -320,7 +320,11 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
     help="the compose file; scenario.json is written beside it",
 )
 @click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
-@click.option("--context", default=None, help="build context relative to the compose file  [default: the current directory]")
+@click.option(
+    "--context",
+    default=None,
+    help="the images' build context (a zswarm checkout) relative to the compose file  [default: the current directory if it is a checkout, else the checkout zswarm is installed from]",
+)
 @click.option(
     "--volume",
     default=None,
@@ -339,9 +343,7 @@ def compose_cmd(
     once the report is written: the router leaves when the run is over. Health checks read
     each process's heartbeat file; restart policies and deploy keys let the same file serve
     docker stack deploy. docs/deploy.md has the whole story."""
-    import os
-
-    from zswarm.compose.deploy import compose, to_yaml
+    from zswarm.compose.deploy import build_context, compose, context_warning, to_yaml
     from zswarm.config import to_json
     from zswarm.wire.keys import check_run_id
 
@@ -353,8 +355,14 @@ def compose_cmd(
     if sc.launcher_faults():
         raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
     out = output.resolve()
+    try:
+        ctx = build_context(out.parent, context)
+    except ScenarioError as e:
+        raise click.UsageError(str(e)) from None
+    warning = context_warning(out.parent, ctx)
+    if warning is not None:
+        echo(warning, err=True)
     out.parent.mkdir(parents=True, exist_ok=True)
-    ctx = context or os.path.relpath(Path.cwd(), out.parent)
     if volume is not None and not volume.replace("-", "").replace("_", "").isalnum():
         raise click.BadParameter(f"{volume!r} is not a volume name (letters, digits, - and _)", param_hint="--volume")
     doc = compose(sc, context=ctx, volume=volume)

@@ -14,9 +14,11 @@ YAML without a YAML library (the subset needed: mappings, lists, strings, number
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 from typing import Any
 
-from zswarm.config import Scenario
+from zswarm.config import Scenario, ScenarioError
 from zswarm.heartbeat import probe_command
 
 ROUTER_PORT = 7447
@@ -43,6 +45,56 @@ RESOURCES = {
 }
 
 
+#: the Dockerfile, from the build context (a zswarm checkout: it copies pyproject.toml and every package folder)
+DOCKERFILE = "compose/Dockerfile"
+
+
+def is_checkout(folder: Path) -> bool:
+    """Whether ``folder`` can be the images' build context: a zswarm source tree, with the
+    Dockerfile and the pyproject.toml it installs from."""
+    return (folder / DOCKERFILE).is_file() and (folder / "pyproject.toml").is_file()
+
+
+def source_tree() -> Path | None:
+    """The zswarm checkout this package runs from (an editable install: ``compose/`` is this
+    module's folder), or None (installed from a wheel: no Dockerfile, no pyproject.toml)."""
+    root = Path(__file__).resolve().parent.parent
+    return root if is_checkout(root) else None
+
+
+def build_context(compose_dir: Path, context: str | None = None, candidates: tuple[Path | None, ...] | None = None) -> str:
+    """The compose file's build context, relative to ``compose_dir`` (where the file goes):
+    ``context`` as given (relative to the file: a file written for another place or host may
+    name a checkout that is not here; :func:`context_warning` says so), else the first
+    checkout (:func:`is_checkout`) of ``candidates`` (default: the current directory, then
+    :func:`source_tree`, the checkout zswarm runs from). ScenarioError, one line, when none
+    is one (zswarm installed from a wheel, run outside a checkout)."""
+    if context is not None:
+        return context
+    if candidates is None:
+        candidates = (Path.cwd(), source_tree())
+    for folder in candidates:
+        if folder is not None and is_checkout(folder):
+            return os.path.relpath(folder.resolve(), compose_dir.resolve())
+    raise ScenarioError(
+        f"no zswarm checkout to build the images from ({DOCKERFILE} is in neither the current directory nor the installed "
+        "zswarm): run it in a checkout or give --context <checkout> (relative to the compose file)"
+    )
+
+
+def context_warning(compose_dir: Path, context: str) -> str | None:
+    """One line when the build context ``context`` (relative to ``compose_dir``) holds no
+    Dockerfile here (`docker compose up --build` there would fail), else None. A URL is the
+    builder's to fetch."""
+    where = Path(os.path.normpath(compose_dir / context))  # lexically: the compose file's folder may not exist yet
+    if "://" in context or context.startswith("git@") or is_checkout(where):
+        return None
+    return (
+        f"warning: --context {context}: {where} has no {DOCKERFILE} and pyproject.toml here "
+        "(the build context is a zswarm checkout, relative to the compose file)"
+    )
+
+
 def _heartbeat_check(interval: str = "5s", start: str = "30s") -> dict:
     return {
         "test": ["CMD-SHELL", probe_command(HEARTBEAT_IN_CONTAINER)],
@@ -63,7 +115,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
     runs = f"{volume or './runs'}:{RUNS_IN_CONTAINER}"
 
     def build(target: str) -> dict:
-        return {"context": context, "dockerfile": "compose/Dockerfile", "target": target}
+        return {"context": context, "dockerfile": DOCKERFILE, "target": target}
 
     def deploy(condition: str, memory: str | None = None) -> dict:
         d: dict[str, Any] = {"restart_policy": {"condition": condition, "delay": "2s", "max_attempts": RESTARTS}}

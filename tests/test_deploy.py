@@ -230,3 +230,38 @@ def test_the_dockerfile_copies_every_package_folder():
     checks = re.findall(r"^HEALTHCHECK .*\\\n\s+CMD (.*)$", text, re.M)
     assert checks and all(json.loads(c) == ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)] for c in checks)
     assert f"ZSWARM_HEARTBEAT={HEARTBEAT_IN_CONTAINER}" in text
+
+
+def test_compose_outside_a_checkout_builds_from_one(tmp_path):
+    """Run from a folder that is no checkout, the build context is still one (the checkout
+    zswarm is installed from, here the editable one): `docker compose up --build` finds the Dockerfile."""
+    cwd = tmp_path / "elsewhere"
+    cwd.mkdir()
+    res = zswarm("compose", "-n", 2, "-o", "swarm/compose.yaml", cwd=cwd)
+    assert res.returncode == 0, res.stderr
+    doc = yaml.safe_load((cwd / "swarm" / "compose.yaml").read_text())
+    contexts = {s["build"]["context"] for s in doc["services"].values()}
+    assert len(contexts) == 1
+    context = (cwd / "swarm" / contexts.pop()).resolve()
+    assert context == ROOT and (context / doc["services"]["world"]["build"]["dockerfile"]).is_file()
+    # a --context that holds no Dockerfile here: written as asked (a file for elsewhere), and said in one line
+    res = zswarm("compose", "-n", 2, "-o", "other/compose.yaml", "--context", "..", cwd=cwd)
+    assert res.returncode == 0 and "warning: --context ..:" in res.stderr and "has no compose/Dockerfile" in res.stderr
+    assert "warning" not in zswarm("compose", "-n", 2, "-o", "third/compose.yaml", cwd=cwd).stderr
+
+
+def test_the_build_context_is_a_checkout_or_a_one_line_refusal(tmp_path):
+    import os
+
+    from zswarm.compose.deploy import build_context, context_warning, source_tree
+    from zswarm.config import ScenarioError
+
+    here = tmp_path / "swarm"
+    assert source_tree() == ROOT  # this editable install's checkout
+    assert (here / build_context(here, candidates=(tmp_path, ROOT))).resolve() == ROOT  # the first that is one
+    assert build_context(here, "..") == ".." and context_warning(here, "..") is not None
+    assert context_warning(here, os.path.relpath(ROOT, here)) is None
+    assert context_warning(here, "https://github.com/x/zswarm.git") is None  # the builder fetches it
+    with pytest.raises(ScenarioError, match="give --context <checkout>") as e:
+        build_context(here, candidates=(tmp_path, None))  # zswarm from a wheel, outside a checkout
+    assert "\n" not in str(e.value)
