@@ -4,7 +4,8 @@
 flight one control tick (0.2 s) at a time; each UAV's action is a position step (forward,
 left, up) [m] and a heading step [rad] within what its tracker can fly. It runs the policy
 over the process graph (one agent process per UAV) and in process, and says how many steps
-per second each took; the mean reward and the order of each step go to ``OUT/steps.csv``.
+per second each took; the mean reward and the order of each step go to ``OUT/steps.csv``
+(replaced on a rerun).
 
     python examples/rl_random_policy.py                         # 9 UAVs, 100 steps, both variants
     python examples/rl_random_policy.py --agents 3 --steps 30   # a quick look
@@ -14,13 +15,19 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from zswarm import Scenario
-from zswarm.env import SwarmParallelEnv
+
+try:
+    from zswarm.env import SwarmParallelEnv
+except ImportError as e:  # the rl extra, named in one line
+    print(f"error: {e}", file=sys.stderr)
+    sys.exit(2)
 
 
 def episode(sc: Scenario, in_process: bool, steps: int, seed: int) -> tuple[list[tuple], float]:
@@ -48,7 +55,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("runs/rl-random"))
     a = ap.parse_args()
-    sc = Scenario.load(None, agents=a.agents, hover_s=1.0)
+    try:
+        sc = Scenario.load(None, agents=a.agents, hover_s=1.0)
+    except ValueError as e:  # zswarm.ScenarioError: bad input, in zswarm run's words
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
     rows, rate = episode(sc, False, a.steps, a.seed)
     same, rate_in = episode(sc, True, a.steps, a.seed)
     print(f"{len(rows)} steps of {a.agents} UAVs: {rate:.1f} steps/s over the process graph, {rate_in:.1f} in process")
