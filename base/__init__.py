@@ -13,7 +13,7 @@ imported on first use, so that an agent process importing ``zswarm`` pays nothin
 
     import zswarm
     sc = zswarm.Scenario.load("scenarios/desert-gnss.toml").replace(agents=4, duration_s=20)
-    res = zswarm.run(sc, out="runs/try1", quiet=True)
+    res = zswarm.run(sc, out="runs/try1", overwrite=True, quiet=True)  # a rerun replaces runs/try1
 """
 
 from __future__ import annotations

@@ -103,7 +103,12 @@ def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="run folder  [default: a new folder under runs/]",
+    help="run folder, new or empty  [default: a new folder under runs/]",
+)
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="replace the run that --out holds (refused for a folder that is not a zswarm run's: no summary.json, scenario.json with logs/, seeds.csv or seed-N/)",
 )
 @click.option("--report", "make_report", is_flag=True, help="write report.md and PNG figures at the end")
 @click.option("--view", is_flag=True, help="stream live to the rerun viewer (the web viewer on 127.0.0.1 without a display)")
@@ -140,6 +145,7 @@ def run(
     scenario_file,
     seeds,
     out,
+    overwrite,
     auth,
     tls,
     agents_start,
@@ -161,11 +167,13 @@ def run(
 ):
     """Fly a swarm: router + world + N agent processes, then print the summary.
 
-    SCENARIO_FILE (optional, TOML, see scenarios/) sets everything a run takes; flags
-    override it, and --set overrides both. Writes scenario.json, metrics.csv (as it goes),
-    summary.json and logs/ (one file per process) in the run folder; with --seeds K, one
+    SCENARIO_FILE (optional: TOML, see scenarios/, or a scenario.json that zswarm wrote)
+    sets everything a run takes; flags override it, and --set overrides both. Writes
+    scenario.json, metrics.csv (as it goes), summary.json and logs/ (one file per process)
+    in the run folder (new or empty; --overwrite replaces a run's); with --seeds K, one
     folder per seed and a table (seeds.md, seeds.csv). Exit code 0 when every run
-    completed, 1 when a process failed, 2 for bad input, 130 when interrupted.
+    completed, 1 when a process failed, 2 for bad input (a missing extra too), 130 when
+    interrupted.
     """
     from zswarm.launch import api  # import late: --help stays fast
 
@@ -180,12 +188,17 @@ def run(
 
         sc = resolved()
         runs = [sc] if seeds is None else [resolved(seed=sc.seed + k) for k in range(seeds)]
-        out_dir = api.run_folder(out, sc)
+        # what the flags need, before anything is made or flown
+        api.require_extras(*(part for part, on in (("report", make_report), ("view", view), ("ros2", ros2)) if on))
+        out_dir = api.run_folder(out, sc, overwrite)
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
     except OSError as e:  # --out under /proc, on a read-only disk, in a folder of another user
         raise click.UsageError(f"--out {out}: cannot make the run folder: {e.strerror or e}") from None
 
+    warning = api.recording_warning(sc)
+    if warning is not None:
+        echo(warning, err=True)
     viewer = _start_live_viewer() if view else None
     view_url = viewer[1] if viewer else None
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -509,9 +522,14 @@ def report(run_dir, fmt, wait_s, connect, run_id):
     trajectory.csv and the logs, and report.md says so at the top. With --wait, a run that
     ended without a summary (its world lost, or refusing to fly the run again after a
     crash) is reported so too, and the exit code is 4."""
+    from zswarm.launch.api import require_extras
     from zswarm.results.report import ReportError, write_report
     from zswarm.results.wait import wait_for_end
 
+    try:  # matplotlib, before the wait (a report job that would fail after an hour says it now)
+        require_extras("report")
+    except ScenarioError as e:
+        raise click.UsageError(str(e)) from None
     notes: list[str] = []
     ended = None
     if wait_s > 0:
@@ -762,10 +780,15 @@ def ros2_cmd(connect, run_id, scenario_path, ros_connect, domain, namespace, rel
     if scenario_path is None and not run_id:
         raise click.UsageError("give --scenario or --run (the bridge asks that run's world for its scenario)")
     try:
+        from zswarm.launch.api import require_extras
         from zswarm.launch.ros2bridge import BridgeOptions
         from zswarm.launch.ros2bridge import main as bridge_main
+
+        require_extras("ros2")  # rosbags and xxhash are imported late: name them before the bridge starts
     except ImportError as e:
         raise click.UsageError(f"the ROS 2 bridge needs the ros2 extra: pip install 'zswarm[ros2]' ({e})") from None
+    except ScenarioError as e:
+        raise click.UsageError(str(e)) from None
     if scenario_path is not None:
         data = scenario_path.read_bytes()
     else:

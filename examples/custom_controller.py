@@ -38,6 +38,7 @@ class Cohesion(Controller):
 
 if __name__ == "__main__":
     import argparse
+    import sys
     from pathlib import Path
 
     import zswarm
@@ -45,15 +46,23 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="fly the Cohesion law on desert-gnss")
     ap.add_argument("--agents", type=int, default=9)
     ap.add_argument("--duration", type=float, default=60.0, help="flocking time [s]")
-    ap.add_argument("--out", type=Path, default=None, help="run folder  [default: a new one under runs/]")
+    ap.add_argument("--out", type=Path, default=None, help="run folder, replaced on a rerun  [default: a new one under runs/]")
     args = ap.parse_args()
     root = Path(__file__).resolve().parent.parent
-    sc = zswarm.Scenario.load(root / "scenarios" / "desert-gnss.toml").replace(
-        agents=args.agents,
-        duration_s=args.duration,
-        controller={"name": f"{Path(__file__).resolve()}:Cohesion", "params": {"gain": 0.3}},
-    )
-    res = zswarm.run(sc, out=args.out, quiet=True)
+    try:
+        sc = zswarm.Scenario.load(root / "scenarios" / "desert-gnss.toml").replace(
+            agents=args.agents,
+            duration_s=args.duration,
+            controller={"name": f"{Path(__file__).resolve()}:Cohesion", "params": {"gain": 0.3}},
+        )
+        # overwrite: a rerun with the same --out replaces the run there (never a folder that is not a run's)
+        res = zswarm.run(sc, out=args.out, overwrite=True, quiet=True)
+    except zswarm.ScenarioError as e:  # bad input, in zswarm run's words (exit 2 there too)
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    except zswarm.RunError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(e.exit_code)
     s = res.summary
     print(
         f"Cohesion on {s['agents']} UAVs: order μ̄ {s['order_steady_state_moving']:.4f} (of the velocities), {s['groups_final']} group(s),"

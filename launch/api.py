@@ -4,7 +4,7 @@
 
     import zswarm
     sc = zswarm.Scenario.load("scenarios/desert-gnss.toml").replace(agents=4, duration_s=20)
-    res = zswarm.run(sc, out="runs/try1", quiet=True)   # real processes: router, world, 4 agents
+    res = zswarm.run(sc, out="runs/try1", overwrite=True, quiet=True)   # router, world, 4 agents; reruns replace it
     res.summary["order_steady_state"]; res.metrics["order"]   # summary.json; metrics.csv as arrays
     table = zswarm.run_seeds(sc, seeds=range(1, 11))           # as --seeds: one folder per seed
 
@@ -14,11 +14,20 @@ died, the run did not complete: exit 1 on the command line; its controller faile
 than 10 % of the flocking instants: exit 4) raises :class:`RunError`,
 which carries the exit code and the :class:`Result` when there is one (``check=False``
 returns it instead). Ctrl-C raises ``KeyboardInterrupt`` after every process is stopped.
+
+Run folders: one rule for :func:`run`, :func:`run_seeds` and ``zswarm run --out``. ``out``
+must be new or empty (default: a new folder under ``runs/``); ``overwrite=True``
+(``--overwrite``) replaces the run a folder holds, and still refuses a folder that is not
+a run's (:func:`is_run_folder`). :func:`run_in` and :func:`fly_seeds` take a folder that
+:func:`run_folder` made and refuse one that is not empty.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import secrets
+import shutil
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -32,7 +41,19 @@ from zswarm.config import Scenario, ScenarioError
 from zswarm.launch.console import echo
 from zswarm.results.reader import read_metrics, read_summary, summary_dict
 
-__all__ = ["Result", "RunError", "SeedsResult", "new_run_dir", "prepare", "read_metrics", "run", "run_seeds"]
+__all__ = [
+    "Result",
+    "RunError",
+    "SeedsResult",
+    "is_run_folder",
+    "new_run_dir",
+    "prepare",
+    "read_metrics",
+    "require_extras",
+    "run",
+    "run_folder",
+    "run_seeds",
+]
 
 
 class RunError(RuntimeError):
@@ -97,6 +118,43 @@ def new_run_dir(agents: int, seed: int, name: str | None = None, root: Path | st
     return path
 
 
+#: what an optional part of a run needs: the modules it imports, the extra that installs them, the flag
+EXTRAS: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "report": (("matplotlib",), "report", "the report (--report, zswarm report: report.md and its figures)"),
+    "view": (("rerun",), "viz", "--view (the live viewer)"),
+    "ros2": (("rosbags.typesys", "xxhash"), "ros2", "the ROS 2 bridge (--ros2, zswarm ros2)"),
+}
+
+
+def require_extras(*parts: str) -> None:
+    """ScenarioError (one line, naming the extra to install) when a module that one of
+    ``parts`` (keys of :data:`EXTRAS`) needs does not import: checked before a run starts,
+    not after it flew."""
+    for part in parts:
+        modules, extra, what = EXTRAS[part]
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except ImportError as e:
+                raise ScenarioError(
+                    f"{what} needs {name.split('.')[0]}, which does not import ({e}): pip install 'zswarm[{extra}]'", "extras"
+                ) from None
+
+
+def recording_warning(sc: Scenario) -> str | None:
+    """A run that records (``record``, the default) with no rerun-sdk installed flies on
+    without recording.rrd (the world says so in its log): the line to say it up front, or None."""
+    if not sc.record:
+        return None
+    try:  # found, not imported: the world imports it (0.7 s), the launcher need not
+        found = importlib.util.find_spec("rerun") is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        return "warning: rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[record]'; --no-record to say so)"
+    return None
+
+
 def prepare(sc: Scenario) -> Scenario:
     """``sc`` ready to launch: its controller imported and built once here (a bad one, or
     bad parameters, is a ScenarioError now, not N agent failures later) and a controller file given by a
@@ -121,13 +179,50 @@ def prepare(sc: Scenario) -> Scenario:
     return sc
 
 
-def run_folder(out: Path | str | None, sc: Scenario) -> Path:
-    """The run folder ``out`` made (new or empty, else ScenarioError), or a new one under ``runs/``."""
+def is_run_folder(folder: Path) -> bool:
+    """Whether ``folder`` holds what ``zswarm run`` leaves: a run (``summary.json``, or
+    ``scenario.json`` beside ``logs/``) or a ``--seeds`` folder (``seeds.csv``, or a
+    ``seed-N/`` run folder). ``--overwrite`` replaces only such a folder."""
+    if (folder / "summary.json").is_file() or (folder / "seeds.csv").is_file():
+        return True
+    if (folder / "scenario.json").is_file() and (folder / "logs").is_dir():
+        return True
+    return any(sub.is_dir() and sub.name[5:].isdigit() and is_run_folder(sub) for sub in folder.glob("seed-*"))
+
+
+def _clear(folder: Path) -> None:
+    """Remove everything in ``folder`` (a link is removed, never followed)."""
+    for entry in folder.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def run_folder(out: Path | str | None, sc: Scenario, overwrite: bool = False) -> Path:
+    """The run folder ``out`` made, or a new one under ``runs/``: ``out`` must be new or
+    empty; with ``overwrite``, a folder that a run left (:func:`is_run_folder`) is emptied
+    first, and any other folder that is not empty is still refused (ScenarioError: a typo
+    cannot empty a home directory)."""
     folder = Path(out) if out is not None else new_run_dir(sc.agents, sc.seed, sc.name or None)
     if folder.exists() and any(folder.iterdir()):
-        raise ScenarioError(f"run folder {folder} exists and is not empty")
+        if not overwrite:
+            raise ScenarioError(
+                f"run folder {folder} exists and is not empty (replace the run in it with --overwrite, or overwrite=True from Python)"
+            )
+        if not is_run_folder(folder):
+            raise ScenarioError(
+                f"run folder {folder} is not empty and not a zswarm run folder (no summary.json, scenario.json with logs/, "
+                "seeds.csv or seed-N/ in it): not overwriting it"
+            )
+        _clear(folder)
     folder.mkdir(parents=True, exist_ok=True)
     return folder
+
+
+def _must_be_empty(folder: Path) -> None:
+    if folder.exists() and any(folder.iterdir()):
+        raise ScenarioError(f"run folder {folder} exists and is not empty (run_folder(out, sc, overwrite=True) empties a run's)")
 
 
 def run_in(
@@ -142,11 +237,13 @@ def run_in(
     agents_start: str = "fork",
     ros2: list[str] | None = None,
 ) -> int:
-    """Fly ``sc`` (prepared) into the existing, empty ``folder``; the exit code, as ``zswarm run``.
+    """Fly ``sc`` (prepared) into ``folder``, new or empty (ScenarioError otherwise: :func:`run_folder`
+    makes one, or empties one with ``overwrite``); the exit code, as ``zswarm run``.
     ``agents_start``: "fork" (from a fork server, seconds for hundreds) or "exec" (each its own interpreter).
     ``ros2``: start the ROS 2 bridge beside the world, with these ``zswarm ros2`` options."""
     from zswarm.launch.launcher import Launcher
 
+    _must_be_empty(folder)
     one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
     launcher = Launcher(
         one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary, agents_start=agents_start, ros2=ros2
@@ -173,15 +270,23 @@ def run(
     tls: bool = False,
     check: bool = True,
     agents_start: str = "fork",
+    overwrite: bool = False,
 ) -> Result:
     """Fly ``sc`` with real processes (router, world, one per agent), as ``zswarm run``.
 
     ``out``: the run folder (new or empty; default a new one under ``runs/``);
-    ``quiet``: print nothing; ``report``: write report.md and figures; ``auth``/``tls``
-    as the flags; ``agents_start`` "fork" or "exec" as ``--agents-start``. Returns the :class:`Result`; raises :class:`RunError` if the run did not
-    complete (unless ``check=False``) and ScenarioError on bad input."""
+    ``overwrite``: as ``--overwrite``, replace the run an ``out`` already holds (a folder
+    that is not a run's is still refused); ``quiet``: print nothing; ``report``: write
+    report.md and figures; ``auth``/``tls`` as the flags; ``agents_start`` "fork" or
+    "exec" as ``--agents-start``. Returns the :class:`Result`; raises :class:`RunError` if
+    the run did not complete (unless ``check=False``) and ScenarioError on bad input (a
+    missing extra too: ``report`` needs matplotlib), before anything starts."""
     sc = prepare(sc)
-    folder = run_folder(out, sc)
+    require_extras(*(["report"] if report else []))
+    folder = run_folder(out, sc, overwrite)
+    warning = recording_warning(sc)
+    if warning is not None and not quiet:
+        echo(warning, err=True)
     rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, agents_start=agents_start)
     if not (folder / "summary.json").exists():
         raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
@@ -206,7 +311,10 @@ def fly_seeds(
 ) -> Iterator[tuple[int, int, Path]]:
     """Fly each of ``runs`` (prepared, one seed each) into ``folder/seed-N``, yielding
     (seed, exit code, its folder) after each: the caller keeps what finished if it is
-    interrupted. ``announce``: say which seed starts."""
+    interrupted. ``announce``: say which seed starts. Each ``seed-N`` must be new or empty
+    (ScenarioError before the first flies)."""
+    for one in runs:
+        _must_be_empty(folder / f"seed-{one.seed}")
     for k, one in enumerate(runs):
         sub = folder / f"seed-{one.seed}"
         sub.mkdir(parents=True, exist_ok=True)
@@ -241,11 +349,13 @@ def run_seeds(
     auth: bool = False,
     tls: bool = False,
     agents_start: str = "fork",
+    overwrite: bool = False,
 ) -> SeedsResult:
     """Fly ``sc`` once per seed (``seed-N/`` folders under ``out``) and tabulate them
     (``seeds.csv``, ``seeds.md``), as ``zswarm run --seeds``: every run that wrote a summary
     is in the table (an incomplete one too, as on the command line); a run that left none is
-    not, and ``exit_codes``/``exit_code`` say so. RunError if no run left a summary."""
+    not, and ``exit_codes``/``exit_code`` say so. RunError if no run left a summary.
+    ``overwrite``: as in :func:`run` (the whole ``out`` folder is replaced)."""
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ScenarioError("run_seeds: no seeds given")
@@ -253,7 +363,8 @@ def run_seeds(
         raise ScenarioError(f"run_seeds: a seed is given twice ({seeds})")
     sc = prepare(sc)
     runs = [sc.replace(seed=seed) for seed in seeds]
-    folder = run_folder(out, sc)
+    require_extras(*(["report"] if report else []))
+    folder = run_folder(out, sc, overwrite)
     results = []
     codes: dict[int, int] = {}
     for seed, rc, sub in fly_seeds(

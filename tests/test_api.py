@@ -32,8 +32,13 @@ def test_run_from_python_writes_the_run_folder_and_returns_its_metrics(tmp_path,
     assert len(m) > 10 and np.all(np.diff(m["t"]) > 0) and m["phase"][-1] == "flock"
     assert 0.0 <= res.summary["order_steady_state"] <= 1.0
     # the same folder again: refused, as on the command line
-    with pytest.raises(zswarm.ScenarioError, match="exists and is not empty"):
+    with pytest.raises(zswarm.ScenarioError, match="exists and is not empty") as e:
         zswarm.run(tiny(), out=res.out)
+    assert "--overwrite" in str(e.value) and "overwrite=True" in str(e.value)
+    # ... and replaced with overwrite: a new run, nothing of the first left
+    (res.out / "logs" / "left-over.log").write_text("from the first run")
+    again = zswarm.run(tiny(seed=2), out=res.out, overwrite=True, quiet=True)
+    assert again.complete and again.summary["seed"] == 2 and not (res.out / "logs" / "left-over.log").exists()
 
 
 def test_bad_input_raises_the_one_line_message():
@@ -111,3 +116,58 @@ def test_bad_controller_parameters_stop_the_run_before_it_starts(tmp_path):
     assert not (tmp_path / "x").exists()
     r = zswarm_cli("run", "-n", "2", "--set", "controller.params.mode=4d", "--out", str(tmp_path / "y"))
     assert r.returncode == 2 and "mode must be one of" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_overwrite_replaces_only_a_folder_a_run_left(tmp_path):
+    """The rule of run_folder (zswarm.run, run_seeds, zswarm run --out): new or empty; with
+    overwrite, a run's folder is emptied and any other folder that is not empty is refused."""
+    from zswarm.launch.api import is_run_folder, run_folder
+
+    sc = tiny()
+    assert run_folder(tmp_path / "new" / "deeper", sc) == tmp_path / "new" / "deeper" and (tmp_path / "new" / "deeper").is_dir()
+    home = tmp_path / "home"  # what a typo could name: somebody's files, no run in them
+    (home / "thesis").mkdir(parents=True)
+    (home / "thesis" / "draft.tex").write_text("years of work")
+    (home / "scenario.json").write_text("{}")  # a compose folder has one too, but no logs/
+    for overwrite in (False, True):
+        with pytest.raises(zswarm.ScenarioError, match="not empty") as e:
+            run_folder(home, sc, overwrite=overwrite)
+        assert "\n" not in str(e.value)
+    assert (home / "thesis" / "draft.tex").read_text() == "years of work" and not is_run_folder(home)
+    # a run's folder (scenario.json beside logs/, as a run that was stopped early leaves it), a finished one,
+    # a --seeds folder (only a seed-N/ run in it, or its table)
+    run = tmp_path / "run"
+    (run / "logs").mkdir(parents=True)
+    (run / "scenario.json").write_text("{}")
+    (tmp_path / "done").mkdir()
+    (tmp_path / "done" / "summary.json").write_text("{}")
+    (tmp_path / "seeds" / "seed-3" / "logs").mkdir(parents=True)
+    (tmp_path / "seeds" / "seed-3" / "scenario.json").write_text("{}")
+    (tmp_path / "table").mkdir()
+    (tmp_path / "table" / "seeds.csv").write_text("seed\n")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "keep.txt").write_text("kept")
+    (run / "link").symlink_to(outside)  # a link inside is removed, never followed
+    for name in ("run", "done", "seeds", "table"):
+        folder = tmp_path / name
+        assert is_run_folder(folder)
+        with pytest.raises(zswarm.ScenarioError, match="exists and is not empty"):
+            run_folder(folder, sc)
+        assert run_folder(folder, sc, overwrite=True) == folder and list(folder.iterdir()) == []
+    assert (outside / "keep.txt").read_text() == "kept"
+
+
+def test_the_lower_calls_refuse_a_folder_that_is_not_empty(tmp_path):
+    from zswarm.launch import api
+
+    sc = api.prepare(tiny())
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "x").write_text("")
+    with pytest.raises(zswarm.ScenarioError, match="not empty"):
+        api.run_in(sc, tmp_path / "a")
+    (tmp_path / "s" / "seed-2").mkdir(parents=True)
+    (tmp_path / "s" / "seed-2" / "x").write_text("")
+    with pytest.raises(zswarm.ScenarioError, match="seed-2 exists and is not empty"):
+        next(api.fly_seeds([sc.replace(seed=1), sc.replace(seed=2)], tmp_path / "s", quiet=True))
+    assert not (tmp_path / "s" / "seed-1").exists()  # refused before the first seed flew

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from conftest import read_summary, zswarm
+from conftest import ROOT_DIR, read_summary, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -235,3 +235,143 @@ def test_a_closed_stdout_does_not_stop_the_run(tmp_path):
     assert len(r.stdout.splitlines()) == 1
     s = read_summary(out)
     assert s["complete"] and (out / "metrics.csv").stat().st_size > 0 and (out / "trajectory.csv").exists()
+
+
+# --- run folders, scenario files, missing extras (issue 31) ------------------------------------
+
+TINY = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "-q"]
+
+
+def _one_line_error(r) -> str:
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("zswarm: error:"), r.stderr
+    assert "Traceback" not in r.stderr
+    return lines[0]
+
+
+def test_a_run_folder_is_refused_again_and_replaced_with_overwrite(tmp_path):
+    import json
+
+    out = tmp_path / "run"
+    assert zswarm("run", *TINY, "--out", out).returncode == 0
+    first = json.loads((out / "scenario.json").read_text())["run_id"]
+    line = _one_line_error(zswarm("run", *TINY, "--out", out))
+    assert "exists and is not empty" in line and "--overwrite" in line
+    r = zswarm("run", *TINY, "--seed", "2", "--out", out, "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "scenario.json").read_text())["run_id"] != first and read_summary(out)["seed"] == 2
+    # a folder that holds no run is never emptied, with or without --overwrite
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "todo.txt").write_text("mine")
+    assert "not a zswarm run folder" in _one_line_error(zswarm("run", *TINY, "--out", notes, "--overwrite"))
+    assert (notes / "todo.txt").read_text() == "mine"
+
+
+def test_a_bad_value_in_the_file_is_refused_though_a_flag_replaces_it(tmp_path):
+    f = tmp_path / "nine.toml"
+    f.write_text('agents = "nine"\n')
+    alone = _one_line_error(zswarm("run", f, "--out", tmp_path / "never"))
+    assert alone == f"zswarm: error: {f}: agents: expected int, got 'nine'"
+    assert _one_line_error(zswarm("run", f, "-n", "3", "--out", tmp_path / "never")) == alone
+    assert not (tmp_path / "never").exists()
+
+
+def test_zswarm_run_flies_the_scenario_json_zswarm_scenario_wrote(tmp_path):
+    import json
+
+    toml = ROOT_DIR / "scenarios" / "desert-gnss.toml"
+    flags = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "--seed", "3"]
+    r = zswarm("scenario", toml, *flags, "--run", "abc", "-o", tmp_path / "x.json")
+    assert r.returncode == 0, r.stderr
+    for name, args in (("from-toml", [toml, *flags]), ("from-json", [tmp_path / "x.json"])):
+        r = zswarm("run", *args, "-q", "--out", tmp_path / name)
+        assert r.returncode == 0, r.stderr
+
+    def settings(path):  # the tree without what is the run's own
+        sc = json.loads(path.read_text())
+        return {k: v for k, v in sc.items() if k not in ("run_id", "endpoint", "view_url", "provenance")}
+
+    flown = settings(tmp_path / "from-json" / "scenario.json")
+    assert flown == settings(tmp_path / "from-toml" / "scenario.json") == settings(tmp_path / "x.json")
+    a, b = read_summary(tmp_path / "from-toml"), read_summary(tmp_path / "from-json")
+    for key in (
+        "agents",
+        "seed",
+        "sensing",
+        "mode",
+        "duration_s",
+        "ticks",
+        "sim_time_s",
+        "order_steady_state",
+        "min_pair_distance_m",
+    ):
+        assert a[key] == b[key], key  # lockstep: the same scenario flies the same flight
+    # a flag over the JSON file: its derived values follow (the terrain's seed is the run's)
+    r = zswarm("scenario", tmp_path / "x.json", "--seed", "7")
+    assert r.returncode == 0 and json.loads(r.stdout)["terrain"]["seed"] == 7
+
+
+def _hiding(tmp_path, *modules: str) -> dict:
+    """An environment in which ``modules`` are not installed, for this process's children: a
+    sitecustomize on PYTHONPATH whose import hook refuses them (as a missing package does)."""
+    import os
+
+    site = tmp_path / "hide"
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(
+        "import sys\n"
+        f"HIDDEN = {set(modules)!r}\n"
+        "class Hide:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.partition('.')[0] in HIDDEN:\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+        "sys.meta_path.insert(0, Hide())\n"
+    )
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+
+
+@pytest.mark.parametrize(
+    "hidden, flag, extra",
+    [
+        ("matplotlib", "--report", "zswarm[report]"),
+        ("rerun", "--view", "zswarm[viz]"),
+        ("rosbags", "--ros2", "zswarm[ros2]"),
+        ("xxhash", "--ros2", "zswarm[ros2]"),
+    ],
+)
+def test_a_missing_extra_is_named_before_the_flight(tmp_path, hidden, flag, extra):
+    import time
+
+    out = tmp_path / "never"
+    t0 = time.monotonic()
+    r = zswarm("run", "-n", "2", "--duration", "30", "--out", out, flag, env=_hiding(tmp_path, hidden))
+    line = _one_line_error(r)
+    assert f"pip install '{extra}'" in line and hidden in line
+    assert not out.exists() and time.monotonic() - t0 < 20  # nothing made, nothing flown (30 s of flight would be more)
+
+
+def test_without_rerun_a_run_says_up_front_that_it_records_nothing(tmp_path):
+    out = tmp_path / "run"
+    r = zswarm("run", "-n", "2", "--duration", "2", "--hover", "1", "-q", "--out", out, env=_hiding(tmp_path, "rerun"))
+    assert r.returncode == 0, r.stderr
+    assert "warning: rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[record]'" in r.stderr.splitlines()[0]
+    assert read_summary(out)["complete"] and not (out / "recording.rrd").exists()
+    r = zswarm("run", *TINY, "--out", tmp_path / "quiet", env=_hiding(tmp_path, "rerun"))
+    assert r.returncode == 0 and "rerun" not in r.stderr  # --no-record: nothing to say
+
+
+def test_zswarm_report_and_the_env_name_their_extra(tmp_path):
+    r = zswarm("report", tmp_path, env=_hiding(tmp_path, "matplotlib"))
+    assert "pip install 'zswarm[report]'" in _one_line_error(r)
+    code = "from zswarm.env import SwarmParallelEnv"
+    for hidden in ("pettingzoo", "gymnasium"):
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_hiding(tmp_path, hidden))
+        assert r.returncode == 1 and f"ImportError: zswarm.env needs {hidden}" in r.stderr and "zswarm[rl]" in r.stderr
+    r = subprocess.run(
+        [sys.executable, str(ROOT_DIR / "examples" / "rl_random_policy.py"), "--out", str(tmp_path / "rl")],
+        capture_output=True, text=True, env=_hiding(tmp_path, "pettingzoo"),
+    )  # fmt: skip
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "error: zswarm.env needs pettingzoo (No module named 'pettingzoo'): pip install 'zswarm[rl]'"
+    ]
