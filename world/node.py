@@ -515,7 +515,7 @@ def _recorder(sc: Scenario, core: WorldCore, out_dir: Path):
 
         return Recorder(out_dir / "recording.rrd", core.terrain, core.n, sc.run_id, sc.view_url)
     except ImportError:
-        log.warning("rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[viz]')")
+        log.warning("rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[record]', or [viz] for the viewer too)")
         return None
 
 
