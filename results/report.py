@@ -197,6 +197,65 @@ def read_run(run_dir: Path) -> Run:
 
 
 # -- the figures ---------------------------------------------------------------------------
+#
+# Every figure is built as a matplotlib Figure first (:func:`build_figures`; tests read them)
+# and saved after. Each has a title saying what it shows and which run; its axes fitted to
+# every point drawn (:func:`fit_limits`); its legends outside the axes, below them (the
+# series) or right of them (the UAV colour key, :func:`zswarm.palette.uav_key`), on a
+# constrained layout that keeps the figure's size.
+
+#: Figure sizes [in] at DPI: the PNG sizes are these times DPI.
+DPI = 120
+SIZE_TIME = (9.0, 5.0)
+SIZE_PLAN = (9.0, 7.5)
+SIZE_3D = (9.5, 7.5)
+#: The share of the data's span left free above and below it (never a point on the frame).
+PAD = 0.04
+
+
+def _save(plt, fig, path: Path) -> None:
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_label(sc: Scenario, summary: dict | None = None) -> str:
+    """Which run a figure shows, for its title: scenario name (or the defaults), UAVs,
+    sensing and mode, seed, run id."""
+    s = summary or {}
+    name = sc.name or "defaults"
+    return f"{name}: {sc.agents} UAVs, {s.get('sensing', sc.sensing)} {s.get('mode', sc.resolved_mode)}, seed {sc.seed}, run {sc.run_id}"
+
+
+def fit_limits(values, floor: float | None = None, ceiling: float | None = None, pad: float = PAD) -> tuple[float, float]:
+    """(low, high) that hold every finite value with ``pad`` of their span to spare; ``floor``
+    and ``ceiling`` are kept in view when the data stay within them (ψ: 0 to 1.02), widened
+    when they do not. (0, 1) when there is nothing finite."""
+    v = np.concatenate([np.ravel(np.asarray(x, dtype=float)) for x in values]) if len(values) else np.zeros(0)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (0.0 if floor is None else floor), (1.0 if ceiling is None else ceiling)
+    lo, hi = float(v.min()), float(v.max())
+    span = max(hi - lo, 1e-9 + 0.05 * max(abs(hi), abs(lo), 1.0))
+    lo, hi = lo - pad * span, hi + pad * span
+    if floor is not None:
+        lo = min(lo, floor) if lo < floor else floor
+    if ceiling is not None:
+        hi = max(hi, ceiling)
+    return lo, hi
+
+
+def _plotted_y(ax) -> list[np.ndarray]:
+    """The y of everything plotted in data coordinates on ``ax``: lines (reference lines too)
+    and filled bands; not the phase shading."""
+    out = [np.asarray(line.get_ydata(), dtype=float) for line in ax.lines]
+    for c in ax.collections:
+        for p in c.get_paths():
+            out.append(p.vertices[:, 1])
+    return out
+
+
+def _fit_y(ax, floor: float | None = None, ceiling: float | None = None) -> None:
+    ax.set_ylim(*fit_limits(_plotted_y(ax), floor, ceiling))
 
 
 def _shade_phases(ax, spans: list[tuple[str, float, float]]) -> None:
@@ -208,14 +267,25 @@ def _shade_phases(ax, spans: list[tuple[str, float, float]]) -> None:
             seen.add(phase)
 
 
-def _start_end_legend():
+def _start_end_handles():
     from matplotlib.lines import Line2D
 
     return [Line2D([], [], color="k", label="start", **START), Line2D([], [], color="k", label="end", **END)]
 
 
+def _figure(plt, size, projection: str | None = None):
+    fig = plt.figure(figsize=size, dpi=DPI, layout="constrained")
+    ax = fig.add_subplot(projection=projection) if projection else fig.add_subplot()
+    return fig, ax
+
+
+def _title(fig, what: str, run: Run) -> None:
+    """The figure's title: what it shows, then which run."""
+    fig.suptitle(f"{what}\n{run_label(run.sc, run.summary)}", fontsize=10)
+
+
 def _time_axes(plt, spans, ylabel: str):
-    fig, ax = plt.subplots(figsize=(9, 4), dpi=120)
+    fig, ax = _figure(plt, SIZE_TIME)
     _shade_phases(ax, spans)
     ax.set_xlabel("sim time [s] (shaded: take-off, hover; white: flocking)")
     ax.set_ylabel(ylabel)
@@ -223,10 +293,29 @@ def _time_axes(plt, spans, ylabel: str):
     return fig, ax
 
 
-def _save(plt, fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+def _series_legend(fig, ax, extra=(), ncol: int = 3) -> None:
+    """The series' legend below the axes, outside them."""
+    handles, _ = ax.get_legend_handles_labels()
+    fig.legend(handles=[*handles, *extra], loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+
+
+def uav_key_handles(n: int, colours) -> list:
+    """The UAV colour key (:func:`zswarm.palette.uav_key`) as legend handles."""
+    from matplotlib.lines import Line2D
+
+    from zswarm.palette import uav_key
+
+    return [Line2D([], [], color=colours[k], lw=2.5, label=label) for label, k in uav_key(n)]
+
+
+def _uav_legend(fig, n: int, colours, extra=()) -> None:
+    """The UAV colour key right of the axes, outside them (a note when colours repeat)."""
+    from zswarm.palette import REPEAT_NOTE, TAB10
+
+    title = "UAV colours" + (f"\n({REPEAT_NOTE})" if n > len(TAB10) else "")
+    fig.legend(
+        handles=[*uav_key_handles(n, colours), *extra], loc="outside right upper", fontsize=8, title=title, title_fontsize=8
+    )
 
 
 def _per_uav(tr: dict[str, np.ndarray], n: int):
@@ -243,15 +332,14 @@ def _flying(tr: dict[str, np.ndarray]) -> np.ndarray:
     return ~np.isin(control, ("crashed", "landed"))
 
 
-def _fig_xy(plt, run: Run, tr, colours, path: Path, t0: float) -> None:
-    s = run.summary or {}
+def _fig_xy(plt, run: Run, tr, colours, t0: float):
     sc = run.sc
-    fig, ax = plt.subplots(figsize=(8, 7), dpi=120)
+    fig, ax = _figure(plt, SIZE_PLAN)
     for i, sel in _per_uav(tr, sc.agents):
         x, y, h, t = tr["x"][sel], tr["y"][sel], tr["heading"][sel], tr["t"][sel]
         if not len(x):
             continue
-        ax.plot(x, y, color=colours[i], lw=1.2, label=f"UAV {i}")
+        ax.plot(x, y, color=colours[i], lw=1.2)
         marks = np.nonzero((t >= t0 - 1e-9) & np.isclose(np.mod(t - t0, 10.0), 0.0, atol=0.09))[0]
         ax.quiver(x[marks], y[marks], np.cos(h[marks]), np.sin(h[marks]), color=colours[i], scale=25, width=0.004)
         ax.plot(x[0], y[0], color=colours[i], **START)
@@ -259,18 +347,13 @@ def _fig_xy(plt, run: Run, tr, colours, path: Path, t0: float) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(
-        f"Trajectories ({s.get('sensing', sc.sensing)}, {s.get('mode', sc.resolved_mode)}, seed {sc.seed}); "
-        "arrows: heading every 10 s of flocking",
-        fontsize=10,
-    )
-    handles, _ = ax.get_legend_handles_labels()
-    ax.legend(handles=handles + _start_end_legend(), fontsize=7, ncol=3, loc="best")
+    _title(fig, "UAV trajectories in plan (arrows: heading every 10 s of flocking)", run)
+    _uav_legend(fig, sc.agents, colours, _start_end_handles())
     ax.grid(alpha=0.3)
-    _save(plt, fig, path)
+    return fig
 
 
-def _fig_3d(plt, run: Run, tr, colours, path: Path) -> None:
+def _fig_3d(plt, run: Run, tr, colours):
     from zswarm.world.terrain import generate_dunes
 
     sc = run.sc
@@ -283,27 +366,29 @@ def _fig_3d(plt, run: Run, tr, colours, path: Path) -> None:
     cy = (coords >= lo[1]) & (coords <= hi[1])
     X, Y = np.meshgrid(coords[cx], coords[cy])
     Z = terrain.heights[np.ix_(cy, cx)]
-    fig = plt.figure(figsize=(9, 7), dpi=120)
-    ax = fig.add_subplot(projection="3d")
+    fig, ax = _figure(plt, SIZE_3D, projection="3d")
     ax.plot_surface(X, Y, Z, cmap="copper", alpha=0.6, linewidth=0, rstride=2, cstride=2)
+    zs = [Z]
     for i, sel in _per_uav(tr, sc.agents):
         x, y, z = tr["x"][sel], tr["y"][sel], tr["z"][sel]
         if not len(x):
             continue
+        zs.append(z)
         ax.plot(x, y, z, color=colours[i], lw=1.0)
         ax.plot([x[0]], [y[0]], [z[0]], color=colours[i], **START)
         ax.plot([x[-1]], [y[-1]], [z[-1]], color=colours[i], **END)
+    ax.set_zlim(*fit_limits(zs, floor=0.0))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("The flock over the dunes")
-    ax.legend(handles=_start_end_legend(), fontsize=8, loc="upper left")
-    _save(plt, fig, path)
+    _title(fig, "The flock over the dunes (terrain: the run's heightfield)", run)
+    _uav_legend(fig, sc.agents, colours, _start_end_handles())
+    return fig
 
 
-def _fig_order(plt, run: Run, m, spans, mu: float | None, window: float, path: Path) -> None:
+def _fig_order(plt, run: Run, m, spans, mu: float | None, window: float):
     """ψ against time: the headline (ψ of the velocities) first, its μ̄ dashed, the other readings thinner."""
-    fig, ax = _time_axes(plt, spans, "order ψ")
+    fig, ax = _time_axes(plt, spans, "order ψ [dimensionless, 0 to 1]")
     held = bool((run.summary or {}).get("heading_held"))
     if "order_moving" in m:
         ax.plot(m["t"], m["order_moving"], lw=1.4, color="C0", label="ψ(t) of the velocities (the headline)")
@@ -317,17 +402,17 @@ def _fig_order(plt, run: Run, m, spans, mu: float | None, window: float, path: P
     if mu is not None and np.isfinite(mu) and np.any(flock):
         t_end = float(m["t"][flock][-1])
         ax.hlines(mu, t_end - window, t_end, colors="C3", linestyles="--", lw=2, label=f"μ̄ = {mu:.4f} ({_window_label(window)})")
-    ax.set_ylim(0.0, 1.01)
-    ax.set_title(f"Order ({run.sc.sensing}, seed {run.sc.seed})", fontsize=10)
-    ax.legend(loc="lower left", fontsize=8)
-    _save(plt, fig, path)
+    _fit_y(ax, floor=0.0, ceiling=1.02)
+    _title(fig, "Order ψ(t): alignment of the flock", run)
+    _series_legend(fig, ax, ncol=2)
+    return fig
 
 
-def _fig_centre(plt, run: Run, m, path: Path) -> None:
+def _fig_centre(plt, run: Run, m):
     """The flock centre's track over the arena (like the paper's XY plots of the flights)."""
     s = run.summary or {}
     poly = np.asarray(run.sc.arena.polygon_m, dtype=float).reshape(-1, 2)
-    fig, ax = plt.subplots(figsize=(8, 7), dpi=120)
+    fig, ax = _figure(plt, SIZE_PLAN)
     if len(poly) >= 3:
         ring = np.vstack([poly, poly[:1]])
         ax.plot(ring[:, 0], ring[:, 1], color="0.3", lw=1.5, label="arena border")
@@ -341,20 +426,16 @@ def _fig_centre(plt, run: Run, m, path: Path) -> None:
     ended = s.get("ended_by")
     what = f"border reached at t = {s.get('arena_exit_t_s')} s" if ended == "arena" else f"ended by {ended or 'n/a'}"
     moved = s.get("centre_displacement_m")
-    ax.set_title(
-        f"Flock centre ({run.sc.sensing}, seed {run.sc.seed}): moved {'n/a' if moved is None else f'{moved:.1f}'} m; {what}",
-        fontsize=10,
-    )
+    _title(fig, f"Flock centre over the arena: moved {'n/a' if moved is None else f'{moved:.1f}'} m; {what}", run)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    handles, _ = ax.get_legend_handles_labels()
-    ax.legend(handles=handles + _start_end_legend(), fontsize=8, loc="best")
+    _series_legend(fig, ax, _start_end_handles(), ncol=5)
     ax.grid(alpha=0.3)
-    _save(plt, fig, path)
+    return fig
 
 
-def _fig_distances(plt, run: Run, m, tr, spans, path: Path) -> None:
+def _fig_distances(plt, run: Run, m, tr, spans):
     fl = run.sc.flocking
     fig, ax = _time_axes(plt, spans, "nearest-neighbour distance [m]")
     if tr is not None:
@@ -369,31 +450,34 @@ def _fig_distances(plt, run: Run, m, tr, spans, path: Path) -> None:
     ax.axhline(fl.d_des, color="k", ls=":", lw=1.2, label=f"d_des = {fl.d_des:g} m")
     if fl.d_lim is not None:
         ax.axhline(fl.d_lim, color="C3", ls="-.", lw=1.2, label=f"d_lim = {fl.d_lim:g} m (perception limit)")
-    ax.set_ylim(bottom=0)
-    ax.legend(loc="best", fontsize=7, ncol=2)
-    _save(plt, fig, path)
+    _fit_y(ax, floor=0.0)
+    _title(fig, "Nearest-neighbour distances of the flying UAVs", run)
+    _series_legend(fig, ax)
+    return fig
 
 
-def _fig_altitude(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
+def _fig_altitude(plt, run: Run, m, tr, colours, spans):
     sc = run.sc
     fig, ax = _time_axes(plt, spans, "altitude z [m]")
     for i, sel in _per_uav(tr, sc.agents):
         t, z = tr["t"][sel], tr["z"][sel]
         if not len(t):
             continue
-        ax.plot(t, z, color=colours[i], lw=1.0, label=f"UAV {i}")
+        ax.plot(t, z, color=colours[i], lw=1.0)
         ax.plot(t[0], z[0], color=colours[i], **START)
         ax.plot(t[-1], z[-1], color=colours[i], **END)
     ax.axhline(sc.takeoff_altitude_m, color="k", ls=":", lw=1, label=f"take-off altitude {sc.takeoff_altitude_m:g} m")
     if m is not None and "min_clearance" in m:
         ax.plot(m["t"], m["min_clearance"], color="k", lw=1.2, ls="--", label="lowest height above terrain")
         ax.axhline(sc.flocking.h_limit, color="C3", ls="-.", lw=1, label=f"h_limit = {sc.flocking.h_limit:g} m")
-    handles, _ = ax.get_legend_handles_labels()
-    ax.legend(handles=handles + _start_end_legend(), loc="best", fontsize=7, ncol=3)
-    _save(plt, fig, path)
+    _fit_y(ax, floor=0.0)
+    _title(fig, "Altitude of each UAV", run)
+    _series_legend(fig, ax, _start_end_handles())
+    _uav_legend(fig, sc.agents, colours)
+    return fig
 
 
-def _fig_speed(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
+def _fig_speed(plt, run: Run, m, tr, colours, spans):
     sc = run.sc
     fig, ax = _time_axes(plt, spans, "horizontal speed [m/s]")
     if tr is not None:
@@ -403,9 +487,51 @@ def _fig_speed(plt, run: Run, m, tr, colours, spans, path: Path) -> None:
     if m is not None:
         ax.plot(m["t"], m["speed"], color="k", lw=1.6, label="flock (mean over the flying UAVs)")
     ax.axhline(sc.tracker.speed_mps, color="C3", ls="-.", lw=1, label=f"tracker limit {sc.tracker.speed_mps:g} m/s")
-    ax.set_ylim(bottom=0)
-    ax.legend(loc="best", fontsize=7, title="thin: each UAV" if tr is not None else None, title_fontsize=7)
-    _save(plt, fig, path)
+    _fit_y(ax, floor=0.0)
+    _title(fig, "Horizontal speed" + (" (thin: each UAV)" if tr is not None else ""), run)
+    _series_legend(fig, ax)
+    if tr is not None:
+        _uav_legend(fig, sc.agents, colours)
+    return fig
+
+
+def build_figures(run: Run) -> dict[str, tuple[Any, str]]:
+    """The report's figures of ``run``, unsaved: {PNG name (:data:`FIGURES`): (matplotlib
+    Figure, section title)}, those its files allow (no trajectory: no per-UAV figure).
+    The caller saves and closes them (:func:`write_report` does)."""
+    m, tr, sc = run.metrics, run.traj, run.sc
+    plt = _plt()
+    colours = uav_colours_float(sc.agents)
+    spans = phase_spans(m["t"], m["phase"]) if m is not None else []
+    mu, window = _headline(run)
+    flock = [a for p, a, _ in spans if p == "flock"]
+    t0 = flock[0] if flock else 0.0
+    names = FIGURES
+    made: dict[str, tuple[Any, str]] = {}
+    if tr is not None:
+        made[names[0]] = (_fig_xy(plt, run, tr, colours, t0), "Trajectories")
+        made[names[1]] = (_fig_3d(plt, run, tr, colours), "The flock over the terrain")
+    if m is not None:
+        made[names[2]] = (_fig_order(plt, run, m, spans, mu, window), "Order")
+        made[names[3]] = (_fig_distances(plt, run, m, tr, spans), "Distances")
+    if tr is not None:
+        made[names[4]] = (_fig_altitude(plt, run, m, tr, colours, spans), "Altitude")
+    if m is not None:
+        made[names[5]] = (_fig_speed(plt, run, m, tr, colours, spans), "Speed")
+    if m is not None and "centre_x" in m:
+        made[names[6]] = (_fig_centre(plt, run, m), "The flock centre over the arena")
+    return made
+
+
+def _headline(run: Run) -> tuple[float | None, float]:
+    """(μ̄ of the headline ψ, the window it was taken on [s]): the summary's, else from metrics.csv."""
+    m = run.metrics
+    if run.summary is not None and "order_window_s" in run.summary:
+        headline = "order_steady_state_moving" if "order_steady_state_moving" in run.summary else "order_steady_state"
+        return run.summary.get(headline), float(run.summary["order_window_s"])
+    if m is not None:
+        return steady_state(m["t"], m["order_moving"] if "order_moving" in m else m["order"], m["phase"])
+    return None, 0.0
 
 
 def _window_label(window: float) -> str:
@@ -536,37 +662,13 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
         return _seeds_report(run_dir, fmt)
     run = read_run(run_dir)
     m, tr, sc = run.metrics, run.traj, run.sc
+    mu, window = _headline(run)
     plt = _plt()
-    colours = uav_colours_float(sc.agents)
-    spans = phase_spans(m["t"], m["phase"]) if m is not None else []
-    if run.summary is not None and "order_window_s" in run.summary:
-        headline = "order_steady_state_moving" if "order_steady_state_moving" in run.summary else "order_steady_state"
-        mu, window = run.summary.get(headline), float(run.summary["order_window_s"])
-    elif m is not None:
-        mu, window = steady_state(m["t"], m["order_moving"] if "order_moving" in m else m["order"], m["phase"])
-    else:
-        mu, window = None, 0.0
-    flock = [a for p, a, _ in spans if p == "flock"]
-    t0 = flock[0] if flock else 0.0
-
     made: dict[str, str] = {}  # figure → its section title
-    if tr is not None:
-        _fig_xy(plt, run, tr, colours, run_dir / names[0], t0)
-        _fig_3d(plt, run, tr, colours, run_dir / names[1])
-        made[names[0]], made[names[1]] = "Trajectories", "The flock over the terrain"
-    if m is not None:
-        _fig_order(plt, run, m, spans, mu, window, run_dir / names[2])
-        _fig_distances(plt, run, m, tr, spans, run_dir / names[3])
-        made[names[2]], made[names[3]] = "Order", "Distances"
-    if tr is not None:
-        _fig_altitude(plt, run, m, tr, colours, spans, run_dir / names[4])
-        made[names[4]] = "Altitude"
-    if m is not None:
-        _fig_speed(plt, run, m, tr, colours, spans, run_dir / names[5])
-        made[names[5]] = "Speed"
-    if m is not None and "centre_x" in m:
-        _fig_centre(plt, run, m, run_dir / names[6])
-        made[names[6]] = "The flock centre over the arena"
+    for png, (fig, title) in build_figures(run).items():
+        name = names[FIGURES.index(png)]
+        _save(plt, fig, run_dir / name)
+        made[name] = title
     for name in names:  # a figure left from an earlier report would show data this one has not
         if name not in made and (run_dir / name).exists():
             (run_dir / name).unlink()
@@ -629,6 +731,18 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
     return out
 
 
+def _seeds_label(run_dir: Path, seeds: np.ndarray) -> str:
+    """Which runs a multi-seed figure shows: the first seed's scenario, the seeds, the folder."""
+    what = f"seeds {seeds.min()}–{seeds.max()}" if seeds.size > 1 else f"seed {seeds.min()}" if seeds.size else "no seed"
+    for p in sorted(run_dir.glob("seed-*/scenario.json")):
+        try:
+            sc = from_json(p.read_bytes())
+        except (OSError, ScenarioError):
+            continue
+        return f"{sc.name or 'defaults'}: {sc.agents} UAVs, {sc.sensing} {sc.resolved_mode}, {what} ({run_dir.name})"
+    return f"{what} ({run_dir.name})"
+
+
 def _seeds_report(run_dir: Path, fmt: str = "png") -> Path:
     rows = _read_csv(run_dir / "seeds.csv")
     if rows is None:
@@ -641,16 +755,16 @@ def _seeds_report(run_dir: Path, fmt: str = "png") -> Path:
             pass
     window = f"mean ψ over {_window_label(windows.pop())}" if len(windows) == 1 else "mean ψ, last ≤ 100 s of flocking"
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
+    fig, ax = _figure(plt, (8.0, 4.5))
     seeds = rows["seed"].astype(int)
     mu = rows["order_steady_state_moving"] if "order_steady_state_moving" in rows else rows["order_steady_state"]
-    ax.bar([str(x) for x in seeds], mu, color="C0")
+    ax.bar([str(x) for x in seeds], mu, color="C0", label="μ̄ of one seed")
     ax.axhline(float(np.nanmean(mu)), color="C3", ls="--", label=f"mean μ̄ = {np.nanmean(mu):.4f}")
-    ax.set_ylim(0.0, 1.0)
+    ax.set_ylim(*fit_limits([mu], floor=0.0, ceiling=1.02))
     ax.set_xlabel("seed")
-    ax.set_ylabel("μ̄ of ψ over the velocities")
-    ax.set_title(f"μ̄ per seed, the headline ({window})", fontsize=10)
-    ax.legend(loc="lower right")
+    ax.set_ylabel("μ̄ of ψ over the velocities [0 to 1]")
+    fig.suptitle(f"μ̄ per seed, the headline ({window})\n{_seeds_label(run_dir, seeds)}", fontsize=10)
+    _series_legend(fig, ax, ncol=2)
     ax.grid(alpha=0.3, axis="y")
     name = f"order_per_seed.{fmt}"
     _save(plt, fig, run_dir / name)

@@ -14,16 +14,19 @@ import pytest
 from zswarm import records
 from zswarm.config import resolve, to_json
 from zswarm.launch.inprocess import run_inprocess
-from zswarm.palette import uav_colours
+from zswarm.palette import REPEAT_NOTE, uav_colour, uav_colours, uav_key
 from zswarm.provenance import provenance
 from zswarm.results.report import (
     FIGURES,
     FORMATS,
+    build_figures,
     figure_names,
+    fit_limits,
     horizontal_speed,
     nn_distance_stats,
     phase_spans,
     read_run,
+    run_label,
     steady_state,
     write_report,
 )
@@ -33,25 +36,92 @@ from conftest import zswarm
 N = 3
 
 
-def _scenario():
-    return resolve({"agents": N, "duration_s": 8, "hover_s": 1, "seed": 2, "run_id": "report", "record": False})
+def _scenario(**kw):
+    return resolve({"agents": N, "duration_s": 8, "hover_s": 1, "seed": 2, "run_id": "report", "record": False} | kw)
 
 
-def _fly(out, until_s=None):
-    """A run folder as the launcher leaves it: scenario.json first, then what the world writes."""
+def _fly(out, until_s=None, record=False, **kw):
+    """A run folder as the launcher leaves it: scenario.json first, then what the world writes
+    (``record``: and recording.rrd, by the world's own recorder fed every tick)."""
     out.mkdir(parents=True)
-    sc = _scenario()
+    sc = _scenario(**kw)
     (out / "scenario.json").write_bytes(to_json(sc, provenance()))
-    _, summary = run_inprocess(sc, out, until_s=until_s)
+    rec = {}
+
+    def on_tick(core, link, row):
+        if "r" not in rec:
+            from zswarm.world.recording import Recorder
+
+            rec["r"] = Recorder(out / "recording.rrd", core.terrain, core.n, sc.run_id)
+        rec["r"].tick(core.view(row))
+
+    _, summary = run_inprocess(sc, out, until_s=until_s, on_tick=on_tick if record else None)
+    if rec:
+        rec["r"].close()
     return summary
 
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "run"
-    s = _fly(out)
+    s = _fly(out, record=True)
     records.write(out / "summary.json", msgspec.structs.replace(s, provenance=provenance()))
     return out
+
+
+@pytest.fixture(scope="module")
+def figures(finished):
+    """The report's figures of the finished run, drawn (so that legends and axes have their places)."""
+    figs = build_figures(read_run(finished))
+    for fig, _ in figs.values():
+        fig.canvas.draw()
+    yield {name: fig for name, (fig, _) in figs.items()}
+    import matplotlib.pyplot as plt
+
+    for fig, _ in figs.values():
+        plt.close(fig)
+
+
+def _data_of(ax):
+    """What ``ax`` draws in data coordinates: [(x or None, y, z or None)] of its lines (x only
+    where x is data too: not for a horizontal reference line) and of its line and fill collections."""
+    out = []
+    for line in ax.lines:
+        if hasattr(line, "get_data_3d"):
+            out.append(tuple(np.asarray(v, dtype=float) for v in line.get_data_3d()))
+            continue
+        x = np.asarray(line.get_xdata(), dtype=float) if line.get_transform() == ax.transData else None
+        out.append((x, np.asarray(line.get_ydata(), dtype=float), None))
+    if ax.name != "3d":
+        for c in ax.collections:
+            if c.get_transform() == ax.transData:  # the fills, μ̄'s segment (not the quiver's arrows)
+                for p in c.get_paths():
+                    out.append((p.vertices[:, 0], p.vertices[:, 1], None))
+    return out
+
+
+def _inside(values, lim) -> bool:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return bool(v.size == 0 or (lim[0] <= v.min() and v.max() <= lim[1]))
+
+
+def _uav_lines(ax, n):
+    """UAV i's data lines: the thickest non-marker line per palette colour (its track)."""
+    out = {}
+    for line in ax.lines:
+        if line.get_linestyle() in ("None", "none", " ", "") or len(line.get_xdata()) < 3:
+            continue
+        for i in range(n):
+            if np.allclose(mcolors_rgb(line.get_color()), np.array(uav_colour(i)) / 255, atol=1e-6):
+                out.setdefault(i, []).append(line)
+    return out
+
+
+def mcolors_rgb(c):
+    from matplotlib import colors
+
+    return np.array(colors.to_rgb(c))
 
 
 def test_figure_names_keep_the_png_contract():
@@ -88,6 +158,115 @@ def test_each_uav_has_the_recording_colour_in_the_figures(finished):
         assert all(h in svg for h in hexes), name
     # a fourth tab10 colour (no UAV 3 here) is in none of the per-UAV views
     assert "#d62728" not in (finished / "trajectories_xy.svg").read_text()
+
+
+def test_every_figure_has_a_title_units_every_point_in_view_and_its_legends_outside(figures, finished):
+    sc = read_run(finished).sc
+    assert set(figures) == set(FIGURES)
+    label = run_label(sc, json.loads((finished / "summary.json").read_text()))
+    assert "seed 2" in label and "run report" in label and f"{N} UAVs" in label
+    for name, fig in figures.items():
+        title = fig.get_suptitle()
+        assert title.strip() and label in title, name  # what it shows, then which run
+        assert len(title.splitlines()[0]) > 10, name
+        for ax in fig.axes:
+            labels = [ax.get_xlabel(), ax.get_ylabel()] + ([ax.get_zlabel()] if ax.name == "3d" else [])
+            assert all(re.search(r"\[.+\]", lab) for lab in labels), (name, labels)  # units
+            assert ax.get_legend() is None, f"{name}: a legend inside the axes"
+            lims = (ax.get_xlim(), ax.get_ylim(), ax.get_zlim() if ax.name == "3d" else None)
+            data = _data_of(ax)
+            assert data, name
+            for x, y, z in data:
+                assert x is None or _inside(x, lims[0]), f"{name}: x outside {lims[0]}"
+                assert _inside(y, lims[1]), f"{name}: y {np.nanmin(y)}..{np.nanmax(y)} outside {lims[1]}"
+                assert z is None or _inside(z, lims[2]), f"{name}: z outside {lims[2]}"
+        # every legend outside every axes (below or right of them), none over the data
+        assert fig.legends, name
+        for leg in fig.legends:
+            box = leg.get_window_extent()
+            for ax in fig.axes:
+                assert not box.overlaps(ax.get_window_extent()), f"{name}: a legend over the axes"
+            assert box.y1 <= fig.axes[0].get_window_extent().y0 + 1 or box.x0 >= fig.axes[0].get_window_extent().x1 - 1
+
+
+def test_the_order_axis_shows_every_psi_from_zero_to_above_one(figures, finished):
+    m = read_run(finished).metrics
+    assert m is not None
+    lo, hi = figures["order.png"].axes[0].get_ylim()
+    psi = np.concatenate([m["order_moving"], m["order"], m["order_motion"]])
+    assert lo <= min(0.0, np.nanmin(psi)) and hi >= 1.02
+    assert np.nanmin(m["order_moving"]) < 0.5  # this run's headline dips below 0.5 (take-off): in view
+    # the fit: floor and ceiling kept, widened only by data beyond them
+    assert fit_limits([[0.3, 0.9]], floor=0.0, ceiling=1.02) == (0.0, 1.02)
+    lo, hi = fit_limits([[-0.5, 2.0]], floor=0.0, ceiling=1.02)
+    assert lo < -0.5 and hi > 2.0
+    assert fit_limits([[5.0, 5.0]])[0] < 5.0 < fit_limits([[5.0, 5.0]])[1]  # a constant off the frame
+
+
+def test_uav_i_has_one_colour_in_every_figure_its_key_and_the_recording(figures, finished):
+    from rerun.chunk import RrdReader
+
+    tr = read_run(finished).traj
+    assert tr is not None
+    # the recording: UAV i's airframe colour (rerun packs RGBA as u32)
+    recorded = {}
+    for chunk in RrdReader(finished / "recording.rrd").store().stream().to_chunks():
+        rb = chunk.to_record_batch()
+        if (
+            chunk.entity_path.startswith("/world/uav/")
+            and chunk.entity_path.count("/") == 3
+            and "Boxes3D:colors" in rb.schema.names
+        ):
+            for v in rb.column("Boxes3D:colors").to_pylist():
+                if v:
+                    recorded.setdefault(int(chunk.entity_path.rsplit("/", 1)[1]), set()).add(
+                        ((v[0] >> 24) & 255, (v[0] >> 16) & 255, (v[0] >> 8) & 255)
+                    )
+    assert recorded == {i: {uav_colour(i)} for i in range(N)}
+    for name in ("trajectories_xy.png", "flock_3d.png", "altitude.png", "speed.png"):
+        fig = figures[name]
+        (key,) = [leg for leg in fig.legends if leg.get_title().get_text().startswith("UAV colours")]
+        entries = {
+            t.get_text(): mcolors_rgb(h.get_color())
+            for t, h in zip(key.get_texts(), key.legend_handles)
+            if t.get_text().startswith("UAV")
+        }
+        assert list(entries) == [f"UAV {i}" for i in range(N)], name
+        lines = _uav_lines(fig.axes[0], N)
+        for i in range(N):
+            want = np.array(uav_colour(i)) / 255
+            assert np.allclose(entries[f"UAV {i}"], want, atol=1e-6), (name, i)
+            assert lines.get(i), f"{name}: no line in UAV {i}'s colour"
+    # and those lines are UAV i's own data: its track in plan, its altitude
+    sel = {i: tr["id"].astype(int) == i for i in range(N)}
+    xy, alt = _uav_lines(figures["trajectories_xy.png"].axes[0], N), _uav_lines(figures["altitude.png"].axes[0], N)
+    for i in range(N):
+        assert any(
+            np.allclose(line.get_xdata(), tr["x"][sel[i]]) and np.allclose(line.get_ydata(), tr["y"][sel[i]]) for line in xy[i]
+        )
+        assert any(np.allclose(line.get_ydata(), tr["z"][sel[i]]) for line in alt[i])
+
+
+def test_the_uav_key_stays_short_for_many_uavs(tmp_path):
+    assert [k for k, _ in uav_key(9)] == [f"UAV {i}" for i in range(9)]
+    assert uav_key(25)[0] == ("UAV 0, 10, 20", 0) and uav_key(25)[9] == ("UAV 9, 19", 9)
+    assert len(uav_key(1000)) == 10 and uav_key(1000)[3] == ("UAV 3, 13, …, 993", 3)
+    assert uav_colour(13) == uav_colour(3) == tuple(int(c) for c in uav_colours(14)[13])
+    # a real run of twelve: ten entries, and the note that colours repeat
+    out = tmp_path / "twelve"
+    _fly(out, agents=12, duration_s=1, hover_s=0.5, run_id="twelve")
+    figs = build_figures(read_run(out))
+    try:
+        fig, _ = figs["altitude.png"]
+        (key,) = [leg for leg in fig.legends if leg.get_title().get_text().startswith("UAV colours")]
+        texts = [t.get_text() for t in key.get_texts()]
+        assert texts == [f"UAV {i}, {i + 10}" if i < 2 else f"UAV {i}" for i in range(10)]
+        assert REPEAT_NOTE in key.get_title().get_text()
+    finally:
+        import matplotlib.pyplot as plt
+
+        for f, _ in figs.values():
+            plt.close(f)
 
 
 def test_the_steady_state_window_is_the_one_used(finished):

@@ -163,13 +163,13 @@ def test_report_figures_and_markdown(recorded):
     from PIL import Image
 
     md = (recorded / "report.md").read_text()
-    expected = {
-        "trajectories_xy.png": (960, 840),
-        "flock_3d.png": (1080, 840),
-        "order.png": (1080, 480),
-        "distances.png": (1080, 480),
-        "altitude.png": (1080, 480),
-        "speed.png": (1080, 480),
+    expected = {  # results/report.py SIZE_* × DPI
+        "trajectories_xy.png": (1080, 900),
+        "flock_3d.png": (1140, 900),
+        "order.png": (1080, 600),
+        "distances.png": (1080, 600),
+        "altitude.png": (1080, 600),
+        "speed.png": (1080, 600),
     }
     for name, size in expected.items():
         img = Image.open(recorded / name)
