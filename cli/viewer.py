@@ -1,14 +1,19 @@
 """Opening recordings in the rerun viewer: native, or the web viewer on 127.0.0.1 only.
 
 rerun's analytics are turned off before any viewer starts. The viewer is a separate
-process (the ``rerun`` binary that rerun-sdk ships), never an agent's business.
+process (the ``rerun`` binary that rerun-sdk ships), never an agent's business. A
+recording whose world was killed before it closed the file holds no layout: the viewer is
+given the default one (:func:`zswarm.world.recording.blueprint`) beside it.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import urllib.parse
 from pathlib import Path
 
@@ -56,15 +61,37 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url={data}"
 
 
-def viewer_command(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> list[str]:
-    """The command that starts a viewer (on ``rrd``, or waiting for a live stream)."""
+def viewer_command(rrd: Path | None, web: bool, web_port: int, grpc_port: int, layout: Path | None = None) -> list[str]:
+    """The command that starts a viewer (on ``rrd`` and the ``layout`` .rbl, or waiting for a live stream)."""
     if web:
         cmd = [*_exe(), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
     else:
         if not has_display():
             raise ViewerError("no display for the native viewer: use --web (serves on 127.0.0.1)")
         cmd = [*_exe(), "--port", str(grpc_port)]
-    return cmd + ([str(rrd)] if rrd is not None else [])
+    return cmd + [str(p) for p in (rrd, layout) if p is not None]
+
+
+def default_layout(rrd: Path) -> Path | None:
+    """A .rbl of the default layout for ``rrd`` when it holds none (its world was killed before
+    it closed the file), for the scenario.json beside it; None when it has one (or no scenario
+    says how many UAVs). The file lives in a temporary folder removed when this process ends."""
+    from rerun.chunk import RrdReader
+
+    from zswarm.config import ScenarioError, from_json
+    from zswarm.world.recording import APP_ID, blueprint
+
+    try:
+        if RrdReader(rrd).blueprints():
+            return None
+        n = from_json((rrd.parent / "scenario.json").read_bytes()).agents
+    except (OSError, ValueError, ScenarioError):
+        return None
+    folder = tempfile.mkdtemp(prefix="zswarm-layout-")
+    atexit.register(shutil.rmtree, folder, True)
+    path = Path(folder) / "layout.rbl"
+    blueprint(n).save(APP_ID, path)
+    return path
 
 
 def grpc_sink_url(grpc_port: int) -> str:
@@ -79,8 +106,9 @@ def start(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> subproc
     caller stops the whole group (with ``python -m rerun``, the fallback, the binary is that
     wrapper's child). ViewerError when the viewer is not installed."""
     disable_analytics()
+    layout = default_layout(rrd) if rrd is not None else None
     return subprocess.Popen(
-        viewer_command(rrd, web, web_port, grpc_port),
+        viewer_command(rrd, web, web_port, grpc_port, layout),
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -109,6 +109,89 @@ def test_recording_reads_back(recorded):
     assert n_chunks <= 2 * len(paths), n_chunks
 
 
+def _layout(path: Path) -> dict[str, dict]:
+    """The time-series panels of the one layout in ``path`` (.rrd or .rbl): {name: {contents, range}}."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()  # one layout: rrd optimize would make every one of several active
+    views: dict[str, dict] = {}
+    for chunk in reader.store(store=store).stream().to_chunks():
+        rb = chunk.to_record_batch()
+        parts = chunk.entity_path.strip("/").split("/")
+        if parts[0] != "view":
+            continue
+        v = views.setdefault(parts[1], {})
+        cols = {c: rb.column(c).to_pylist()[-1] for c in rb.schema.names if ":" in c}
+        if len(parts) == 2:
+            v["kind"] = cols.get("ViewBlueprint:class_identifier", [v.get("kind")])[0]
+            v["name"] = cols.get("ViewBlueprint:display_name", [v.get("name")])[0]
+        elif parts[2:] == ["ViewContents"]:
+            v["contents"] = cols["ViewContents:query"]
+        elif parts[2:] == ["ScalarAxis"]:
+            v["range"] = tuple(cols["ScalarAxis:range"][0])
+    return {v["name"]: v for v in views.values() if v.get("kind") == "TimeSeries"}
+
+
+def test_every_panel_of_the_layout_shows_its_series_inside_its_axis(recorded):
+    """The viewer's plots: each panel's entities carry a scalar every tick, and its y-axis
+    holds them all clear of the frame and of the legend's corner (a constant one subgroup or
+    three UAVs alive lay on the frame of rerun's own fit, min to max, and did not show)."""
+    from zswarm.world.recording import LEGEND_ROW_SHARE, PLOTS
+
+    rrd = recorded / "recording.rrd"
+    rows = _rows(rrd)
+    panels = _layout(rrd)
+    assert set(panels) == {name for name, _, _ in PLOTS}
+    ticks = read_summary(recorded)["ticks"]
+    for name, series, _ in PLOTS:
+        panel = panels[name]
+        assert panel["contents"] == ["/" + path for path, _, _ in series], name
+        lo, hi = panel["range"]
+        legend_bottom = hi - min(0.5, LEGEND_ROW_SHARE * len(series)) * (hi - lo)
+        for path, label, colour in series:
+            at = rows["/" + path]
+            values = [(t, c["Scalars:scalars"][0]) for t, c in at if t is not None and "Scalars:scalars" in c]
+            assert len({t for t, _ in values}) > 1 and len(values) >= ticks - 1, f"{path}: {len(values)} scalars"
+            v = np.array([x for _, x in values])
+            assert lo < v.min() and v.max() < legend_bottom, f"{name}: {path} in [{v.min()}, {v.max()}], axis {lo}..{hi}"
+            style = [c for t, c in at if t is None and "SeriesLines:names" in c]
+            assert style and style[0]["SeriesLines:names"] == [label], path
+            assert _rgb(style[0]["SeriesLines:colors"][0]) == colour, path
+    # the run's constants: one subgroup and three UAVs alive, every tick (drawn inside the plot)
+    alive = {c["Scalars:scalars"][0] for t, c in rows["/metrics/alive"] if t is not None}
+    assert alive == {3.0}
+
+
+def test_a_recording_cut_short_is_opened_with_the_default_layout(tmp_path, recorded):
+    """A world killed before it closed recording.rrd left no layout in it: `zswarm view` gives
+    the viewer the default one (the closed recording's own layout is the only one it opens)."""
+    from zswarm.cli.viewer import default_layout, viewer_command
+    from zswarm.config import resolve, to_json
+    from zswarm.launch.inprocess import run_inprocess
+    from zswarm.world.recording import PLOTS, Recorder
+
+    assert default_layout(recorded / "recording.rrd") is None
+    out = tmp_path / "cut"
+    out.mkdir()
+    sc = resolve({"agents": 2, "duration_s": 1, "hover_s": 0.5, "seed": 3, "run_id": "cut", "record": False})
+    (out / "scenario.json").write_bytes(to_json(sc))
+    box = {}
+
+    def on_tick(core, link, row):
+        box.setdefault("r", Recorder(out / "recording.rrd", core.terrain, core.n, sc.run_id)).tick(core.view(row))
+
+    run_inprocess(sc, out, on_tick=on_tick)
+    rec = box["r"]
+    rec.send()
+    rec.rec.flush()
+    rec.rec.disconnect()  # as a SIGKILL leaves it: no close, no layout
+    layout = default_layout(out / "recording.rrd")
+    assert layout is not None and layout.suffix == ".rbl"
+    assert set(_layout(layout)) == {name for name, _, _ in PLOTS}
+    assert viewer_command(out / "recording.rrd", True, 1, 2, layout)[-2:] == [str(out / "recording.rrd"), str(layout)]
+
+
 @pytest.fixture(scope="module")
 def recorded_uvdar(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("viz-uvdar") / "run"

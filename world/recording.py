@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 #: the per-UAV entities :func:`uav_path`; the heading is the airframe's orientation and the
 #: trails are the airframes' own history (nothing is logged twice).
 TERRAIN, UAVS, UVDAR_RAYS, EVENTS = ("world/terrain", "world/uav", "world/uvdar", "events")
+APP_ID = "zswarm"  # the recording's application id: a blueprint applies to the recordings of its own
 LINKS, FLOCK, FAILSAFE = "world/links", "world/flock", "failsafe"
 #: one scalar per metric of metrics.csv (the first three are the older contract)
 SCALARS = (
@@ -44,6 +45,39 @@ SCALARS = (
     "metrics/alive",
     "metrics/order_moving",  # the headline: ψ of the velocities (world/metrics.py moving_order)
 )
+#: The time-series panels of the default layout: (panel name, its series as (entity path, legend
+#: label, colour), the range every value of it lies in when known: (low, high), None for a high
+#: bound only the data give; "n" for the number of UAVs). Each panel's y-axis is fitted to that
+#: range, or to the data seen (:func:`blueprint`), with room for the legend above the lines: a
+#: constant series (one subgroup, all UAVs alive) would otherwise lie on the plot's frame,
+#: where rerun's own fit (the data's min to max) draws it, half hidden.
+PLOTS: tuple[tuple[str, tuple[tuple[str, str, tuple[int, int, int]], ...], tuple[float, float | str | None]], ...] = (
+    (
+        "order ψ: velocities (the headline), headings",
+        (
+            ("metrics/order_moving", "ψ of the velocities (headline)", (31, 119, 180)),
+            ("metrics/order", "ψ of the physical headings", (120, 120, 120)),
+        ),
+        (0.0, 1.0),
+    ),
+    (
+        "subgroups, alive",
+        (("metrics/groups", "subgroups", (255, 127, 14)), ("metrics/alive", "alive (UAVs not crashed)", (44, 160, 44))),
+        (0.0, "n"),
+    ),
+    (
+        "distances [m]",
+        (
+            ("metrics/min_pair_distance", "closest pair", (255, 127, 14)),
+            ("metrics/mean_nn_distance", "mean nearest neighbour", (31, 119, 180)),
+            ("metrics/min_clearance", "lowest height above terrain", (60, 60, 60)),
+        ),
+        (0.0, None),
+    ),
+    ("speed [m/s]", (("metrics/speed", "flock mean horizontal speed", (148, 103, 189)),), (0.0, None)),
+)
+PLOT_PAD = 0.05  # the share of the data's span kept free below and above it
+LEGEND_ROW_SHARE = 0.16  # the share of a panel's height left above the data per legend row (at most half)
 TRAIL_S = 30.0  # the trail shows the last 30 s
 AIRFRAME_HALF = (1.4, 0.8, 0.3)  # [m] drawn larger than the 0.5 m frame: visible among UAVs ~6–10 m apart
 FLOCK_MARGIN_M = 3.0  # the flock box reaches this far beyond the outermost UAV
@@ -149,12 +183,13 @@ class Recorder:
         self.rr = rr
         self.n = n
         self.path = Path(path)
-        self.rec = rr.RecordingStream("zswarm", recording_id=run_id)
+        self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
         sinks: list = [rr.FileSink(str(path))]
         if live:
             sinks.append(rr.GrpcSink(live))
         self.rec.set_sinks(*sinks)
-        self.rec.send_blueprint(blueprint(n))
+        if live:  # the live viewer's layout from the first tick, straight to it; the file gets one, at close
+            blueprint(n).connect_grpc(APP_ID, url=live, make_active=True, make_default=True)
         step = max(1, int(round(2.0 / terrain.resolution)))  # a 2 m mesh is plenty to look at
         verts, tris, colors = _terrain_mesh(terrain, step)
         self.rec.log(TERRAIN, rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors), static=True)
@@ -166,6 +201,10 @@ class Recorder:
             self.rec.log(gnss_path(i), rr.Points3D.from_fields(radii=0.5, colors=light[i : i + 1]), static=True)
             self.rec.log(reference_path(i), rr.Points3D.from_fields(radii=0.25, colors=self.colours[i : i + 1]), static=True)
         self.rec.log(FLOCK, rr.Boxes3D.from_fields(colors=[[120, 120, 120]], radii=0.04), static=True)
+        for _, series, _ in PLOTS:  # each plotted series' name and colour, once (the scalars come per tick)
+            for entity, label, colour in series:
+                self.rec.log(entity, rr.SeriesLines(colors=[colour], names=[label], widths=[1.5]), static=True)
+        self.extent: dict[str, tuple[float, float]] = {}  # each scalar's (min, max) so far
         self._shown: list[tuple[str, bool] | None] = [None] * n  # (control, flying) last drawn
         self._rows: list[TickView] = []  # buffered ticks (copies of their arrays)
         self.send_every = SEND_EVERY_LIVE if live else SEND_EVERY
@@ -260,19 +299,55 @@ class Recorder:
             if ok.any():
                 t_ok = [rr.TimeColumn("sim_time", duration=np.array([r.t for r in rows])[ok])]
                 rec.send_columns(name, t_ok, rr.Scalars.columns(scalars=val[ok]))
+                lo, hi = self.extent.get(name, (np.inf, -np.inf))
+                self.extent[name] = (min(lo, float(val[ok].min())), max(hi, float(val[ok].max())))
 
     def close(self, compact_file: bool = True) -> None:
-        """Send what is buffered, close the file and compact it (kept as written if that fails)."""
+        """Send what is buffered and the layout, every plot fitted to the data it shows, close
+        the file and compact it (kept as written if that fails).
+
+        The file holds this one layout only: ``rerun rrd optimize`` makes every blueprint of a
+        file active, in no set order, so one sent at the start too would win half the time. A
+        recording cut short (the world killed) has none; ``zswarm view`` then gives the viewer
+        :func:`blueprint` (n) itself."""
         self.send()
+        self.rec.send_blueprint(blueprint(self.n, self.extent), make_active=True, make_default=True)
         self.rec.flush()
         self.rec.disconnect()
         if compact_file and self.path.exists():
             compact(self.path)
 
 
-def blueprint(n: int):
+def panel_range(lo: float, hi: float, legend_rows: int) -> tuple[float, float]:
+    """A plot's y-range [low, high] for data in [``lo``, ``hi``]: :data:`PLOT_PAD` of their span
+    free below and above them (a constant series is drawn inside the plot, not on its frame),
+    and :data:`LEGEND_ROW_SHARE` of the height per legend row on top, where the legend sits."""
+    span = max(hi - lo, 0.05 * max(abs(lo), abs(hi), 1.0))
+    low, high = lo - PLOT_PAD * span, hi + PLOT_PAD * span
+    share = min(0.5, LEGEND_ROW_SHARE * legend_rows)
+    return low, low + (high - low) / (1.0 - share)
+
+
+def plot_ranges(n: int, extent: dict[str, tuple[float, float]] | None = None) -> list[tuple[float, float] | None]:
+    """Each :data:`PLOTS` panel's y-range (:func:`panel_range`) from its known bounds and the
+    data seen (``extent``: entity path → (min, max)); None when its high bound is not known yet
+    (rerun fits that plot itself)."""
+    out: list[tuple[float, float] | None] = []
+    for _, series, (low, high) in PLOTS:
+        seen = [(extent or {}).get(path) for path, _, _ in series]
+        seen = [e for e in seen if e is not None and np.isfinite(e).all()]
+        top = float(n) if high == "n" else high
+        lo = min([low, *[e[0] for e in seen]])
+        his = [e[1] for e in seen] + ([float(top)] if top is not None else [])
+        out.append(panel_range(lo, max(his), len(series)) if his else None)
+    return out
+
+
+def blueprint(n: int, extent: dict[str, tuple[float, float]] | None = None):
     """The default layout: two 3-D views following the flock (an oblique one, a top-down
-    one with the last 30 s of trails) and the metrics, failsafes and events."""
+    one with the last 30 s of trails) and the metrics (:data:`PLOTS`, each over the whole
+    flight, its y-axis from :func:`plot_ranges`; ``extent``: the data seen, at the end of
+    a run), failsafes and events."""
     import rerun as rr
     import rerun.blueprint as rrb
     import rerun.blueprint.encodings as rrb_encodings
@@ -296,6 +371,8 @@ def blueprint(n: int):
         for i in range(n)
     }
     trail_overrides[FLOCK] = rrb.VisibleTimeRanges([now])  # the box it follows: only the current one
+    every = rrb.TimeRangeBoundary.infinite()
+    whole_flight = rrb.TimeAxis(view_range=rr.encodings.TimeRange(start=every, end=every))  # not a window round the cursor
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -320,15 +397,16 @@ def blueprint(n: int):
                 row_shares=[3, 2],
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(
-                    name="order ψ: velocities (the headline), headings", contents=["/metrics/order_moving", "/metrics/order"]
-                ),
-                rrb.TimeSeriesView(name="subgroups, alive", contents=["/metrics/groups", "/metrics/alive"]),
-                rrb.TimeSeriesView(
-                    name="distances [m]",
-                    contents=["/metrics/min_pair_distance", "/metrics/mean_nn_distance", "/metrics/min_clearance"],
-                ),
-                rrb.TimeSeriesView(name="speed [m/s]", origin="/metrics/speed"),
+                *[
+                    rrb.TimeSeriesView(
+                        name=name,
+                        contents=["/" + path for path, _, _ in series],
+                        axis_x=whole_flight,
+                        axis_y=None if yr is None else rrb.ScalarAxis(range=yr),
+                        plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop),
+                    )
+                    for (name, series, _), yr in zip(PLOTS, plot_ranges(n, extent))
+                ],
                 rrb.TextLogView(name="events, failsafes", contents=["/events", "/failsafe"]),
             ),
             column_shares=[3, 2],
