@@ -437,7 +437,12 @@ def _raise_interrupt(*_):
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--web", is_flag=True, help="serve the web viewer on 127.0.0.1 and print its URL")
 @click.option("--port", type=click.IntRange(0, 65535), default=0, help="web viewer port (0: a free one)")
-def view(run_dir, web, port):
+@click.option(
+    "--screenshot",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="serve the web viewer, save a PNG of it from headless Chromium once drawn, and exit (run inside unshare -n: docs/usage.md)",
+)
+def view(run_dir, web, port, screenshot):
     """Open RUN_DIR/recording.rrd in the rerun viewer (analytics off)."""
     from zswarm.cli import viewer as v
 
@@ -445,10 +450,21 @@ def view(run_dir, web, port):
     if not rrd.exists():
         raise click.UsageError(f"{run_dir}: no recording.rrd")
     try:
+        browser = v.chromium_path() if screenshot is not None else None
         web_port, grpc_port = port or free_port(), free_port()
-        proc = v.start(rrd, web, web_port, grpc_port)
+        proc = v.start(rrd, web or screenshot is not None, web_port, grpc_port)
     except v.ViewerError as e:
         raise click.UsageError(str(e)) from None
+    if screenshot is not None:
+        try:
+            v.wait_for_http(f"http://127.0.0.1:{web_port}/")
+            settled = v.screenshot(v.web_url(web_port, grpc_port), screenshot, chromium=browser)
+        except v.ViewerError as e:
+            raise click.UsageError(str(e)) from None
+        finally:
+            _stop_group(proc)
+        echo(f"screenshot: {screenshot}" + ("" if settled else " (the viewer was still drawing when the wait ran out)"))
+        return
     if web:
         echo(f"web viewer: {v.web_url(web_port, grpc_port)}  (Ctrl-C to stop)")
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)

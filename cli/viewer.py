@@ -1,23 +1,57 @@
-"""Opening recordings in the rerun viewer: native, or the web viewer on 127.0.0.1 only.
+"""Opening recordings in the rerun viewer: native, or the web viewer on 127.0.0.1 only;
+and a picture of the web viewer from headless Chromium (``zswarm view --screenshot``).
 
 rerun's analytics are turned off before any viewer starts. The viewer is a separate
 process (the ``rerun`` binary that rerun-sdk ships), never an agent's business. A
 recording whose world was killed before it closed the file holds no layout: the viewer is
 given the default one (:func:`zswarm.world.recording.blueprint`) beside it.
+
+The screenshot drives Chromium over the DevTools protocol on a pipe (``--remote-debugging-pipe``:
+no port, no websocket library): it waits for the viewer's canvas to show, then for two
+frames a few seconds apart to be the same (software rendering takes tens of seconds), and
+saves that frame. Chromium and the viewer's page reach for outside hosts (fonts, updates):
+run it inside ``unshare -n`` with only loopback up (docs/usage.md).
 """
 
 from __future__ import annotations
 
 import atexit
+import base64
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import urllib.parse
+import urllib.request
 from pathlib import Path
 
 from zswarm.launch.processes import die_with_parent
+
+#: The screenshot's size [px], and how long it waits for the viewer to draw [s].
+SHOT_SIZE = (1280, 800)
+SHOT_TIMEOUT_S = 180.0
+SHOT_SETTLE_S = 4.0  # two frames this far apart alike: the viewer has drawn
+#: Chromium's switches for a shot: software WebGL, no background networking, a fresh profile.
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--remote-debugging-pipe",
+)
+#: True once rerun's page shows its canvas (the app started); other pages: once loaded.
+_DRAWN_JS = (
+    "(() => { const c = document.getElementById('the_canvas_id');"
+    " return c ? c.classList.contains('visible') : document.readyState === 'complete'; })()"
+)
 
 
 class ViewerError(RuntimeError):
@@ -115,3 +149,134 @@ def start(rrd: Path | None, web: bool, web_port: int, grpc_port: int) -> subproc
         start_new_session=True,
         preexec_fn=die_with_parent,
     )
+
+
+def wait_for_http(url: str, timeout: float = 30.0) -> None:
+    """Until ``url`` answers (the web viewer is up); ViewerError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=2):
+                return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the web viewer did not answer at {url} within {timeout:g} s") from None
+            time.sleep(0.2)
+
+
+class _DevTools:
+    """Chromium's DevTools protocol over ``--remote-debugging-pipe``: JSON messages ended by
+    NUL, Chromium reading fd 3 and writing fd 4."""
+
+    def __init__(self, chromium: str, profile: str, size: tuple[int, int]):
+        to_r, self._w = os.pipe()
+        self._r, from_w = os.pipe()
+
+        def child() -> None:  # the pipe ends at fds 3 and 4 of Chromium, inheritable
+            w = os.dup(from_w) if from_w == 3 else from_w
+            os.dup2(to_r, 3)
+            os.dup2(w, 4)
+            os.set_inheritable(3, True)
+            os.set_inheritable(4, True)
+            die_with_parent()
+
+        self.proc = subprocess.Popen(
+            [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}", "about:blank"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            close_fds=False,  # only what is inheritable passes: fds 3 and 4 (Python's own are not)
+            preexec_fn=child,
+        )
+        os.close(to_r)
+        os.close(from_w)
+        self._buf = b""
+        self._id = 0
+        self.session: str | None = None
+
+    def _read(self, deadline: float) -> dict:
+        import select
+
+        while b"\0" not in self._buf:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                raise ViewerError("headless Chromium did not answer in time")
+            chunk = os.read(self._r, 1 << 20)
+            if not chunk:
+                raise ViewerError("headless Chromium ended (is it installed and working? try: chromium --headless --version)")
+            self._buf += chunk
+        msg, _, self._buf = self._buf.partition(b"\0")
+        return json.loads(msg)
+
+    def call(self, method: str, timeout: float = 120.0, **params) -> dict:
+        self._id += 1
+        msg: dict = {"id": self._id, "method": method, "params": params}
+        if self.session is not None and not method.startswith("Target."):
+            msg["sessionId"] = self.session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            reply = self._read(deadline)
+            if reply.get("id") == self._id:
+                if "error" in reply:
+                    raise ViewerError(f"Chromium: {method}: {reply['error'].get('message')}")
+                return reply.get("result", {})
+
+    def close(self) -> None:
+        for fd in (self._r, self._w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def chromium_path() -> str:
+    """Chromium's executable; ViewerError when there is none."""
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    raise ViewerError("--screenshot needs Chromium (Debian: apt-get install chromium)")
+
+
+def screenshot(
+    url: str, out: Path, timeout: float = SHOT_TIMEOUT_S, size: tuple[int, int] = SHOT_SIZE, chromium: str | None = None
+) -> bool:
+    """Save a PNG of the page at ``url`` (the web viewer) to ``out`` from headless Chromium,
+    once it has drawn: its canvas shown, then two frames :data:`SHOT_SETTLE_S` apart alike.
+    True if it settled; False if ``timeout`` s passed first (the last frame is saved: a
+    live view never stands still). ViewerError when Chromium is missing or fails."""
+    chromium = chromium or chromium_path()
+    profile = tempfile.mkdtemp(prefix="zswarm-chromium-")
+    cdp = _DevTools(chromium, profile, size)
+    try:
+        target = cdp.call("Target.createTarget", url="about:blank")["targetId"]
+        cdp.session = cdp.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+        cdp.call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
+        cdp.call("Page.navigate", url=url)
+        deadline = time.monotonic() + timeout
+        while not cdp.call("Runtime.evaluate", expression=_DRAWN_JS, returnByValue=True).get("result", {}).get("value"):
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the web viewer at {url} did not start within {timeout:g} s")
+            time.sleep(0.5)
+        last, settled = None, False
+        while True:
+            time.sleep(SHOT_SETTLE_S)
+            frame = cdp.call("Page.captureScreenshot", format="png")["data"]
+            if frame == last:
+                settled = True
+                break
+            last = frame
+            if time.monotonic() > deadline:
+                break
+        Path(out).write_bytes(base64.b64decode(frame))
+        return settled
+    finally:
+        cdp.close()
+        shutil.rmtree(profile, ignore_errors=True)

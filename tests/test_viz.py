@@ -279,6 +279,15 @@ def test_report_and_view_reject_a_folder_that_is_no_run(tmp_path):
         assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
+def test_view_screenshot_without_chromium_is_one_line_exit_2(recorded, tmp_path):
+    import os
+
+    env = os.environ | {"PATH": str(Path(sys.executable).parent)}  # python, and no chromium on the PATH
+    res = zswarm("view", recorded, "--screenshot", tmp_path / "shot.png", env=env, timeout=60)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "Chromium" in res.stderr and not (tmp_path / "shot.png").exists()
+
+
 def _palette_pixels(img, colour) -> int:
     """Pixels of ``img`` with the hue of ``colour`` and most of its saturation (shading changes the rest)."""
     from PIL import Image
@@ -298,8 +307,9 @@ def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     from viewer_shot import viewer_shot
 
     shot = tmp_path / "viewer.png"
-    res = viewer_shot(recorded, shot, port=9290, wait=30)
+    res = viewer_shot(recorded, shot, port=9290)  # zswarm view RUN --screenshot PNG, inside unshare -n
     assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == f"screenshot: {shot}", res.stdout  # it waited until the viewer had drawn
     # the viewer binary (a child of `python -m rerun`) went with `zswarm view`
     assert wait_for(lambda: not processes_mentioning("--bind 127.0.0.1 --web-viewer-port 9290"), 15), "rerun viewer left running"
     from PIL import Image
@@ -317,3 +327,16 @@ def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     views = img.crop((0, 40, 765, 770))
     for i, rgb in enumerate(uav_colours(3)):
         assert _palette_pixels(views, rgb) > 50, f"UAV {i}'s colour is not in the 3-D views"
+    # every plot (right, the layout's bands at 1280 × 800) shows its lines, not a legend alone:
+    # far more pixels of each series' colour than its legend dot has
+    from zswarm.world.recording import PLOTS
+
+    rgb = np.asarray(img, dtype=int)
+    bands = [(40, 185), (185, 332), (332, 480), (480, 627)]
+    for (top, bottom), (name, series, _) in zip(bands, PLOTS):
+        plot = rgb[top:bottom, 775:]
+        for path, _, colour in series:
+            if len(set(colour)) == 1:
+                continue  # a grey: the viewer's own frames and text are grey too
+            n = int((np.abs(plot - np.array(colour)).max(axis=2) < 30).sum())
+            assert n > 100, f"{name}: {path} drawn with {n} pixels of its colour"
