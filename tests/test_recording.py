@@ -36,3 +36,20 @@ def test_flock_box_is_centred_on_the_flying_uavs():
     assert half[0] == half[1] == pytest.approx(20 / 3 + FLOCK_MARGIN_M)  # square in plan
     assert half[2] == pytest.approx(4 / 3 + FLOCK_MARGIN_M)
     assert flock_box(pos, np.zeros(4, dtype=bool)) is None
+
+
+def test_a_plot_range_keeps_every_value_off_the_frame_and_below_the_legend():
+    from zswarm.world.recording import LEGEND_ROW_SHARE, PLOTS, panel_range, plot_ranges
+
+    lo, hi = panel_range(1.0, 1.0, 2)  # a constant (one subgroup all flight)
+    assert lo < 1.0 < hi - 2 * LEGEND_ROW_SHARE * (hi - lo)
+    lo, hi = panel_range(0.0, 9.0, 2)
+    assert lo < 0.0 and 9.0 < hi - 2 * LEGEND_ROW_SHARE * (hi - lo)
+    # known bounds before any data: ψ 0..1, subgroups/alive 0..n; distances and speed: not yet
+    before = plot_ranges(9)
+    assert before[0] is not None and before[0][0] < 0.0 and before[1] is not None and before[1][1] > 9.0
+    assert before[2:] == [None, None]
+    # with the data seen: every panel fitted, each value inside
+    seen = {path: (0.5, 30.0) for _, series, _ in PLOTS for path, _, _ in series}
+    for (lo, hi), (_, series, _) in zip(plot_ranges(9, seen), PLOTS):
+        assert lo < 0.5 and 30.0 < hi - min(0.5, LEGEND_ROW_SHARE * len(series)) * (hi - lo)
