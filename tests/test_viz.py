@@ -109,6 +109,89 @@ def test_recording_reads_back(recorded):
     assert n_chunks <= 2 * len(paths), n_chunks
 
 
+def _layout(path: Path) -> dict[str, dict]:
+    """The time-series panels of the one layout in ``path`` (.rrd or .rbl): {name: {contents, range}}."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()  # one layout: rrd optimize would make every one of several active
+    views: dict[str, dict] = {}
+    for chunk in reader.store(store=store).stream().to_chunks():
+        rb = chunk.to_record_batch()
+        parts = chunk.entity_path.strip("/").split("/")
+        if parts[0] != "view":
+            continue
+        v = views.setdefault(parts[1], {})
+        cols = {c: rb.column(c).to_pylist()[-1] for c in rb.schema.names if ":" in c}
+        if len(parts) == 2:
+            v["kind"] = cols.get("ViewBlueprint:class_identifier", [v.get("kind")])[0]
+            v["name"] = cols.get("ViewBlueprint:display_name", [v.get("name")])[0]
+        elif parts[2:] == ["ViewContents"]:
+            v["contents"] = cols["ViewContents:query"]
+        elif parts[2:] == ["ScalarAxis"]:
+            v["range"] = tuple(cols["ScalarAxis:range"][0])
+    return {v["name"]: v for v in views.values() if v.get("kind") == "TimeSeries"}
+
+
+def test_every_panel_of_the_layout_shows_its_series_inside_its_axis(recorded):
+    """The viewer's plots: each panel's entities carry a scalar every tick, and its y-axis
+    holds them all clear of the frame and of the legend's corner (a constant one subgroup or
+    three UAVs alive lay on the frame of rerun's own fit, min to max, and did not show)."""
+    from zswarm.world.recording import LEGEND_ROW_SHARE, PLOTS
+
+    rrd = recorded / "recording.rrd"
+    rows = _rows(rrd)
+    panels = _layout(rrd)
+    assert set(panels) == {name for name, _, _ in PLOTS}
+    ticks = read_summary(recorded)["ticks"]
+    for name, series, _ in PLOTS:
+        panel = panels[name]
+        assert panel["contents"] == ["/" + path for path, _, _ in series], name
+        lo, hi = panel["range"]
+        legend_bottom = hi - min(0.5, LEGEND_ROW_SHARE * len(series)) * (hi - lo)
+        for path, label, colour in series:
+            at = rows["/" + path]
+            values = [(t, c["Scalars:scalars"][0]) for t, c in at if t is not None and "Scalars:scalars" in c]
+            assert len({t for t, _ in values}) > 1 and len(values) >= ticks - 1, f"{path}: {len(values)} scalars"
+            v = np.array([x for _, x in values])
+            assert lo < v.min() and v.max() < legend_bottom, f"{name}: {path} in [{v.min()}, {v.max()}], axis {lo}..{hi}"
+            style = [c for t, c in at if t is None and "SeriesLines:names" in c]
+            assert style and style[0]["SeriesLines:names"] == [label], path
+            assert _rgb(style[0]["SeriesLines:colors"][0]) == colour, path
+    # the run's constants: one subgroup and three UAVs alive, every tick (drawn inside the plot)
+    alive = {c["Scalars:scalars"][0] for t, c in rows["/metrics/alive"] if t is not None}
+    assert alive == {3.0}
+
+
+def test_a_recording_cut_short_is_opened_with_the_default_layout(tmp_path, recorded):
+    """A world killed before it closed recording.rrd left no layout in it: `zswarm view` gives
+    the viewer the default one (the closed recording's own layout is the only one it opens)."""
+    from zswarm.cli.viewer import default_layout, viewer_command
+    from zswarm.config import resolve, to_json
+    from zswarm.launch.inprocess import run_inprocess
+    from zswarm.world.recording import PLOTS, Recorder
+
+    assert default_layout(recorded / "recording.rrd") is None
+    out = tmp_path / "cut"
+    out.mkdir()
+    sc = resolve({"agents": 2, "duration_s": 1, "hover_s": 0.5, "seed": 3, "run_id": "cut", "record": False})
+    (out / "scenario.json").write_bytes(to_json(sc))
+    box = {}
+
+    def on_tick(core, link, row):
+        box.setdefault("r", Recorder(out / "recording.rrd", core.terrain, core.n, sc.run_id)).tick(core.view(row))
+
+    run_inprocess(sc, out, on_tick=on_tick)
+    rec = box["r"]
+    rec.send()
+    rec.rec.flush()
+    rec.rec.disconnect()  # as a SIGKILL leaves it: no close, no layout
+    layout = default_layout(out / "recording.rrd")
+    assert layout is not None and layout.suffix == ".rbl"
+    assert set(_layout(layout)) == {name for name, _, _ in PLOTS}
+    assert viewer_command(out / "recording.rrd", True, 1, 2, layout)[-2:] == [str(out / "recording.rrd"), str(layout)]
+
+
 @pytest.fixture(scope="module")
 def recorded_uvdar(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("viz-uvdar") / "run"
@@ -163,13 +246,13 @@ def test_report_figures_and_markdown(recorded):
     from PIL import Image
 
     md = (recorded / "report.md").read_text()
-    expected = {
-        "trajectories_xy.png": (960, 840),
-        "flock_3d.png": (1080, 840),
-        "order.png": (1080, 480),
-        "distances.png": (1080, 480),
-        "altitude.png": (1080, 480),
-        "speed.png": (1080, 480),
+    expected = {  # results/report.py SIZE_* × DPI
+        "trajectories_xy.png": (1080, 900),
+        "flock_3d.png": (1140, 900),
+        "order.png": (1080, 600),
+        "distances.png": (1080, 600),
+        "altitude.png": (1080, 600),
+        "speed.png": (1080, 600),
     }
     for name, size in expected.items():
         img = Image.open(recorded / name)
@@ -196,6 +279,15 @@ def test_report_and_view_reject_a_folder_that_is_no_run(tmp_path):
         assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
+def test_view_screenshot_without_chromium_is_one_line_exit_2(recorded, tmp_path):
+    import os
+
+    env = os.environ | {"PATH": str(Path(sys.executable).parent)}  # python, and no chromium on the PATH
+    res = zswarm("view", recorded, "--screenshot", tmp_path / "shot.png", env=env, timeout=60)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "Chromium" in res.stderr and not (tmp_path / "shot.png").exists()
+
+
 def _palette_pixels(img, colour) -> int:
     """Pixels of ``img`` with the hue of ``colour`` and most of its saturation (shading changes the rest)."""
     from PIL import Image
@@ -215,8 +307,9 @@ def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     from viewer_shot import viewer_shot
 
     shot = tmp_path / "viewer.png"
-    res = viewer_shot(recorded, shot, port=9290, wait=30)
+    res = viewer_shot(recorded, shot, port=9290)  # zswarm view RUN --screenshot PNG, inside unshare -n
     assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == f"screenshot: {shot}", res.stdout  # it waited until the viewer had drawn
     # the viewer binary (a child of `python -m rerun`) went with `zswarm view`
     assert wait_for(lambda: not processes_mentioning("--bind 127.0.0.1 --web-viewer-port 9290"), 15), "rerun viewer left running"
     from PIL import Image
@@ -234,3 +327,16 @@ def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     views = img.crop((0, 40, 765, 770))
     for i, rgb in enumerate(uav_colours(3)):
         assert _palette_pixels(views, rgb) > 50, f"UAV {i}'s colour is not in the 3-D views"
+    # every plot (right, the layout's bands at 1280 × 800) shows its lines, not a legend alone:
+    # far more pixels of each series' colour than its legend dot has
+    from zswarm.world.recording import PLOTS
+
+    rgb = np.asarray(img, dtype=int)
+    bands = [(40, 185), (185, 332), (332, 480), (480, 627)]
+    for (top, bottom), (name, series, _) in zip(bands, PLOTS):
+        plot = rgb[top:bottom, 775:]
+        for path, _, colour in series:
+            if len(set(colour)) == 1:
+                continue  # a grey: the viewer's own frames and text are grey too
+            n = int((np.abs(plot - np.array(colour)).max(axis=2) < 30).sum())
+            assert n > 100, f"{name}: {path} drawn with {n} pixels of its colour"
