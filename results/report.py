@@ -635,6 +635,8 @@ def _provenance_lines(p: dict | None) -> list[str]:
 
 
 SUMMARY_KEYS = records.HEADLINE_KEYS
+#: the flight's own length, shown right after duration_s (the longest it could be)
+FLIGHT_KEYS = ("flight_time_s", "sim_time_s")
 
 
 def _refusal_lines(run_dir: Path) -> list[str]:
@@ -695,11 +697,15 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
     if sc.description.strip():
         lines += [sc.description.strip(), ""]
     values = run.summary if run.summary is not None else _metrics_summary(run, m, mu if mu is not None else float("nan"), window)
-    keys = list(SUMMARY_KEYS) + [
-        k for k in ("sim_time_s", "phase_reached", "alive_final") if k in values and k not in SUMMARY_KEYS
-    ]
+    keys = list(SUMMARY_KEYS)
+    # the flight's own length beside the longest it was allowed (a border ends a run sooner)
+    keys[keys.index("duration_s") + 1 : keys.index("duration_s") + 1] = [k for k in FLIGHT_KEYS if k not in SUMMARY_KEYS]
+    keys += [k for k in ("phase_reached", "alive_final") if k in values and k not in keys]
     held = bool(values.get("heading_held"))
     labels = {
+        "duration_s": "duration_s (the longest flocking time allowed [s]; a UAV at the border ends the run sooner)",
+        "flight_time_s": "flight_time_s (how long this flight flocked [s])",
+        "sim_time_s": "sim_time_s (simulated time, take-off and hover included [s])",
         "order_steady_state_moving": f"order_steady_state_moving (the headline: μ̄ of ψ over the velocities, {_window_label(window)})",
         "order_steady_state": f"order_steady_state (μ̄ over the physical headings{': the start alignment, no heading turned' if held else ''})",
     }

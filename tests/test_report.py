@@ -275,6 +275,11 @@ def test_the_steady_state_window_is_the_one_used(finished):
     md = write_report(finished).read_text()
     assert "order_steady_state_moving (the headline: μ̄ of ψ over the velocities, all 8 s of flocking (shorter than 100 s))" in md
     assert "over all 8 s of flocking" in md
+    # the flight's own length stands right after the longest allowed, not only the latter
+    rows = [line for line in md.splitlines() if line.startswith("| duration_s") or line.startswith("| flight_time_s")]
+    assert len(rows) == 2 and rows[0].startswith("| duration_s (the longest") and rows[1].endswith(f"| {s['flight_time_s']} |"), (
+        rows
+    )
     # the report's own μ̄ from metrics.csv (for runs without a summary) is the world's
     run = read_run(finished)
     assert run.metrics is not None
@@ -335,7 +340,7 @@ def test_a_run_that_did_not_finish_is_reported_from_what_is_there(tmp_path):
     first = md.split("\n\n")[1]
     assert first.startswith("> **This run did not finish**") and "t = 9 s" in first
     assert "RuntimeError: the physics server went away" in md and "logs/world.log: Traceback" in md
-    assert "| sim_time_s | 9.0 |" in md and "| phase_reached | flock |" in md
+    assert "| sim_time_s (simulated time, take-off and hover included [s]) | 9.0 |" in md and "| phase_reached | flock |" in md
     assert re.search(r"all [1-7]\.\d s of flocking \(shorter than 100 s\)", md)
     for name in figure_names("png"):
         assert (out / name).stat().st_size > 10_000, name
