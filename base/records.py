@@ -126,7 +126,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     complete: bool
     provenance: dict[str, Any] | None = None  # who made the run: zswarm.provenance.provenance() of the world process
     # measured by the world process on its wall clock (world/latency.py); absent in process
-    late_ticks: int | None = None  # control instants whose reference came after reference_deadline_s, or never
+    late_ticks: int | None = None  # real time: reference after reference_deadline_s, or never; lockstep: gone on without it
     control_instants: int | None = None
     reference_latency_p50_ms: float | None = None  # sensor frame published → reference received
     reference_latency_p99_ms: float | None = None

@@ -1,10 +1,17 @@
-"""Sensor-to-reference latency and late ticks, on the world's wall clock.
+"""Sensor-to-reference latency and late ticks.
 
 At each agent's control instant the world publishes its sensor frame; the agent's
 reference for that instant comes back some wall time later. The node notes both ends
-here. A control instant whose reference arrives more than ``deadline_s`` after its frame,
-or never, is a **late tick** (in real time the UAV then flies on its previous reference;
-in lockstep the world waited for it, up to the tick timeout).
+here: the latency percentiles are on the world's wall clock, in both paces.
+
+A **late tick** is a control instant whose UAV flew on without its reference:
+
+- real time: the reference arrived more than ``deadline_s`` (wall clock) after its frame,
+  or never (the UAV flies on its previous reference meanwhile);
+- lockstep: the world waits for every reference, so wall time never makes one late (a
+  loaded machine only makes the run slower); lateness is counted in simulated time: an
+  instant is late when the world stopped waiting for it without its reference (its
+  tick timeout passed, or its agent was gone), :meth:`ReplyClock.unanswered`.
 """
 
 from __future__ import annotations
@@ -17,8 +24,9 @@ import numpy as np
 class ReplyClock:
     """Frame-sent and reference-received times per (agent, tick) [s, monotonic]."""
 
-    def __init__(self, deadline_s: float):
+    def __init__(self, deadline_s: float, lockstep: bool = False):
         self.deadline_s = deadline_s
+        self.lockstep = lockstep  # late in sim time (unanswered), never by the wall clock
         self._sent: dict[tuple[int, int], float] = {}
         self._latency = array("d")  # [s], one per answered instant
         self.instants = 0  # control instants whose frame went out
@@ -35,7 +43,13 @@ class ReplyClock:
             return
         lat = t - t_sent
         self._latency.append(lat)
-        if lat > self.deadline_s:
+        if lat > self.deadline_s and not self.lockstep:
+            self.late += 1
+
+    def unanswered(self, agent: int, tick: int) -> None:
+        """lockstep: the world stopped waiting for (agent, tick) without its reference (the
+        tick timeout, or the agent gone): a late tick (an answer after it is not counted)."""
+        if self._sent.pop((agent, tick), None) is not None:
             self.late += 1
 
     def expire(self, now: float) -> None:
@@ -53,7 +67,9 @@ class ReplyClock:
         """``late_ticks``, ``control_instants``, ``reference_latency_p50_ms``,
         ``reference_latency_p99_ms``, at wall time ``now`` (the end of the run)."""
         lat = np.frombuffer(self._latency, dtype=float) if len(self._latency) else None
-        late = self.late + sum(1 for t in self._sent.values() if now - t > self.deadline_s)  # never answered
+        late = self.late
+        if not self.lockstep:  # never answered (lockstep: counted as the world gave up on each)
+            late += sum(1 for t in self._sent.values() if now - t > self.deadline_s)
         return {
             "late_ticks": late,
             "control_instants": self.instants,

@@ -180,7 +180,7 @@ class ZenohLink:
         # answers that came while the world waited for an earlier instant's: (kind, sender, tick) → message
         self._early: dict[tuple[str, int, int], Reference | RadioPacket] = {}
         self.guard = AnswerGuard(n, terrain_extent_m)  # every answer checked against the frames sent
-        self.clock = ReplyClock(deadline_s)
+        self.clock = ReplyClock(deadline_s, lockstep=lockstep)
         self.max_behind_s = 0.0  # realtime: the most sim time fell behind the wall clock [s]
         self._warn_behind_s = 1.0  # the next lag that is logged (doubling: 1, 2, 4 … s)
 
@@ -258,6 +258,7 @@ class ZenohLink:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 log.warning("tick %d: no answer from agents %s", tick, sorted(waiting))
+                self._gave_up(tick, want - set(refs))
                 return list(refs.values()), list(pkts.values()), waiting
             try:
                 kind, msg, t_arrived = self.inbox.q.get(timeout=min(remaining, 0.1))
@@ -271,7 +272,14 @@ class ZenohLink:
                 pkts[msg.sender] = msg
             else:
                 early[(kind, msg.sender, msg.tick)] = msg
+        if not self.stop.is_set():
+            self._gave_up(tick, want - set(refs))  # agents gone: their instants went without a reference
         return list(refs.values()), list(pkts.values()), set()
+
+    def _gave_up(self, tick: int, agents: set[int]) -> None:
+        """lockstep: the world goes on without these agents' references for ``tick`` (late ticks, in sim time)."""
+        for i in agents:
+            self.clock.unanswered(i, tick)
 
     def arrivals(self) -> tuple[list[Reference], list[RadioPacket]]:
         refs, pkts = [], []
