@@ -51,6 +51,7 @@ def test_a_uav_reaching_the_border_ends_the_run():
     assert s2.ended_by == "duration" and s2.arena_exit_t_s is None
 
 
+@pytest.mark.integration
 def test_a_start_wider_than_the_arena_is_refused():
     """300 UAVs at 6 m start up to ±51 m from the centre, beyond the flown safety area: the run
     would end at take-off. It is bad input (one line, exit 2), unless the border is removed."""

@@ -91,6 +91,7 @@ def test_the_floor_sinks_at_2_m_per_s_once_nobody_is_in_the_way_and_stale_trajec
     assert not b.yielding.any() and np.all(np.isinf(b.rx_t))
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("avoid", [False, True])
 def test_two_quadrotors_flown_head_on_collide_without_it_and_pass_with_it(avoid):
     flat = generate_dunes(1, extent_m=60, resolution=1.0, max_height=0.0)

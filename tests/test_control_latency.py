@@ -61,6 +61,7 @@ def fly_and_time_effects(sc: Scenario, link) -> tuple[WorldCore, list[float]]:
     return core, delays
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("latency", [0.0, 0.01, 0.03])
 def test_in_lockstep_every_answer_takes_effect_its_latency_after_its_instant(latency):
     sc = small(control_latency_s=latency)
@@ -72,6 +73,7 @@ def test_in_lockstep_every_answer_takes_effect_its_latency_after_its_instant(lat
     np.testing.assert_allclose(delays, latency, atol=1e-9)
 
 
+@pytest.mark.integration
 def test_in_real_time_an_answer_that_arrives_early_is_held_until_its_latency_has_passed():
     sc = small(control_latency_s=0.03, pace="realtime")
     core, delays = fly_and_time_effects(sc, AnswersOnArrival(sc))
@@ -79,12 +81,14 @@ def test_in_real_time_an_answer_that_arrives_early_is_held_until_its_latency_has
     assert max(delays) == pytest.approx(0.03, abs=1e-9)
 
 
+@pytest.mark.integration
 def test_in_real_time_a_late_answer_takes_effect_when_it_arrives():
     sc = small(control_latency_s=0.0, pace="realtime")
     _, delays = fly_and_time_effects(sc, AnswersOnArrival(sc))
     np.testing.assert_allclose(delays, 0.01, atol=1e-9)  # no latency to wait for: the step after the instant
 
 
+@pytest.mark.integration
 def test_the_latency_changes_the_flight_but_not_its_determinism():
     runs = {}
     for latency in (0.0, 0.02, 0.02):

@@ -132,6 +132,7 @@ def test_reset_when_flocking_restarts():
     assert len(resets) == 2
 
 
+@pytest.mark.integration
 def test_a_run_goes_on_when_the_controller_fails(tmp_path):
     f = tmp_path / "flaky.py"
     f.write_text(
@@ -280,6 +281,7 @@ def test_read_metrics_drops_a_row_caught_mid_write_and_types_text_columns(tmp_pa
     assert len(empty) == 0 and empty.dtype["phase"].kind == "U"
 
 
+@pytest.mark.integration
 def test_an_agent_process_imports_no_heavy_library():
     import subprocess
     import sys

@@ -31,6 +31,7 @@ def hovering():
     sw.close()
 
 
+@pytest.mark.integration
 def test_hover_holds_altitude_within_10_cm(hovering):
     trace = _fly(hovering, 20.0)
     z = np.array([pos[:, 2] for pos, _, _ in trace])
@@ -40,6 +41,7 @@ def test_hover_holds_altitude_within_10_cm(hovering):
     assert hovering.crashes == []
 
 
+@pytest.mark.integration
 def test_5_m_step_settles_without_overshoot_and_respects_the_speed_limit(hovering):
     lim = hovering.tracker.limits
     hovering.set_goals(slice(None), np.array([[0.0, 0.0, 10.0], [15.0, 0.0, 5.0]]), np.array([0.0, 1.0]))
@@ -67,6 +69,7 @@ def test_heading_reference_is_tracked(hovering):
     assert np.abs(np.array([pos[:, 2] for pos, _, _ in trace]) - 5.0).max() < 0.1
 
 
+@pytest.mark.integration
 def test_take_off_from_the_ground_and_uav_collision_is_recorded():
     af = Airframe()
     starts = np.array([[0.0, 0.0, af.half_extents[2] + 0.005], [3.0, 0.0, af.half_extents[2] + 0.005]])
@@ -216,6 +219,7 @@ def test_mpc_response_respects_speed_acceleration_and_jerk_limits():
     assert v[:, 0].min() >= -1e-6
 
 
+@pytest.mark.integration
 def test_a_steady_wind_offset_is_integrated_away(hovering):
     """MRS Se3Controller's world integrator: a steady wind pushes the UAV off its reference
     at first (the drag is not known to the controller), then the integral takes it back."""

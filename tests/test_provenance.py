@@ -33,6 +33,7 @@ def test_provenance_names_the_version_the_libraries_and_the_machine():
     assert provenance()["machine"]["hostname"] != "changed"
 
 
+@pytest.mark.integration
 def test_the_commit_is_the_checkout_zswarm_is_imported_from():
     head = _head(source_dir())
     p = provenance()
@@ -41,10 +42,12 @@ def test_the_commit_is_the_checkout_zswarm_is_imported_from():
         assert len(head) == 40 and isinstance(p["git_dirty"], bool)
 
 
+@pytest.mark.integration
 def test_outside_a_checkout_there_is_no_commit(tmp_path):
     assert git_commit(tmp_path) == (None, None)
 
 
+@pytest.mark.integration
 def test_a_copy_inside_another_checkout_does_not_take_its_commit(tmp_path):
     """zswarm installed (not editable) into a venv that sits inside someone else's git
     checkout: that checkout's commit is not zswarm's."""
@@ -114,6 +117,7 @@ def test_scenario_json_with_provenance_still_loads():
         from_json(msgspec.json.encode(tree))
 
 
+@pytest.mark.integration
 def test_version_flag_prints_the_provenance():
     res = zswarm_cli("--version")
     assert res.returncode == 0, res.stderr

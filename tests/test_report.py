@@ -61,6 +61,7 @@ def test_figure_names_keep_the_png_contract():
         figure_names("jpg")
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_every_figure_in_every_format(finished, fmt):
     md = write_report(finished, fmt).read_text()
@@ -80,6 +81,7 @@ def test_every_figure_in_every_format(finished, fmt):
         assert "![" not in md
 
 
+@pytest.mark.integration
 def test_each_uav_has_the_recording_colour_in_the_figures(finished):
     write_report(finished, "svg")
     hexes = ["#" + "".join(f"{int(c):02x}" for c in rgb) for rgb in uav_colours(N)]
@@ -90,6 +92,7 @@ def test_each_uav_has_the_recording_colour_in_the_figures(finished):
     assert "#d62728" not in (finished / "trajectories_xy.svg").read_text()
 
 
+@pytest.mark.integration
 def test_the_steady_state_window_is_the_one_used(finished):
     s = json.loads((finished / "summary.json").read_text())
     assert s["order_window_s"] == 8.0  # a short run: all of its flocking, not 100 s
@@ -105,6 +108,7 @@ def test_the_steady_state_window_is_the_one_used(finished):
     assert mu == pytest.approx(s["order_steady_state_moving"], abs=1e-6)
 
 
+@pytest.mark.integration
 def test_report_md_carries_the_provenance_and_says_the_run_finished(finished):
     md = write_report(finished).read_text()
     p = json.loads((finished / "summary.json").read_text())["provenance"]
@@ -114,6 +118,7 @@ def test_report_md_carries_the_provenance_and_says_the_run_finished(finished):
     assert "did not finish" not in md and "What the logs say" not in md
 
 
+@pytest.mark.integration
 def test_distances_and_speed_from_the_trajectory_match_metrics_csv(finished):
     run = read_run(finished)
     m, tr = run.metrics, run.traj
@@ -138,6 +143,7 @@ def test_phase_spans_cover_each_tick():
     assert all(a[2] == pytest.approx(b[1]) for a, b in zip(spans, spans[1:]))  # no gaps
 
 
+@pytest.mark.integration
 def test_a_run_that_did_not_finish_is_reported_from_what_is_there(tmp_path):
     out = tmp_path / "killed"
     _fly(out, until_s=9.0)  # stopped a few seconds into its 8 s of flocking
@@ -179,6 +185,7 @@ def test_a_run_killed_before_its_first_tick(tmp_path):
     assert not any((out / f).exists() for f in FIGURES)
 
 
+@pytest.mark.integration
 def test_a_stale_figure_is_removed(tmp_path, finished):
     out = tmp_path / "copy"
     shutil.copytree(finished, out)
@@ -189,6 +196,7 @@ def test_a_stale_figure_is_removed(tmp_path, finished):
     assert (out / "order.png").exists() and (out / "speed.png").exists()
 
 
+@pytest.mark.integration
 def test_cli_format_option(finished):
     res = zswarm("report", finished, "--format", "svg")
     assert res.returncode == 0, res.stderr
@@ -197,6 +205,7 @@ def test_cli_format_option(finished):
     assert bad.returncode == 2 and "jpg" in bad.stderr
 
 
+@pytest.mark.integration
 def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_path):
     """`zswarm report RUN --wait S`, as the compose and Kubernetes report jobs run it: a
     summary older than the command and than the folder's scenario.json (a previous flight

@@ -90,6 +90,7 @@ def test_command_reference_checks_every_sample():
     assert command_reference(0, *_sample(9, gid), known) == (None, "unknown_publisher")
 
 
+@pytest.mark.integration
 def test_world_takes_commands_only_for_external_uavs_once_per_period():
     """In process: UAV 0 flown from outside goes where the commands say; UAV 1's agent flies it."""
     sc = Scenario.load(None, agents=2, seed=3, duration_s=12.0, hover_s=1.0, record=False, external_control=(0,))
@@ -227,6 +228,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     )
 
 
+@pytest.mark.integration
 def test_run_rejects_ros2_flags_without_ros2():
     res = subprocess.run(
         [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--ros2-control", "0"], capture_output=True, text=True

@@ -471,6 +471,7 @@ def test_decode_pose_stamped_rejects_nan_and_zero_quaternions():
         m.decode_pose_stamped(zero)
 
 
+@pytest.mark.integration
 def test_importing_zswarm_ros2_loads_neither_rosbags_nor_zenoh():
     code = (
         "import sys, zswarm.ros2, zswarm.ros2.rmw, zswarm.ros2.messages; "

@@ -39,6 +39,7 @@ def flock_start(summary) -> float:
     return events_of(summary, "flocking_started")[0].t
 
 
+@pytest.mark.integration
 def test_a_silent_agent_hovers_lands_and_recovers_on_time():
     # one UAV: a silenced agent's UAV hovers where it is, and a flock flying into it would
     # crash (the others cannot see a silent agent): this test is about the timing
@@ -149,6 +150,7 @@ def test_gnss_outage_and_jump_start_and_end_on_time():
     assert ends == {"gnss-outage duration=2.0 agent=1", "gnss-jump dx=4.0 dy=-3.0 dz=0.0 duration=1.0 agent=2"}
 
 
+@pytest.mark.integration
 def test_radio_faults_partition_heal_and_degrade():
     # every agent on air at every instant, all at once: what each hears is easy to say
     sc = small(
@@ -221,6 +223,7 @@ def test_reference_gate_rejects_garbage_clamps_the_ceiling_and_ignores_non_agent
         core.close()
 
 
+@pytest.mark.integration
 def test_the_same_seed_gives_the_same_ticks_and_summary():
     sc = small(
         agents=5,
@@ -244,6 +247,7 @@ def _dict(s):
     return msgspec.to_builtins(s)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("law", ["paper", "flown"])
 def test_2d_mode_flies_one_common_altitude(law):
     # the law's altitude alone: the MPC's collision avoidance climbs over a conflict on
@@ -271,6 +275,7 @@ def test_failsafe_control_values_are_what_files_show():
     assert str(EventKind.FAILSAFE_HOVER) == "failsafe_hover"
 
 
+@pytest.mark.integration
 def test_at_1_hz_each_neighbour_is_heard_once_a_second_at_its_phase():
     sc = small(agents=5, radio_hz=1.0, wifi={"distance_loss_ref_m": 0.0}, gnss={"sigma": 0.0})
     core, link, _ = fly(sc, 20.0)
@@ -288,6 +293,7 @@ def test_at_1_hz_each_neighbour_is_heard_once_a_second_at_its_phase():
     assert 0.35 <= s.neighbour_age_mean_s <= 0.65
 
 
+@pytest.mark.integration
 def test_uvdar_swapped_ids_come_at_the_configured_rate_and_after_the_latency():
     sc = small(sensing="uvdar", agents=5, duration_s=15.0, uvdar={"id_swap_rate": 0.1, "latency_s": 0.2})
     core, link, _ = fly(sc, 20.0)
@@ -297,6 +303,7 @@ def test_uvdar_swapped_ids_come_at_the_configured_rate_and_after_the_latency():
     assert s.uvdar_reported > 2000 and abs(rate - 0.1) < 4 * sigma + 0.01  # others may not be visible to swap with
 
 
+@pytest.mark.integration
 def test_uvdar_phantoms_come_at_the_configured_rate():
     sc = small(sensing="uvdar", agents=4, duration_s=10.0, uvdar={"false_rate_hz": 2.0})
     core, _, _ = fly(sc, 12.0)
@@ -308,6 +315,7 @@ def test_uvdar_phantoms_come_at_the_configured_rate():
     assert core0.summary(1.0).uvdar_phantoms == 0
 
 
+@pytest.mark.integration
 def test_uvdar_range_bias_persists_while_the_geometry_holds():
     """Hovering UAVs, no range noise: each pair's relative range error is one constant
     (its persistent bias), frame after frame; without bias it is zero."""
@@ -372,6 +380,7 @@ def test_uvdar_measurements_reach_the_agent_after_the_processing_latency():
     assert ages.size > 100 and ages.min() >= 0.25 - 1e-6 and ages.max() < 0.25 + 0.2 + 0.11
 
 
+@pytest.mark.integration
 def test_one_uav_left_flying_gives_no_order_value():
     """ψ of one UAV is always 1: with fewer than two flying in μ̄'s window there is no
     order value, the summary says why, and the terminal summary warns."""
@@ -391,6 +400,7 @@ def test_one_uav_left_flying_gives_no_order_value():
     assert "order (flock)       n/a" in text and "warning: no order value" in text
 
 
+@pytest.mark.integration
 def test_the_summary_reports_the_flock_centre_and_both_orders():
     sc = Scenario.load(agents=4, duration_s=20.0, hover_s=1.0, record=False)
     _, s = run_inprocess(sc)
