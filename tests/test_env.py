@@ -3,7 +3,6 @@ actions fly the UAVs as the flat spaces say, and it leaves nothing running."""
 
 from __future__ import annotations
 
-import subprocess
 import threading
 
 import numpy as np
@@ -17,6 +16,8 @@ from zswarm.agent.controller import Observation  # noqa: E402
 from zswarm.config import Scenario  # noqa: E402
 from zswarm.env import SwarmParallelEnv, spaces  # noqa: E402
 from zswarm.env.rewards import RewardState, flocking_reward  # noqa: E402
+
+from conftest import processes_mentioning  # noqa: E402
 
 
 def _scenario(n: int = 3, duration: float = 8.0) -> Scenario:
@@ -139,7 +140,7 @@ def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
     env.close()
     assert env._run is None
     parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=False), num_cycles=5)
-    leftover = subprocess.run(["pgrep", "-f", "zswarm.env.fly"], capture_output=True, text=True).stdout.split()
+    leftover = processes_mentioning("zswarm.env.fly")  # this test's only: never another run's on the machine
     assert not leftover, f"episode processes left running: {leftover}"
 
 

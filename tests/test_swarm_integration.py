@@ -14,7 +14,7 @@ import pytest
 
 from zswarm import records
 
-from conftest import processes_mentioning, read_summary, wait_for, zswarm
+from conftest import child_pids, cmdline, processes_mentioning, read_summary, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -299,8 +299,8 @@ def test_forked_agents_fly_what_execd_agents_fly(tmp_path):
         if mode == "fork":
             log3 = out / "logs" / "agent-3.log"
             assert wait_for(lambda log3=log3: log3.exists() and "up (" in log3.read_text(), 120)
-            # a forked agent keeps the server's command line (its name, comm, is its own): the server is the first
-            z = min(processes_mentioning("zswarm.launch.zygote"))
+            # the fork server is this launcher's child (its forked agents, keeping its command line, are the server's)
+            (z,) = [c for c in child_pids(proc.pid) if "zswarm.launch.zygote" in cmdline(c)]
             assert len(os.listdir(f"/proc/{z}/task")) == 1  # single-threaded while its children fly
             children = [int(c) for c in open(f"/proc/{z}/task/{z}/children").read().split()]
             assert len(children) == 4 and all(os.getpgid(c) == c for c in children)  # each its own group
