@@ -112,13 +112,27 @@ def wait_for(predicate, timeout: float, interval: float = 0.1) -> bool:
     return predicate()
 
 
-def require(why: str, *, tools: tuple[str, ...] = (), modules: tuple[str, ...] = (), root: bool = False) -> None:
+def tool(name: str) -> str | None:
+    """The command ``name`` on PATH or beside this interpreter (a venv's, not activated), or None."""
+    return shutil.which(name) or shutil.which(name, path=os.path.dirname(sys.executable))
+
+
+def require(
+    why: str,
+    *,
+    tools: tuple[str, ...] = (),
+    modules: tuple[str, ...] = (),
+    root: bool = False,
+    given: dict[str, bool] | None = None,
+) -> None:
     """Skip the test in one line naming what is missing for ``why`` (a command on PATH, an
-    importable module, root), or fail when ``ZSWARM_REQUIRE_TOOLS=1``."""
-    missing = [t for t in tools if shutil.which(t) is None]
+    importable module, root, or any of ``given``'s names whose value is False), or fail
+    when ``ZSWARM_REQUIRE_TOOLS=1``."""
+    missing = [t for t in tools if tool(t) is None]
     missing += [f"the Python module {m}" for m in modules if importlib.util.find_spec(m) is None]
     if root and os.geteuid() != 0:
         missing.append("root")
+    missing += [name for name, ok in (given or {}).items() if not ok]
     if not missing:
         return
     msg = f"{why} needs {', '.join(missing)}"
@@ -142,7 +156,7 @@ def wait_flocking(run_dir: Path, proc: subprocess.Popen, timeout: float = 90) ->
     assert wait_for(flocking, timeout), proc.stderr.read() if proc.poll() is not None and proc.stderr else "no flocking"
 
 
-__all__ = ["zswarm", "read_summary", "processes_mentioning", "child_pids", "cmdline", "wait_for", "require", "signal"]
+__all__ = ["zswarm", "read_summary", "processes_mentioning", "child_pids", "cmdline", "wait_for", "require", "tool", "signal"]
 
 
 # -- markers ------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ import zenoh
 from zswarm.wire.messages import Reference
 from zswarm.wire.session import client_config
 
-from conftest import read_summary, wait_flocking
+from conftest import read_summary, require, wait_flocking
 
 pytestmark = pytest.mark.integration
 
@@ -82,6 +82,7 @@ def test_auth_keeps_strangers_out_and_agents_to_their_own_keys(tmp_path):
 def test_tls_endpoints_with_a_generated_certificate(tmp_path):
     """zswarm run --tls: a throw-away CA signs the router's certificate; every process
     connects over tls/ trusting that CA; a client that does not trust it gets no session."""
+    require("a throw-away CA and router certificate (--tls)", tools=("openssl",))
     run_dir = tmp_path / "run"
     proc = _start_run(run_dir, 2, 6, "--tls")
     try:

@@ -19,7 +19,7 @@ from zswarm.launch import auth
 from zswarm.launch.processes import free_port
 from zswarm.wire.session import ACCEPT_PENDING, ACCEPT_TIMEOUT_MS, client_config
 
-from conftest import read_summary, wait_flocking, wait_for
+from conftest import read_summary, require, wait_flocking, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -71,6 +71,7 @@ def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
     with no credentials, a wrong password or no CA, as the first did; every process re-links
     over it and no UAV lands. On main the restarted router had no --auth-config: a stranger
     got a session, the processes presenting credentials were refused and every UAV landed."""
+    require("a throw-away CA and router certificate (--tls)", tools=("openssl",))
     run_dir = tmp_path / "run"
     n = 2
     proc = subprocess.Popen(
@@ -172,6 +173,7 @@ def test_tls_alone_authenticates_no_client(tmp_path):
     anything, so a process with neither credentials nor the CA gets a session through a
     TLS proxy that checks nothing (the CA file protects the clients from a false router,
     never the router from a client). With --auth the same proxy gets nothing."""
+    require("a throw-away CA and router certificate (--tls)", tools=("openssl",))
     tls_env = auth.make_tls(tmp_path / "tls")
     creds = auth.make(tmp_path / "auth", "r1", 1)
     ctx = ssl.create_default_context()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import processes_mentioning, read_summary, wait_flocking, wait_for, zswarm
+from conftest import processes_mentioning, read_summary, require, wait_flocking, wait_for, zswarm
 
 # real runs, all but the last few (records.write on a full tmpfs, the bad --out): started processes
 pytestmark = pytest.mark.integration
@@ -230,6 +230,7 @@ def test_zswarm_report_does_not_rebuild_the_summary_of_a_run_still_going(run_dir
 @pytest.fixture
 def small_disk(tmp_path):
     """A 96 kB tmpfs: a run fills it within seconds of flight."""
+    require("a small tmpfs (mount)", tools=("mount", "umount"), root=True)
     mnt = tmp_path / "disk"
     mnt.mkdir()
     res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mnt)], capture_output=True, text=True)

@@ -6,12 +6,15 @@ import os
 import pytest
 from netns import Hosts, leftovers
 
-from conftest import read_summary, wait_for, zswarm
+from conftest import read_summary, require, wait_for, zswarm
 
-pytestmark = [
-    pytest.mark.integration,
-    pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root (CI runs as root)"),
-]
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(autouse=True)
+def _hosts_possible():
+    """Namespaces, veth pairs and iptables rules: root and iproute2/iptables (.ci/run installs them)."""
+    require("network namespaces as hosts", tools=("ip", "iptables"), root=True)
 
 
 def test_router_mesh_across_three_hosts(tmp_path):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import processes_mentioning, read_summary, wait_for, zswarm
+from conftest import processes_mentioning, read_summary, require, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -208,11 +208,14 @@ def _palette_pixels(img, colour) -> int:
 
 def test_web_viewer_renders_in_headless_chromium(recorded, tmp_path):
     """The web viewer on 127.0.0.1 in a network namespace with only loopback; one command:
-    unshare -n sh -c 'ip link set lo up; zswarm view RUN --web --port 9290 & ...'
+    unshare -rn sh -c 'ip link set lo up; zswarm view RUN --web --port 9290 & ...'
     (tests/tools/viewer_shot.py, which also makes docs/figures/viewer.png)."""
-    assert shutil.which("chromium"), "chromium is not installed (.ci/run installs Debian's package)"
     sys.path.insert(0, str(TOOLS))
-    from viewer_shot import viewer_shot
+    from viewer_shot import loopback_namespace_possible, viewer_shot
+
+    chromium = bool(shutil.which("chromium") or shutil.which("chromium-browser"))  # .ci/run installs Debian's
+    require("the web viewer in headless Chromium", tools=("curl", "ip", "unshare"), given={"chromium": chromium})
+    require("the web viewer in a loopback-only namespace", given={"unshare -rn (user namespaces)": loopback_namespace_possible()})
 
     shot = tmp_path / "viewer.png"
     res = viewer_shot(recorded, shot, port=9290, wait=30)

@@ -2,7 +2,7 @@
 
     python tests/tools/browser_shot.py URL OUT.png [--wait 25]
 
-Run it inside ``unshare -n`` (loopback only): Chromium starts with every background
+Run it inside ``unshare -rn`` (loopback only): Chromium starts with every background
 networking feature off and a fresh profile.
 """
 

@@ -2,9 +2,10 @@
 
     python tests/tools/viewer_shot.py RUN_DIR OUT.png [--port 9290] [--wait 30]
 
-One command, as a user would run it: ``unshare -n sh -c 'ip link set lo up; zswarm view
+One command, as a user would run it: ``unshare -rn sh -c 'ip link set lo up; zswarm view
 RUN --web --port P & ...; browser_shot.py URL OUT'`` (the web viewer page reaches for
-outside hosts: here it cannot). docs/figures/viewer.png is made with it.
+outside hosts: here it cannot). ``-r``: a user namespace of its own, so that it needs no
+root where unprivileged user namespaces are allowed. docs/figures/viewer.png is made with it.
 """
 
 from __future__ import annotations
@@ -31,7 +32,15 @@ URL=$(grep -o 'http://127.0.0.1:{port}[^ ]*' {tmp}/view.out)
 {sys.executable} {TOOLS / "browser_shot.py"} "$URL" {out} --wait {wait} {extra}
 kill $VIEWER 2>/dev/null || true
 """
-        return subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True, text=True, timeout=600)
+        return subprocess.run(["unshare", "-rn", "sh", "-c", script], capture_output=True, text=True, timeout=600)
+
+
+def loopback_namespace_possible() -> bool:
+    """Can this user make the network namespace viewer_shot runs in (``unshare -rn``)?"""
+    try:
+        return subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=30).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return False
 
 
 if __name__ == "__main__":
