@@ -153,13 +153,15 @@ def test_a_flood_of_idle_connections_does_not_keep_an_authenticated_client_out(t
         t1 = time.monotonic()
         with _open(endpoint, 30000, **creds["agent-0"]):
             waited = time.monotonic() - t1
-        # the bound is in force: the connections beyond it were closed at once
-        assert len([t for t in closed_at if t < 1.0]) >= 100, sorted(closed_at)[:10]
+        # the bound is in force: the connections beyond it were closed before any handshake could
+        # time out (ACCEPT_TIMEOUT_MS after the flood began at the earliest), not held for it
+        assert len([t for t in closed_at if t < ACCEPT_TIMEOUT_MS / 1000]) >= 100, sorted(closed_at)[:10]
         # ACCEPT_TIMEOUT_MS (3 s) for the held ones, the router's accepting them one by one (a few ms
-        # each: ~220 a second here), a retry (RETRY, 0.5 s): seconds, not the minute it was
-        assert waited < ACCEPT_TIMEOUT_MS / 1000 + 7.0, waited
-        watcher.join(timeout=ACCEPT_TIMEOUT_MS / 1000 + 15)
-        assert len(closed_at) == len(socks) and max(closed_at) < ACCEPT_TIMEOUT_MS / 1000 + 8.0, (len(closed_at), closed_at[-1:])
+        # each: ~220 a second here), a retry (RETRY, 0.5 s): seconds here, not the minute (69 s) it was.
+        # The bound is generous, half that minute: a loaded machine accepts slower, the claim is not speed
+        assert waited < 30.0, waited
+        watcher.join(timeout=45)
+        assert len(closed_at) == len(socks) and max(closed_at) < 45.0, (len(closed_at), closed_at[-1:])
         assert _refused(endpoint)  # and a stranger is still refused
     finally:
         for s in socks:

@@ -244,4 +244,7 @@ def test_lockstep_refuses_an_id_outside_the_run_and_counts_it(tmp_path):
 def test_a_flood_of_references_for_far_future_ticks_does_not_slow_real_time(attacked):
     s, sent = attacked
     assert _kind(s, "reference_tick") == sent["flood"] == 50_000
-    assert s["real_time_factor"] > 0.8  # was 0.09
+    # the world's CPU, not the wall clock (a loaded machine slows any real-time run): the whole
+    # flight under its simulated time, so one core keeps real time; the flood once held the
+    # world at 0.09x real time, busy all the while (over 10 s of CPU per simulated second)
+    assert s["world_cpu_s"] < s["sim_time_s"], (s["world_cpu_s"], s["sim_time_s"])

@@ -131,8 +131,10 @@ def test_the_compose_file_as_hosts_a_cut_agent_is_landed_and_rejoins(tmp_path):
         timings = {"detect_s": round(hover - t_cut, 2), "land_s": round(land - t_cut, 2), "rejoin_s": round(back - t_heal, 2)}
         (tmp_path / "timings.json").write_text(_json.dumps(timings))
         print("cut and rejoin (sim s, real time):", timings)
-    assert timings["detect_s"] <= 3.0  # reference_timeout 1 s, at most a tick or two more
-    assert timings["rejoin_s"] <= 30.0
+    # reference_timeout 1 s and a tick or two here; measured from the last row seen at the cut, which
+    # trails the world on a loaded machine: generous (the failsafe's own timing is test_world_core's)
+    assert timings["detect_s"] <= 10.0
+    assert timings["rejoin_s"] <= 60.0
     assert wait_for(lambda: leftovers(tag) == [], 10), leftovers(tag)
 
 

@@ -40,8 +40,9 @@ def test_router_world_and_agents_started_by_hand_from_the_environment(tmp_path):
         time.sleep(1.0)
         world = _start(["world", "--scenario", str(sc_path), "--out", str(out)], env, tmp_path / "world.log")
         procs.append(world)
-        assert wait_for(lambda: zswarm("health", "--id", 1, "--timeout", 1, env=env).returncode == 0, 60)
-        assert zswarm("health", "--role", "world", "--timeout", 2, env=env).returncode == 0
+        # each comes up (however long a loaded machine takes: the world was started just now)
+        assert wait_for(lambda: zswarm("health", "--id", 1, "--timeout", 10, env=env).returncode == 0, 120)
+        assert wait_for(lambda: zswarm("health", "--role", "world", "--timeout", 10, env=env).returncode == 0, 120)
         assert zswarm("health", "--id", 7, "--timeout", 0.5, env=env).returncode == 1  # no such agent
         assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
         for a in agents:

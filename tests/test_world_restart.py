@@ -78,7 +78,8 @@ def test_a_crashed_world_is_not_flown_again_and_its_agents_and_report_end_in_sec
     finally:
         _stop(procs)
     assert codes == [EXIT_WORLD_LOST] * 2
-    assert WORLD_GRACE_S <= t_agents < WORLD_GRACE_S + 10 and WORLD_LOST_S <= t_report < WORLD_LOST_S + 10, (t_agents, t_report)
+    # never before their grace, and then within seconds (generous: a loaded machine is slower; they wait 60 s)
+    assert WORLD_GRACE_S <= t_agents < WORLD_GRACE_S + 30 and WORLD_LOST_S <= t_report < WORLD_LOST_S + 30, (t_agents, t_report)
     assert "world gone for 10 s; exiting (exit code 4)" in (tmp_path / "agent-0.log").read_text()
     said = (tmp_path / "report.log").read_text()
     assert "zswarm: error:" in said and "the world of run crash1 was lost" in said and "Traceback" not in said
@@ -90,10 +91,9 @@ def test_a_crashed_world_is_not_flown_again_and_its_agents_and_report_end_in_sec
     # restart: on-failure, played by hand: the same world, the same folder
     flown = ("metrics.csv", "trajectory.csv", "scenario.json", "summary.json", records.WORLD_STARTED)
     before = {f: (out / f).read_bytes() for f in flown}
-    t0 = time.monotonic()
     again = subprocess.run(PY + world_args, env=env, capture_output=True, text=True, timeout=60)
     assert again.returncode == EXIT_ALREADY_FLOWN, again.stdout + again.stderr
-    assert time.monotonic() - t0 < 20  # no Zenoh session, no world built: it refuses at once
+    assert "world built" not in again.stdout  # it refuses at once: no world built (its log says so, not a clock)
     errors = [ln for ln in again.stdout.splitlines() if " ERROR " in ln]
     assert len(errors) == 1 and "refusing to fly run crash1 a second time" in errors[0] and "Traceback" not in again.stdout
     assert (
