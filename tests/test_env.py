@@ -135,11 +135,12 @@ def test_the_process_graph_and_in_process_give_the_same_first_50_steps():
 
 @pytest.mark.integration
 def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
-    env = SwarmParallelEnv(_scenario(), in_process=False)
+    """Seven episodes (each reset is a new process graph): two UAVs, not three, is enough for the API."""
+    env = SwarmParallelEnv(_scenario(n=2), in_process=False)
     parallel_api_test(env, num_cycles=8)
     env.close()
     assert env._run is None
-    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(), in_process=False), num_cycles=5)
+    parallel_seed_test(lambda: SwarmParallelEnv(_scenario(n=2), in_process=False), num_cycles=5)
     leftover = processes_mentioning("zswarm.env.fly")  # this test's only: never another run's on the machine
     assert not leftover, f"episode processes left running: {leftover}"
 

@@ -89,7 +89,8 @@ def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
 
 
 def test_router_restart_agents_reconnect(run_dir):
-    res = zswarm("run", "-n", 3, "--duration", 40, "--hover", 2, "--fault", "t=14 router-restart down=2", "--out", run_dir, "-q")
+    # back in ~2.5 s of sim time (16.6 s here): flocking to 30.8 s leaves 14 s to fly on after it
+    res = zswarm("run", "-n", 3, "--duration", 24, "--hover", 2, "--fault", "t=14 router-restart down=2", "--out", run_dir, "-q")
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["complete"]

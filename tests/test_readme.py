@@ -117,7 +117,10 @@ def test_the_quick_start_summary_is_what_the_main_job_prints():
 @pytest.mark.integration
 def test_the_readme_controller_command_flies_nine_uavs_as_written(tmp_path):
     """`zswarm run --controller path/to/mylaw.py:Centroid --set controller.params.gain=0.3`,
-    the README's own command, with the README's own file: nine UAVs fly it to the end."""
+    the README's own command, with the README's own file: nine UAVs fly it to the end. Its
+    --duration 160 is cut to 30 s here (a later --duration wins): what the summary shows of
+    this law (closed up, aligned by its start, not flocking) holds from 30 s on, in a quarter
+    of the time."""
     code = re.search(
         r"```python\n(import numpy as np\nfrom zswarm.agent.controller import Command, Controller\n.*?)```", README, re.S
     )
@@ -126,10 +129,11 @@ def test_the_readme_controller_command_flies_nine_uavs_as_written(tmp_path):
     law = tmp_path / "mylaw.py"
     law.write_text(code.group(1))
     args = cmd.group(1).replace("path/to/mylaw.py", str(law)).split()
-    r = zswarm("run", *args, "-q", "--no-record", "--out", tmp_path / "run", timeout=600)
+    assert "--duration" in args  # the README's, overridden by the one after it
+    r = zswarm("run", *args, "--duration", 30, "-q", "--no-record", "--out", tmp_path / "run", timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     s = read_summary(tmp_path / "run")
-    assert s["agents"] == 9 and s["complete"] and s["collisions"] == 0 and s["crashed_agents"] == []
+    assert s["agents"] == 9 and s["duration_s"] == 30 and s["complete"] and s["collisions"] == 0 and s["crashed_agents"] == []
     assert s["order_valid"] and s["controller_errors"] == 0
     assert "warning" not in r.stdout
     # a law that holds its heading and closes up without moving on: the headline says it did not flock

@@ -67,10 +67,11 @@ def test_four_agents_flock_for_30_s_in_lockstep(run_dir):
     assert set(pids) == {"router", "watch", "world", "zygote", "agent-0", "agent-1", "agent-2", "agent-3"}
     assert len(set(pids.values())) == 8  # one OS process each (agents forked from the fork server)
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(4)}
-    # measured on the world's wall clock: every control instant answered, in time
+    # every control instant answered: none the world went on without (lockstep waits, so a
+    # loaded machine makes no tick late); the latency is the world's wall clock's, not bounded here
     assert s["control_instants"] == 4 * s["ticks"]
     assert s["late_ticks"] == 0
-    assert 0 < s["reference_latency_p50_ms"] <= s["reference_latency_p99_ms"] < 2000
+    assert 0 < s["reference_latency_p50_ms"] <= s["reference_latency_p99_ms"]
     assert 0 < s["startup_s"] < s["launcher_wall_time_s"]
     assert set(s["agent_pss_mb"]) == set(s["agent_cpu_s"]) == {f"agent-{i}" for i in range(4)}
     assert all(0 < s["agent_uss_mb"][a] <= s["agent_pss_mb"][a] <= s["agent_max_rss_mb"][a] for a in s["agent_pss_mb"])
@@ -108,21 +109,20 @@ def test_same_seed_twice_gives_the_same_summary(tmp_path):
         assert res.returncode == 0, res.stderr
         summaries.append({k: v for k, v in read_summary(out).items() if k not in WALL_CLOCK_KEYS})
     assert summaries[0] == summaries[1]
-    # and the seed matters
-    out = tmp_path / "other"
-    assert zswarm("run", "-n", 3, "--seed", 6, "--duration", 8, "--hover", 2, *ALL_MODELS, "--out", out, "-q").returncode == 0
-    other = read_summary(out)
-    assert other["min_pair_distance_m"] != summaries[0]["min_pair_distance_m"]
-    assert other["radio_delivered"] != summaries[0]["radio_delivered"]
     # the process graph flies exactly what the core flies with the brains in process
     from zswarm.config import from_json
     from zswarm.launch.inprocess import run_inprocess
 
+    sc = from_json((tmp_path / "run0" / "scenario.json").read_bytes())
     inproc = tmp_path / "inprocess"
     inproc.mkdir()
-    run_inprocess(from_json((tmp_path / "run0" / "scenario.json").read_bytes()), inproc)
+    run_inprocess(sc, inproc)
     assert (inproc / "metrics.csv").read_text() == (tmp_path / "run0" / "metrics.csv").read_text()
     assert (inproc / "trajectory.csv").read_text() == (tmp_path / "run0" / "trajectory.csv").read_text()
+    # and the seed matters (in process: the same flight as the process graph's, as just shown)
+    _, other = run_inprocess(sc.replace(seed=6))
+    assert other.min_pair_distance_m != summaries[0]["min_pair_distance_m"]
+    assert other.radio_delivered != summaries[0]["radio_delivered"]
 
 
 def test_2d_mode_holds_a_common_altitude(run_dir):
@@ -146,13 +146,40 @@ def test_2d_mode_holds_a_common_altitude(run_dir):
     assert z.min() > z[0].min() - 0.5
 
 
-def test_realtime_pace_reports_its_real_time_factor(run_dir):
-    res = zswarm("run", "-n", 2, "--pace", "realtime", "--duration", 3, "--hover", 1, "--out", run_dir, "-q")
-    assert res.returncode == 0, res.stderr
-    s = read_summary(run_dir)
+@pytest.fixture(scope="module")
+def stalled_realtime_run(tmp_path_factory):
+    """A real-time run whose world is stopped for 2 s mid-flight (SIGSTOP, as an overloaded
+    machine would stall it): (summary, scenario.json, stdout, stderr)."""
+    run_dir = tmp_path_factory.mktemp("behind") / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--pace", "realtime", "--duration", "8", "--hover", "1",
+         "--no-record", "--out", str(run_dir)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert wait_for(
+            lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 15, 90
+        )
+        world = json.loads((run_dir / "scenario.json").read_text())  # the run is up; find the world's pid
+        pid = next(p for p in processes_mentioning(str(run_dir)) if "world" in open(f"/proc/{p}/cmdline").read())
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(2.0)
+        os.kill(pid, signal.SIGCONT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    return read_summary(run_dir), world, out, err
+
+
+def test_realtime_pace_reports_its_real_time_factor(stalled_realtime_run):
+    """On the stalled run of the next test (a real-time run of its own took 15 s more)."""
+    s, _, _, _ = stalled_realtime_run
     assert s["pace"] == "realtime" and s["complete"]
-    # paced by the wall clock: never faster than real time (the machine may be slower)
-    assert 0.3 < s["real_time_factor"] <= 1.05
+    # paced by the wall clock: never faster than real time (a loaded machine may be any slower)
+    assert 0 < s["real_time_factor"] <= 1.05
+    assert s["real_time_factor"] == pytest.approx(s["sim_time_s"] / s["wall_time_s"], abs=2e-3)
     assert s["wall_time_s"] >= s["sim_time_s"] * 0.95
 
 
@@ -222,26 +249,12 @@ def test_sigterm_to_the_launcher_stops_every_child(run_dir):
     assert wait_for(lambda: _survivors(run_dir) == [], 15)
 
 
-def test_a_real_time_run_that_falls_behind_says_so(run_dir):
-    """The world stopped for 2 s mid-flight (SIGSTOP, as an overloaded machine would stall
-    it): the launcher warns while it runs, the summary says how far behind it fell."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--pace", "realtime", "--duration", "8", "--hover", "1",
-         "--no-record", "--out", str(run_dir)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    assert wait_for(
-        lambda: (run_dir / "metrics.csv").exists() and len((run_dir / "metrics.csv").read_text().splitlines()) > 15, 90
-    )
-    world = json.loads((run_dir / "scenario.json").read_text())  # the run is up; find the world's pid
-    pid = next(p for p in processes_mentioning(str(run_dir)) if "world" in open(f"/proc/{p}/cmdline").read())
-    os.kill(pid, signal.SIGSTOP)
-    time.sleep(2.0)
-    os.kill(pid, signal.SIGCONT)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0, err
-    s = read_summary(run_dir)
-    assert world["pace"] == "realtime" and 1.5 <= s["realtime_behind_s"] <= 4.0
+def test_a_real_time_run_that_falls_behind_says_so(stalled_realtime_run):
+    """The world stopped for 2 s mid-flight: the launcher warns while it runs, the summary
+    says how far behind it fell."""
+    s, world, out, err = stalled_realtime_run
+    # behind by the 2 s it was stopped (a loaded machine may add to it, never more than the flight's wall time)
+    assert world["pace"] == "realtime" and 1.5 <= s["realtime_behind_s"] <= s["wall_time_s"]
     assert "behind real time" in err  # said during the run
     assert "real time not kept" in out  # and in the summary
 

@@ -232,15 +232,15 @@ def test_the_same_seed_gives_the_same_ticks_and_summary():
         wind={"speed": 2.5},
         wifi={"loss": 0.2, "delay_ms": 50.0, "jitter_ms": 20.0},
     )
-    a_rows = fly(sc, 30.0)[2]
-    b_rows = fly(sc, 30.0)[2]
+    a_core, _, a_rows = fly(sc, 30.0)
+    b_core, _, b_rows = fly(sc, 30.0)
     assert len(a_rows) == 150 and a_rows == b_rows
-    c_rows = fly(msgspec.structs.replace(sc, seed=4), 30.0)[2]
-    assert c_rows != a_rows  # a different seed is a different flight
-    s1 = run_inprocess(sc)[1]
-    s2 = run_inprocess(sc)[1]
+    # and the summaries of those two flights (not two more flights of their own)
+    s1, s2 = a_core.summary(1.0), b_core.summary(1.0)
     strip = ("wall_time_s", "real_time_factor", "wall_breakdown_s")
     assert {k: v for k, v in _dict(s1).items() if k not in strip} == {k: v for k, v in _dict(s2).items() if k not in strip}
+    c_rows = fly(msgspec.structs.replace(sc, seed=4), 10.0)[2]
+    assert c_rows != a_rows[: len(c_rows)]  # a different seed is a different flight, from its first 10 s on
 
 
 def _dict(s):
