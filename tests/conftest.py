@@ -181,8 +181,10 @@ def pytest_collection_modifyitems(config, items):
 def pytest_sessionstart(session):
     # this process's provenance (git, once, cached) before any unit test runs, so that
     # none of them is the one to start git
-    from zswarm.provenance import provenance
-
+    try:
+        from zswarm.provenance import provenance
+    except ImportError:  # zswarm not installed: collecting the tests says so
+        return
     provenance()
 
 
