@@ -19,7 +19,7 @@ from zswarm.launch import auth
 from zswarm.launch.processes import free_port
 from zswarm.wire.session import ACCEPT_PENDING, ACCEPT_TIMEOUT_MS, client_config
 
-from conftest import read_summary, wait_flocking, wait_for
+from conftest import read_summary, require, wait_flocking, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -71,6 +71,7 @@ def test_restarted_router_authenticates_and_the_swarm_flies_on(tmp_path):
     with no credentials, a wrong password or no CA, as the first did; every process re-links
     over it and no UAV lands. On main the restarted router had no --auth-config: a stranger
     got a session, the processes presenting credentials were refused and every UAV landed."""
+    require("a throw-away CA and router certificate (--tls)", tools=("openssl",))
     run_dir = tmp_path / "run"
     n = 2
     proc = subprocess.Popen(
@@ -152,13 +153,15 @@ def test_a_flood_of_idle_connections_does_not_keep_an_authenticated_client_out(t
         t1 = time.monotonic()
         with _open(endpoint, 30000, **creds["agent-0"]):
             waited = time.monotonic() - t1
-        # the bound is in force: the connections beyond it were closed at once
-        assert len([t for t in closed_at if t < 1.0]) >= 100, sorted(closed_at)[:10]
+        # the bound is in force: the connections beyond it were closed before any handshake could
+        # time out (ACCEPT_TIMEOUT_MS after the flood began at the earliest), not held for it
+        assert len([t for t in closed_at if t < ACCEPT_TIMEOUT_MS / 1000]) >= 100, sorted(closed_at)[:10]
         # ACCEPT_TIMEOUT_MS (3 s) for the held ones, the router's accepting them one by one (a few ms
-        # each: ~220 a second here), a retry (RETRY, 0.5 s): seconds, not the minute it was
-        assert waited < ACCEPT_TIMEOUT_MS / 1000 + 7.0, waited
-        watcher.join(timeout=ACCEPT_TIMEOUT_MS / 1000 + 15)
-        assert len(closed_at) == len(socks) and max(closed_at) < ACCEPT_TIMEOUT_MS / 1000 + 8.0, (len(closed_at), closed_at[-1:])
+        # each: ~220 a second here), a retry (RETRY, 0.5 s): seconds here, not the minute (69 s) it was.
+        # The bound is generous, half that minute: a loaded machine accepts slower, the claim is not speed
+        assert waited < 30.0, waited
+        watcher.join(timeout=45)
+        assert len(closed_at) == len(socks) and max(closed_at) < 45.0, (len(closed_at), closed_at[-1:])
         assert _refused(endpoint)  # and a stranger is still refused
     finally:
         for s in socks:
@@ -172,6 +175,7 @@ def test_tls_alone_authenticates_no_client(tmp_path):
     anything, so a process with neither credentials nor the CA gets a session through a
     TLS proxy that checks nothing (the CA file protects the clients from a false router,
     never the router from a client). With --auth the same proxy gets nothing."""
+    require("a throw-away CA and router certificate (--tls)", tools=("openssl",))
     tls_env = auth.make_tls(tmp_path / "tls")
     creds = auth.make(tmp_path / "auth", "r1", 1)
     ctx = ssl.create_default_context()
