@@ -943,7 +943,7 @@ def split_text(s: dict) -> str:
     t, gap, link = s.get("first_split_t_s"), s.get("group_gap_m"), s.get("group_link_m")
     groups = s.get("groups_final") or 0
     if t is None and gap is None:
-        return "   (one group: no two UAVs farther apart than the link distance)" if groups == 1 and link else ""
+        return f"   (one group: each UAV within {link:.1f} m of another of it)" if groups == 1 and link else ""
     text = f"   the flock split into {groups} groups" if groups > 1 else "   the flock split, and joined again"
     text += "" if t is None else f", first at t={t:.1f} s"
     if gap is not None:
