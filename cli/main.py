@@ -140,6 +140,11 @@ def _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_
     multiple=True,
     help="the ROS side's router (rmw_zenohd), repeatable  [default: the run's own router]",
 )
+@click.option(
+    "--ros2-strict-publishers",
+    is_flag=True,
+    help="relay only commands from publishers in the ROS graph with rmw_zenoh's GIDs and rising sequence numbers",
+)
 @scenario_options
 def run(
     scenario_file,
@@ -154,6 +159,7 @@ def run(
     ros2_control,
     ros2_belief,
     ros2_connect,
+    ros2_strict_publishers,
     wifi_burst,
     wifi_partition,
     uvdar_cameras,
@@ -177,7 +183,7 @@ def run(
     """
     from zswarm.launch import api  # import late: --help stays fast
 
-    bridge_args = _ros2_args(ros2, ros2_domain, ros2_control, ros2_belief, ros2_connect, auth, tls)
+    bridge_args = _ros2_args(ros2, ros2_domain, ros2_control, ros2_belief, ros2_connect, auth, tls, ros2_strict_publishers)
     control = _id_list(ros2_control, "--ros2-control") if ros2_control else ()
     try:
         src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
@@ -262,11 +268,13 @@ def _id_list(text: str, flag: str) -> tuple[int, ...]:
     return ids
 
 
-def _ros2_args(ros2, domain, control, belief, connect, auth, tls) -> list[str] | None:
+def _ros2_args(ros2, domain, control, belief, connect, auth, tls, strict_publishers=False) -> list[str] | None:
     """``zswarm run``'s --ros2* flags as the bridge's options; None without --ros2."""
     if not ros2:
-        if control or belief or connect or domain:
-            raise click.UsageError("--ros2-domain, --ros2-control, --ros2-belief and --ros2-connect need --ros2")
+        if control or belief or connect or domain or strict_publishers:
+            raise click.UsageError(
+                "--ros2-domain, --ros2-control, --ros2-belief, --ros2-connect and --ros2-strict-publishers need --ros2"
+            )
         return None
     if auth or tls:
         raise click.UsageError("--ros2 does not work with --auth or --tls yet (the bridge has no credentials)")
@@ -275,6 +283,8 @@ def _ros2_args(ros2, domain, control, belief, connect, auth, tls) -> list[str] |
         args += ["--control", ",".join(str(i) for i in _id_list(control, "--ros2-control"))]
     if belief:
         args.append("--belief")
+    if strict_publishers:
+        args.append("--strict-publishers")
     for e in connect:
         args += ["--ros2-connect", e]
     return args
@@ -761,9 +771,28 @@ def world(scenario_path, connect, listen, run_id, out, record_path):
 )
 @click.option("--belief", is_flag=True, help="/uav<i>/odom is the agent's GNSS fix, not the truth")
 @click.option(
+    "--strict-publishers",
+    is_flag=True,
+    help="relay only commands from publishers in the ROS graph with rmw_zenoh's GIDs (XXH3 of their token) and rising "
+    "sequence numbers  [default: any sample with rmw_zenoh's attachment, as rmw_zenoh itself]",
+)
+@click.option(
     "--record", "record_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="write what it did here (JSON)"
 )
-def ros2_cmd(connect, run_id, scenario_path, ros_connect, domain, namespace, reliability, depth, control, belief, record_path):
+def ros2_cmd(
+    connect,
+    run_id,
+    scenario_path,
+    ros_connect,
+    domain,
+    namespace,
+    reliability,
+    depth,
+    control,
+    belief,
+    strict_publishers,
+    record_path,
+):
     """Show a run to ROS 2 over rmw_zenoh: odometry, references, /tf, the order and /clock, and
     let ROS 2 fly the UAVs the run gives it (docs/ros2.md). Ends when the run's world does."""
     import re
@@ -809,6 +838,7 @@ def ros2_cmd(connect, run_id, scenario_path, ros_connect, domain, namespace, rel
         depth=depth,
         control=_id_list(control, "--control") if control else (),
         belief=belief,
+        strict_publishers=strict_publishers,
     )
     try:
         sys.exit(bridge_main(sc, endpoints, opts, ros, record_path))

@@ -17,11 +17,23 @@ topic                      type                           what
 =========================  =============================  ====================================
 
 and, for the UAVs of ``control`` (the run's ``external_control``), subscribes to
-``<ns>/uav<i>/cmd_reference`` (geometry_msgs/msg/PoseStamped, frame ``world``): a sample
-with a valid attachment from a publisher whose liveliness token the graph shows, newer
-than that publisher's last, becomes a reference on ``keys.command`` for the world, which
-checks it as it checks any (flying, at most one per control period, over the terrain).
-Anything else is counted, by reason, and dropped. Stamps are sim time [s]; lengths [m].
+``<ns>/uav<i>/cmd_reference`` (geometry_msgs/msg/PoseStamped, frame ``world``). What it
+takes is what rmw_zenoh's own subscription takes (``rmw_subscription_data.cpp``: a sample
+with an attachment): a sample no larger than :data:`MAX_COMMAND_BYTES` (checked before a
+byte is copied), with a well-formed 33-byte attachment, a PoseStamped in frame ``world``.
+With ``strict_publishers`` it also requires what rmw_zenoh does not: the publisher's
+liveliness token in the graph, its GID = XXH3(token), and a sequence number above that
+publisher's last (checked before the payload is decoded). A sample taken becomes a
+reference on ``keys.command`` for the world, which checks it as it checks any (flying,
+over the terrain) and, of those that arrive within one control period, takes the latest.
+Anything else is counted, by reason, and dropped. For a UAV flown from ROS, ``reference``
+shows the last command relayed, stamped with the tick from which the world flies it, not
+the agent's reference (which the world ignores).
+
+Stamps [s]: sim time, as ``/clock`` gives it (``use_sim_time``). A stamp of zero or of
+:data:`WALL_CLOCK_STAMP_S` or more (wall-clock time: a node not on sim time) means "now": it
+is restamped with the sim time of the last tick the bridge saw, and counted
+(``commands_restamped``: ``zero``, ``wall_clock``). Lengths [m].
 
 Two sessions: one to the run's router (``connect``), one to the ROS side (``ros_connect``:
 rmw_zenohd's router, by default ``tcp/localhost:7447``), or one for both when they are the
@@ -57,8 +69,15 @@ NODE_NAME = "zswarm_bridge"
 DEFAULT_ROS_CONNECT = ("tcp/localhost:7447",)  # rmw_zenohd's default listen endpoint
 ROS_CONNECT_TIMEOUT_MS = 10_000  # how long the bridge looks for the ROS side's router
 WORLD_FRAME = "world"
-#: the reasons a cmd_reference sample is dropped by the bridge (the world counts its own)
-DROP_REASONS = ("malformed_attachment", "unknown_publisher", "stale", "bad_message", "wrong_frame")
+#: the reasons a cmd_reference sample is dropped by the bridge (the world counts its own);
+#: unknown_publisher and stale only with strict_publishers
+DROP_REASONS = ("malformed_attachment", "unknown_publisher", "stale", "bad_message", "wrong_frame", "too_large")
+#: the largest cmd_reference sample decoded [bytes] (a PoseStamped in frame "world" is 84 bytes
+#: of CDR): a larger one is dropped as ``too_large`` before it is copied.
+MAX_COMMAND_BYTES = msgs.MAX_POSE_STAMPED_BYTES
+#: a stamp at or above this [s] is wall-clock time (the epoch's 10^7 s was 1970-04-26; a run's
+#: sim time never gets there, and the world refuses a reference stamped there)
+WALL_CLOCK_STAMP_S = 1.0e7
 
 
 @dataclass(frozen=True)
@@ -73,6 +92,8 @@ class BridgeOptions:
     depth: int = 10
     control: tuple[int, ...] = ()
     belief: bool = False
+    #: also require the publisher's token in the graph, GID = XXH3(token) and rising sequence numbers
+    strict_publishers: bool = False
 
     def qos(self) -> rmw.QoS:
         rel = rmw.RELIABILITY_BEST_EFFORT if self.reliability == "best_effort" else rmw.RELIABILITY_RELIABLE
@@ -102,14 +123,16 @@ class _Endpoint:
 @dataclass
 class BridgeStats:
     """What the bridge did: samples published per topic kind, cmd_reference samples received,
-    forwarded to the world and dropped (by reason)."""
+    forwarded to the world (restamped, by kind of stamp) and dropped (by reason)."""
 
     published: Counter = field(default_factory=Counter)
     commands_received: int = 0
     commands_forwarded: int = 0
     commands_dropped: Counter = field(default_factory=Counter)
+    commands_restamped: Counter = field(default_factory=Counter)
     truth_ticks: int = 0
     bad_inputs: int = 0
+    strict_publishers: bool = False
 
     def as_dict(self) -> dict:
         return {
@@ -118,6 +141,8 @@ class BridgeStats:
             "commands_received": self.commands_received,
             "commands_forwarded": self.commands_forwarded,
             "commands_dropped": {r: self.commands_dropped[r] for r in DROP_REASONS if self.commands_dropped[r]},
+            "commands_restamped": {k: self.commands_restamped[k] for k in RESTAMP_KINDS if self.commands_restamped[k]},
+            "strict_publishers": self.strict_publishers,
             "bad_inputs": self.bad_inputs,
         }
 
@@ -165,27 +190,68 @@ class KnownPublishers:
         return None
 
 
-def command_reference(
-    uav: int, payload: bytes, attachment: bytes | None, known: KnownPublishers
-) -> tuple[Reference | None, str | None]:
-    """A cmd_reference sample for UAV ``uav`` → (the world's Reference, None), or (None, why dropped)."""
+#: the kinds of stamp the bridge replaces with "now" (BridgeStats.commands_restamped)
+RESTAMP_KINDS = ("zero", "wall_clock")
+
+
+def command_time(stamp: float, now: float) -> tuple[float, str | None]:
+    """The sim time [s] a cmd_reference stamped ``stamp`` [s] is given, ``now`` being the sim
+    time of the last tick seen: ``(now, "zero")`` for a zero stamp, ``(now, "wall_clock")`` for
+    one at or above :data:`WALL_CLOCK_STAMP_S`, else the stamp itself (sim time; a negative
+    one is 0) and None."""
+    if stamp == 0.0:
+        return now, "zero"
+    if stamp >= WALL_CLOCK_STAMP_S:
+        return now, "wall_clock"
+    return max(stamp, 0.0), None
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the bridge makes of one cmd_reference sample: the world's Reference, or why it was
+    dropped; and, when its stamp was replaced by "now", the kind of stamp (:data:`RESTAMP_KINDS`)."""
+
+    ref: Reference | None
+    why: str | None = None
+    restamped: str | None = None
+
+
+def check_command(
+    uav: int, payload: bytes, attachment: bytes | None, known: KnownPublishers | None = None, now: float = 0.0
+) -> Command:
+    """A cmd_reference sample for UAV ``uav``, checked in this order: its size, its attachment,
+    (with ``known``, strict publishers) its publisher and sequence number, then its payload is
+    decoded and its frame checked. ``now``: the sim time of the last tick seen [s]."""
+    if len(payload) > MAX_COMMAND_BYTES:
+        return Command(None, "too_large")
     if attachment is None:
-        return None, "malformed_attachment"
+        return Command(None, "malformed_attachment")
     try:
         seq, _stamp_ns, gid = rmw.parse_attachment(attachment)
     except ValueError:
-        return None, "malformed_attachment"
+        return Command(None, "malformed_attachment")
+    if known is not None:
+        why = known.check(uav, gid, seq)
+        if why is not None:
+            return Command(None, why)
     try:
         pose = msgs.decode_pose_stamped(payload)
     except ValueError:
-        return None, "bad_message"
-    if pose.frame_id not in (WORLD_FRAME, ""):
-        return None, "wrong_frame"
-    why = known.check(uav, gid, seq)
-    if why is not None:
-        return None, why
+        return Command(None, "bad_message")
+    if pose.frame_id != WORLD_FRAME:  # an empty frame_id too: docs/ros2.md
+        return Command(None, "wrong_frame")
+    t, restamped = command_time(pose.t, now)
     p = pose.position
-    return Reference(uav, 0, max(pose.t, 0.0), (float(p[0]), float(p[1]), float(p[2])), float(pose.yaw)), None
+    return Command(Reference(uav, 0, t, (float(p[0]), float(p[1]), float(p[2])), float(pose.yaw)), None, restamped)
+
+
+def command_reference(
+    uav: int, payload: bytes, attachment: bytes | None, known: KnownPublishers | None = None, now: float = 0.0
+) -> tuple[Reference | None, str | None]:
+    """A cmd_reference sample for UAV ``uav`` → (the world's Reference, None), or (None, why
+    dropped): :func:`check_command`; ``known`` None takes any publisher (rmw_zenoh's rule)."""
+    c = check_command(uav, payload, attachment, known, now)
+    return c.ref, c.why
 
 
 class Bridge:
@@ -195,7 +261,12 @@ class Bridge:
         self.sc, self.zs, self.ros, self.opts = sc, zs, ros, opts
         self.run = keys.check_run_id(sc.run_id)
         self.n = sc.agents
-        self.stats = BridgeStats()
+        # every piece of state the callbacks use, before anything is declared
+        self._lock = threading.Lock()  # the callbacks' publishing and counting
+        self.stats = BridgeStats(strict_publishers=opts.strict_publishers)
+        self._now = 0.0  # sim time of the last tick seen [s]
+        self._controlled = frozenset(opts.control)
+        self._commanded: dict[int, Reference] = {}  # the last command relayed for each ROS-flown UAV
         self.zid = str(ros.zid())
         self._next_id = 0
         self._tokens: list[zenoh.LivelinessToken] = []
@@ -213,14 +284,13 @@ class Bridge:
         self.clock = self._publisher("/clock", msgs.CLOCK)
         self.command_pubs = {i: zs.declare_publisher(keys.command(self.run, i)) for i in opts.control}
         topics = {opts.topic(f"uav{i}/cmd_reference"): i for i in opts.control}
-        self.known = KnownPublishers(opts.domain_id, topics)
-        if topics:
+        self.known = KnownPublishers(opts.domain_id, topics) if opts.strict_publishers else None
+        if topics and self.known is not None:
             self._subs.append(
                 ros.liveliness().declare_subscriber(f"{rmw.ADMIN_SPACE}/{opts.domain_id}/**", self.known.on_token, history=True)
             )
         for topic, i in topics.items():
             self._subscription(topic, msgs.POSE_STAMPED, self._on_command(i))
-        self._lock = threading.Lock()  # the callbacks' publishing and counting
 
     # -- declaring ---------------------------------------------------------------------
 
@@ -274,9 +344,15 @@ class Bridge:
         st = truth.states
         frames = [msgs.Transform(truth.t, WORLD_FRAME, f"uav{i}", st["position"][i], st["quaternion"][i]) for i in range(len(st))]
         with self._lock:
+            self._now = truth.t
             self.stats.truth_ticks += 1
             self.clock.put(msgs.clock(truth.t))
             self._count("clock")
+            # a ROS-flown UAV's reference: the command the world flies from this tick on
+            for i, ref in self._commanded.items():
+                if i < len(st) and st["flying"][i]:
+                    self.reference[i].put(msgs.pose_stamped(truth.t, ref.position, ref.heading, frame_id=WORLD_FRAME))
+                    self._count("reference")
             if not self.opts.belief:
                 for i in range(min(len(st), self.n)):
                     self.odom[i].put(
@@ -309,6 +385,8 @@ class Bridge:
         ref = decode_reference(sample.payload.to_bytes())
         if not 0 <= ref.sender < self.n or keys.agent_id_of(sample.key_expr) != ref.sender:
             raise ValueError("a reference whose sender does not match its key")
+        if ref.sender in self._controlled:  # the world ignores it: /uav<i>/reference shows the command
+            return
         with self._lock:
             self.reference[ref.sender].put(msgs.pose_stamped(ref.t, ref.position, ref.heading, frame_id=WORLD_FRAME))
             self._count("reference")
@@ -320,18 +398,26 @@ class Bridge:
 
     def _on_command(self, uav: int) -> Callable[[zenoh.Sample], None]:
         def cb(sample: zenoh.Sample) -> None:
-            att = sample.attachment.to_bytes() if sample.attachment is not None else None
             try:
-                ref, why = command_reference(uav, sample.payload.to_bytes(), att, self.known)
+                if len(sample.payload) > MAX_COMMAND_BYTES:  # sized, not copied
+                    c = Command(None, "too_large")
+                elif sample.attachment is not None and len(sample.attachment) != rmw.ATTACHMENT_SIZE:
+                    c = Command(None, "malformed_attachment")
+                else:
+                    att = sample.attachment.to_bytes() if sample.attachment is not None else None
+                    c = check_command(uav, sample.payload.to_bytes(), att, self.known, self._now)
             except Exception as e:  # never raise into a zenoh callback
-                ref, why = None, "bad_message"
+                c = Command(None, "bad_message")
                 log.warning("cmd_reference for uav%d: %r", uav, e)
             with self._lock:
                 self.stats.commands_received += 1
-                if ref is None:
-                    self.stats.commands_dropped[why] += 1
+                if c.ref is None:
+                    self.stats.commands_dropped[c.why] += 1
                     return
-                self.command_pubs[uav].put(ref.encode())
+                if c.restamped is not None:
+                    self.stats.commands_restamped[c.restamped] += 1
+                self.command_pubs[uav].put(c.ref.encode())
+                self._commanded[uav] = c.ref
                 self.stats.commands_forwarded += 1
 
         return cb
@@ -390,7 +476,9 @@ def run_bridge(
         log.info(
             "bridging run %s (%d UAVs) to ROS 2 domain %d, namespace %s, node %s%s",
             run, sc.agents, opts.domain_id, opts.namespace, NODE_NAME,
-            f"; ROS references for UAVs {list(opts.control)}" if opts.control else "",
+            (f"; ROS references for UAVs {list(opts.control)}" + (" (strict publishers)" if opts.strict_publishers else ""))
+            if opts.control
+            else "",
         )  # fmt: skip
         deadline = time.monotonic() + world_wait_s
         try:

@@ -35,6 +35,10 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 TYPES = (ODOMETRY, POSE_STAMPED, TF_MESSAGE, FLOAT64, CLOCK)
 #: the 4-byte encapsulation header of classic little-endian CDR (CDR_LE)
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
+#: the largest PoseStamped :func:`decode_pose_stamped` decodes [bytes]. One in frame ``world``
+#: is 84 bytes (encapsulation 4, stamp 8, frame_id 4 + 6, padding 6, pose 56); 1 KiB
+#: leaves room for a frame_id of ~950 characters and refuses anything that cannot be a pose.
+MAX_POSE_STAMPED_BYTES = 1024
 
 
 @cache
@@ -246,8 +250,11 @@ class PoseReference:
 
 
 def decode_pose_stamped(data: bytes) -> PoseReference:
-    """geometry_msgs/msg/PoseStamped from CDR; strict: classic CDR (either endianness), a finite
-    position and a non-zero quaternion (normalised here), else ValueError."""
+    """geometry_msgs/msg/PoseStamped from CDR; strict: at most :data:`MAX_POSE_STAMPED_BYTES`,
+    classic CDR (either endianness), a finite position and a non-zero quaternion (normalised
+    here), else ValueError."""
+    if len(data) > MAX_POSE_STAMPED_BYTES:
+        raise ValueError(f"{len(data)} bytes: larger than any PoseStamped decoded here ({MAX_POSE_STAMPED_BYTES})")
     data = bytes(data)
     if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
         raise ValueError(f"not classic CDR (header {data[:4].hex()})")

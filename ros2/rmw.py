@@ -28,6 +28,11 @@ attachment_helpers.cpp (#605)" = rolling #601, and "Switch default durability to
 - the QoS enum values: ros2/rmw jazzy ``c90c29700291eb975688326a31f8915803cf277d`` ``rmw/include/rmw/types.h``
   and ``rmw/include/rmw/time.h:54`` (``RMW_DURATION_INFINITE`` = {9223372036, 854775807})
 
+- ``LB`` = ``rmw_zenoh_cpp/src/detail/liveliness_utils.cpp`` of the newer line that adds a 14th
+  token part: ros2-gbp/rmw_zenoh-release tag ``upstream/0.12.0``
+  (``d24514f0d9f8d898413eae32bb06202f2ac91ecc``; the same code in ``upstream/0.10.5``,
+  ``398ee74c8783196f4ecf10f9449e4641b1240f01``), and ``PB`` = its ``rmw_publisher_data.cpp``
+
 Checked again on the newest Jazzy release tree, rmw_zenoh 0.2.10 (``ros2-gbp/rmw_zenoh-release``
 tag ``upstream/0.2.10``, ``70d155975adf9b2a1a920c02b247d9f2b6e6467f``): every fact below holds
 there, the attachment since 0.2.4 (0.2.0-0.2.3 wrote a labelled layout) and the volatile default
@@ -52,6 +57,14 @@ The facts:
   default enclave ``/`` and namespace ``/`` read ``%`` and ``/chatter`` reads ``%chatter``.
   A part left empty ends the token early (LU:421-434), which receivers reject (LU:501-504): no
   part may be empty. ``zid`` is the session id as Zenoh prints it (LU:477 ``zid.to_string()``).
+- The optional 14th part (LB:161-187 the index, LB:538-560 the spelling, LB:700-734 the parse;
+  rosidl::Buffer support, rmw_zenoh 0.10.5 and 0.12.0, not Jazzy 0.2.x): ``backends:`` then
+  ``<name>:<metadata>`` per buffer backend, sorted by name, joined by ``;``, each field escaped
+  (``%`` -> ``%25``, ``;`` -> ``%3B``, ``:`` -> ``%3A``, ``/`` -> ``%2F``; LB:102-160), e.g.
+  ``backends:cpu:`` (a publisher of a message type with Buffer fields always lists ``cpu``,
+  PB:107-120). Receivers need only the first 13 parts of an endpoint token (LB:686) and read a
+  14th only when it starts with ``backends:`` (LB:702-704). The GID is the hash of the whole
+  token, 14th part included (LB:563-585).
 - Ids (ND:40-51, PD:93-104; CX: ``Data::Data`` sets ``next_entity_id_(0)``, ``get_next_entity_id()``
   returns ``next_entity_id_++``, cited by name, not line): one counter per context, from 0, shared by
   nodes and their entities; a node's token carries its id twice (DM's listener: ``0/0``, its
@@ -73,7 +86,7 @@ from __future__ import annotations
 
 import re
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 ADMIN_SPACE = "@ros2_lv"
@@ -238,11 +251,14 @@ def endpoint_token(
     qos: QoS = QoS(),
     namespace: str = "/",
     enclave: str = "/",
+    backends: Mapping[str, str] | None = None,
 ) -> str:
     """A publisher's (``MP``), subscription's (``MS``), service's or client's liveliness token.
 
     ``topic`` is fully qualified (a leading ``/`` is added if missing) and mangled whole, so
-    ``/chatter`` -> ``%chatter``; the DDS type name and hash follow, then :func:`qos_string`.
+    ``/chatter`` -> ``%chatter``; the DDS type name and hash follow, then :func:`qos_string`;
+    with ``backends`` (buffer backend name -> metadata, newer rmw_zenoh only) a 14th part,
+    :func:`backends_part`.
     """
     if kind == NODE:
         raise ValueError("a node's token is node_token()")
@@ -253,13 +269,60 @@ def endpoint_token(
         mangle(_check_hash(type_hash)),
         qos_string(qos),
     ]
+    if backends:
+        parts.append(backends_part(backends))
     return "/".join(parts)
 
 
-def publisher_token(domain_id, zid, node_id, entity_id, node, topic, type_name, type_hash, qos=QoS(), namespace="/", enclave="/"):
+_BACKEND_ESCAPES = {"%": "%25", ";": "%3B", ":": "%3A", "/": "%2F"}
+_BACKEND_UNESCAPE = re.compile(r"%([0-9A-Fa-f]{2})")
+BACKENDS_PREFIX = "backends:"
+
+
+def _escape_backend_field(text: str) -> str:
+    return "".join(_BACKEND_ESCAPES.get(c, c) for c in text)
+
+
+def _unescape_backend_field(text: str) -> str:
+    return _BACKEND_UNESCAPE.sub(lambda m: chr(int(m[1], 16)), text)
+
+
+def backends_part(backends: Mapping[str, str]) -> str:
+    """The optional 14th token part (LB:538-560): ``backends:`` then ``<name>:<metadata>``
+    sorted by name, joined by ``;``, each field escaped (LB:102-126).
+
+    >>> backends_part({"cpu": ""})
+    'backends:cpu:'
+    """
+    if not backends or any(not name for name in backends):
+        raise ValueError("backends: at least one, each with a name")
+    return BACKENDS_PREFIX + ";".join(
+        f"{_escape_backend_field(name)}:{_escape_backend_field(backends[name])}" for name in sorted(backends)
+    )
+
+
+def parse_backends(part: str) -> dict[str, str] | None:
+    """A 14th token part read back as rmw_zenoh reads it (LB:700-734): name -> metadata, or
+    None when the part is not a ``backends:`` list or lists none."""
+    if not part.startswith(BACKENDS_PREFIX):
+        return None
+    parsed: dict[str, str] = {}
+    for entry in part[len(BACKENDS_PREFIX) :].split(";"):
+        if not entry:
+            continue
+        name, _, metadata = entry.partition(":")
+        name = _unescape_backend_field(name)
+        if name:
+            parsed[name] = _unescape_backend_field(metadata)
+    return parsed or None
+
+
+def publisher_token(
+    domain_id, zid, node_id, entity_id, node, topic, type_name, type_hash, qos=QoS(), namespace="/", enclave="/", backends=None
+):
     """:func:`endpoint_token` for a publisher (``MP``)."""
     return endpoint_token(
-        PUBLISHER, domain_id, zid, node_id, entity_id, node, topic, type_name, type_hash, qos, namespace, enclave
+        PUBLISHER, domain_id, zid, node_id, entity_id, node, topic, type_name, type_hash, qos, namespace, enclave, backends
     )
 
 
@@ -288,10 +351,15 @@ class Token:
     type_name: str | None = None
     type_hash: str | None = None
     qos: str | None = None
+    #: the optional 14th part of newer rmw_zenoh (buffer backend name -> metadata), else None
+    backends: dict[str, str] | None = None
 
 
 def parse_token(token: str) -> Token:
-    """Split a liveliness token as rmw_zenoh's graph cache does (``Entity::make(keyexpr)``)."""
+    """Split a liveliness token as rmw_zenoh's graph cache does (``Entity::make(keyexpr)``):
+    a node's has 9 parts; an endpoint's at least 13 (LB:686): a 14th that starts with
+    ``backends:`` (newer rmw_zenoh) is read into :attr:`Token.backends`, and, as there
+    (LB:700-704), any other part past the 13th is ignored."""
     parts = token.split("/")
     if len(parts) < 9 or parts[0] != ADMIN_SPACE or any(not p for p in parts):
         raise ValueError(f"not an rmw_zenoh liveliness token: {token!r}")
@@ -300,8 +368,8 @@ def parse_token(token: str) -> Token:
         raise ValueError(f"unknown entity kind {kind!r} in {token!r}")
     if kind == NODE and len(parts) != 9:
         raise ValueError(f"a node token has 9 parts: {token!r}")
-    if kind != NODE and len(parts) != 13:
-        raise ValueError(f"an endpoint token has 13 parts: {token!r}")
+    if kind != NODE and len(parts) < 13:
+        raise ValueError(f"an endpoint token has at least 13 parts: {token!r}")
     endpoint = kind != NODE
     return Token(
         domain_id=int(parts[1]),
@@ -316,6 +384,7 @@ def parse_token(token: str) -> Token:
         type_name=demangle(parts[10]) if endpoint else None,
         type_hash=demangle(parts[11]) if endpoint else None,
         qos=parts[12] if endpoint else None,
+        backends=parse_backends(parts[13]) if endpoint and len(parts) > 13 else None,
     )
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 import subprocess
 import sys
 import time
@@ -19,10 +20,25 @@ pytest.importorskip("rosbags")
 
 from zswarm.config import Scenario  # noqa: E402
 from zswarm.launch.inprocess import run_inprocess  # noqa: E402
-from zswarm.launch.ros2bridge import KnownPublishers, command_reference  # noqa: E402
+from zswarm.launch.ros2bridge import (  # noqa: E402
+    MAX_COMMAND_BYTES,
+    WALL_CLOCK_STAMP_S,
+    KnownPublishers,
+    check_command,
+    command_reference,
+    command_time,
+)
 from zswarm.ros2 import messages as msgs  # noqa: E402
 from zswarm.ros2 import rmw  # noqa: E402
-from zswarm.wire.messages import TRUTH_DTYPE, DecodeError, Phase, Reference, Truth, decode_truth  # noqa: E402
+from zswarm.wire.messages import (  # noqa: E402
+    TRUTH_DTYPE,
+    DecodeError,
+    Phase,
+    Reference,
+    Truth,
+    decode_reference,
+    decode_truth,
+)
 
 ZID = "1f2e3d4c5b6a79880123456789abcdef"
 TOPIC = "/uav0/cmd_reference"
@@ -90,6 +106,100 @@ def test_command_reference_checks_every_sample():
     assert command_reference(0, *_sample(9, gid), known) == (None, "unknown_publisher")
 
 
+def test_any_publisher_with_rmw_zenohs_attachment_is_taken_by_default():
+    """rmw_zenoh's own subscription takes any sample with an attachment: so does the bridge
+    without strict publishers (zenoh-ros2-sdk: uuid4 GIDs, numbers from 0, no token needed)."""
+    uuid_gid = bytes(range(16))
+    payload = msgs.pose_stamped(3.0, (1.0, 2.0, 3.0), 0.5, frame_id="world")
+    for seq in (0, 0, 7, 3):  # numbered from 0, repeated, out of order: all taken
+        # zenoh-ros2-sdk's publisher.py _create_attachment: <Q seq, <Q stamp, B len, the GID
+        sdk_att = struct.pack("<QQB", seq, 1_700_000_000_000_000_000, 16) + uuid_gid
+        ref, why = command_reference(0, payload, sdk_att)
+        assert why is None and ref is not None and ref.position == (1.0, 2.0, 3.0)
+    payload, att = _sample(1, uuid_gid)
+    assert command_reference(0, payload, None) == (None, "malformed_attachment")  # no attachment
+    assert command_reference(0, payload, att[:32]) == (None, "malformed_attachment")
+    assert command_reference(0, payload, att + b"\x00") == (None, "malformed_attachment")
+    assert command_reference(0, payload, att[:16] + b"\x0f" + att[17:]) == (None, "malformed_attachment")  # not 16 bytes of GID
+    assert command_reference(0, *_sample(1, uuid_gid, frame="")) == (None, "wrong_frame")  # docs/ros2.md: only "world"
+    assert command_reference(0, *_sample(1, uuid_gid, frame="map")) == (None, "wrong_frame")
+
+
+def test_a_sample_too_large_is_refused_before_anything_else():
+    payload, att = _sample(1, bytes(16))
+    big = payload + bytes(MAX_COMMAND_BYTES)  # a valid PoseStamped and trailing junk, over the cap
+    assert check_command(0, big, att).why == "too_large"
+    assert check_command(0, big, None).why == "too_large"  # the size first: no attachment looked at
+    long_frame = msgs.pose_stamped(3.0, (1.0, 2.0, 3.0), 0.0, frame_id="w" * 900)
+    assert len(long_frame) <= MAX_COMMAND_BYTES
+    assert check_command(0, long_frame, att).why == "wrong_frame"  # under the cap: decoded (and its frame refused)
+    with pytest.raises(ValueError, match="larger than"):
+        msgs.decode_pose_stamped(big)
+
+
+def test_strict_publishers_are_checked_before_the_payload_is_decoded():
+    known = KnownPublishers(0, {TOPIC: 0})
+    garbage = b"\x00\x01\x00\x00" + bytes(8)  # not a PoseStamped
+    att = rmw.attachment(1, 0, bytes(16))
+    assert check_command(0, garbage, att, known).why == "unknown_publisher"  # not "bad_message": never decoded
+    assert check_command(0, garbage, att).why == "bad_message"  # without strict publishers it is decoded
+
+
+def test_strict_publishers_know_the_14_part_tokens_of_newer_rmw_zenoh():
+    """rmw_zenoh 0.10.5/0.12.0 append ``backends:cpu:`` to a Buffer-aware publisher's token;
+    its GID is the hash of the whole 14-part token."""
+    known = KnownPublishers(0, {TOPIC: 0})
+    token = rmw.publisher_token(
+        0, ZID, 0, 5, "commander", TOPIC, msgs.POSE_STAMPED, msgs.type_hash(msgs.POSE_STAMPED), backends={"cpu": ""}
+    )
+    assert token.endswith("/backends:cpu:") and len(token.split("/")) == 14
+    known.update(token, alive=True)
+    gid = rmw.entity_gid(token)
+    assert gid != rmw.entity_gid(token.rsplit("/", 1)[0])
+    assert command_reference(0, *_sample(1, gid), known)[1] is None
+    assert command_reference(0, *_sample(1, rmw.entity_gid(token.rsplit("/", 1)[0])), known)[1] == "unknown_publisher"
+
+
+def test_wall_clock_and_zero_stamps_mean_now():
+    assert command_time(0.0, 42.4) == (42.4, "zero")
+    assert command_time(1_700_000_000.25, 42.4) == (42.4, "wall_clock")  # a node not on sim time
+    assert command_time(WALL_CLOCK_STAMP_S, 42.4) == (42.4, "wall_clock")
+    assert command_time(WALL_CLOCK_STAMP_S - 1.0, 42.4) == (WALL_CLOCK_STAMP_S - 1.0, None)  # sim time, as sent
+    assert command_time(41.8, 42.4) == (41.8, None)
+    assert command_time(-3.0, 42.4) == (0.0, None)
+    # through the check: the world gets "now", in range for its decoder
+    wall = msgs.pose_stamped(1_700_000_000.0, (1.0, 2.0, 3.0), 0.0, frame_id="world")
+    c = check_command(0, wall, rmw.attachment(1, 0, bytes(16)), now=17.2)
+    assert c.ref is not None and c.ref.t == 17.2 and c.restamped == "wall_clock"
+    assert decode_reference(c.ref.encode()).t == 17.2
+
+
+def test_the_latest_command_of_a_period_wins():
+    """In process: several commands for UAV 0 in one control period: the last one is flown,
+    the earlier ones are counted as superseded; the agent's own reference is not shown as UAV
+    0's reference (the world ignores it)."""
+    sc = Scenario.load(None, agents=2, seed=3, duration_s=8.0, hover_s=1.0, record=False, external_control=(0,))
+    seen: dict = {}
+
+    def on_tick(core, link, row):
+        if core.phase != Phase.FLOCK:
+            return
+        p = core.swarm.state.position[0]
+        if "target" not in seen:
+            seen["target"] = p + np.array([0.0, 4.0, 0.0])
+            seen["decoy"] = p + np.array([0.0, -4.0, 0.0])
+        decoy, target = (tuple(float(x) for x in seen[k]) for k in ("decoy", "target"))
+        batch = [Reference(0, 0, core.t, decoy, 0.0), Reference(0, 0, core.t, decoy, 0.0), Reference(0, 0, core.t, target, 0.0)]
+        assert core.apply_commands(batch) == 1
+        assert tuple(core.reference[0]) == target  # what UAV 0 flies, not its agent's reference
+        seen["end"] = p.copy()
+
+    core, s = run_inprocess(sc, on_tick=on_tick)
+    assert s.commands_applied and s.commands_applied > 10
+    assert s.commands_rejected == {"superseded": 2 * s.commands_applied}
+    assert np.linalg.norm(seen["end"] - seen["target"]) < 1.5  # flown to the latest, never to the decoy
+
+
 def test_world_takes_commands_only_for_external_uavs_once_per_period():
     """In process: UAV 0 flown from outside goes where the commands say; UAV 1's agent flies it."""
     sc = Scenario.load(None, agents=2, seed=3, duration_s=12.0, hover_s=1.0, record=False, external_control=(0,))
@@ -130,10 +240,11 @@ def test_external_control_ids_are_checked():
 
 @pytest.mark.integration
 def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
-    """``zswarm run --ros2 --ros2-control 0``: a plain Zenoh subscriber on rmw_zenoh's Odometry
-    key decodes UAVs' odometry with rmw_zenoh's attachment; a plain publisher with a token and a
-    valid attachment on ``/uav0/cmd_reference`` moves UAV 0; a malformed attachment and an
-    unknown publisher are counted and dropped."""
+    """``zswarm run --ros2 --ros2-control 0 --ros2-strict-publishers``: a plain Zenoh subscriber
+    on rmw_zenoh's Odometry key decodes UAVs' odometry with rmw_zenoh's attachment; a plain
+    publisher with a token and a valid attachment on ``/uav0/cmd_reference`` moves UAV 0; a
+    malformed attachment and (strict) an unknown publisher are counted and dropped; its zero
+    stamps are restamped "now" and counted."""
     import zenoh
 
     from zswarm.wire.session import open_client
@@ -141,6 +252,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
     cmd += ["--duration", "11", "--hover", "1", "--no-record", "-q", "--out", str(out), "--ros2", "--ros2-control", "0"]
+    cmd += ["--ros2-strict-publishers"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ})
     try:
         deadline = time.monotonic() + 60
@@ -166,9 +278,12 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
             target = None
             nodes: list[str] = []
             seq = 0
+            seq_while_flying, seen_odoms = 0, 0  # the samples sent by the last odometry received (the world's last tick)
             t_end = time.monotonic() + 90
             while proc.poll() is None and time.monotonic() < t_end:
                 time.sleep(0.3)
+                if len(odoms) > seen_odoms:
+                    seen_odoms, seq_while_flying = len(odoms), seq
                 if not odoms:
                     continue
                 pose = odoms[-1][0].pose.pose.position
@@ -213,9 +328,11 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     bridge = summary["ros2_bridge"]
     assert bridge["exit_code"] == 0
     assert bridge["commands_dropped"] == {"malformed_attachment": 1, "unknown_publisher": 1}
-    # every valid sample is relayed (but the last few, sent while the run was ending), and the
-    # world took at most one per control period of them
-    assert seq - 5 <= bridge["commands_forwarded"] <= seq
+    assert bridge["strict_publishers"] is True
+    assert bridge["commands_restamped"] == {"zero": bridge["commands_forwarded"]}  # stamped 0: "now"
+    # every valid sample sent while the run flew is relayed (after its last tick the bridge
+    # leaves), and the world took at most one per control period of them
+    assert seq_while_flying - 2 <= bridge["commands_forwarded"] <= seq
     assert summary["commands_applied"] <= bridge["commands_forwarded"]
     assert bridge["published"]["odom"] > 0 and bridge["published"]["tf"] > 0 and bridge["published"]["clock"] > 0
     # the ROS graph: the bridge's node, its publishers and its cmd_reference subscription
@@ -227,8 +344,148 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     )
 
 
-def test_run_rejects_ros2_flags_without_ros2():
-    res = subprocess.run(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--ros2-control", "0"], capture_output=True, text=True
-    )
+@pytest.mark.parametrize("flag", [["--ros2-control", "0"], ["--ros2-strict-publishers"]])
+def test_run_rejects_ros2_flags_without_ros2(flag):
+    res = subprocess.run([sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", *flag], capture_output=True, text=True)
     assert res.returncode == 2 and "need --ros2" in res.stderr and "Traceback" not in res.stderr
+
+
+# -- a real ROS 2 client from PyPI: zenoh-ros2-sdk (ROBOTIS) ------------------------------
+
+#: the message definitions zenoh-ros2-sdk reads (fields as in ros2/common_interfaces and
+#: ros2/rcl_interfaces, Jazzy): by default it git-clones those repositories for them; here it
+#: reads this folder instead (its MessageRegistry's messages_dir), so no network is needed
+ROS_MSG_FILES = {
+    "builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec\n",
+    "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "geometry_msgs/msg/Point": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/msg/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    "geometry_msgs/msg/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/msg/Pose": "Point position\nQuaternion orientation\n",
+    "geometry_msgs/msg/PoseStamped": "std_msgs/Header header\nPose pose\n",
+    "geometry_msgs/msg/PoseWithCovariance": "Pose pose\nfloat64[36] covariance\n",
+    "geometry_msgs/msg/Twist": "Vector3 linear\nVector3 angular\n",
+    "geometry_msgs/msg/TwistWithCovariance": "Twist twist\nfloat64[36] covariance\n",
+    "nav_msgs/msg/Odometry": (
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
+        "geometry_msgs/TwistWithCovariance twist\n"
+    ),
+}
+
+
+def _ros2_sdk():
+    """zenoh_ros2_sdk, or a one-line skip when it is not installed; a failure instead with
+    ``ZSWARM_REQUIRE_ROS2_SDK=1`` (CI, which installs it: the ``ros2-test`` extra)."""
+    try:
+        import zenoh_ros2_sdk
+    except ImportError as e:
+        msg = f"zenoh-ros2-sdk is not installed (pip install -e '.[ros2-test]'): {e}"
+        if os.environ.get("ZSWARM_REQUIRE_ROS2_SDK") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return zenoh_ros2_sdk
+
+
+def _start_run(out: Path, *extra: str, duration: float = 12.0) -> tuple[subprocess.Popen, dict]:
+    cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
+    cmd += ["--duration", str(duration), "--hover", "1", "--no-record", "-q", "--out", str(out)]
+    cmd += ["--ros2", "--ros2-control", "0", *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "scenario.json").exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"the run did not start: {proc.communicate()[1][-3000:]}")
+        time.sleep(0.1)
+    time.sleep(0.2)  # written whole
+    return proc, json.loads((out / "scenario.json").read_text())
+
+
+@pytest.mark.integration
+def test_a_uav_flown_from_zenoh_ros2_sdk(tmp_path: Path):
+    """zenoh-ros2-sdk, a pure-Python ROS 2 client (uuid4 GIDs, sequence numbers from 0, wall-clock
+    stamps: a node not on sim time), lists the bridge's topics as ``ros2 topic list`` would,
+    subscribes to UAV 0's odometry and reference, and streams PoseStampeds at 50 Hz to
+    ``/uav0/cmd_reference``: every one is relayed, restamped "now", the latest of each control
+    period flown, and UAV 0 flies there; ``/uav0/reference`` shows that command."""
+    sdk = _ros2_sdk()
+    from zenoh_ros2_sdk import message_registry
+
+    msg_dir = tmp_path / "msgs"
+    for name, text in ROS_MSG_FILES.items():
+        (msg_dir / f"{name}.msg").parent.mkdir(parents=True, exist_ok=True)
+        (msg_dir / f"{name}.msg").write_text(text)
+    message_registry._registry = None  # a registry of its own, on that folder
+    sdk.get_registry(str(msg_dir))
+
+    out = tmp_path / "run"
+    proc, sc = _start_run(out)
+    host, port = sc["endpoint"].removeprefix("tcp/").rsplit(":", 1)
+    where = {"router_ip": host, "router_port": int(port)}
+    odoms: list = []
+    refs: list = []
+    topics: dict[str, list[str]] = {}
+    sent, start, target = 0, None, None
+    sent_while_flying, seen_odoms = 0, 0  # the commands sent by the last odometry received (the world's last tick)
+    entities = []
+    try:
+        entities.append(sdk.ROS2Subscriber("/uav0/odom", "nav_msgs/msg/Odometry", odoms.append, node_name="watcher", **where))
+        entities.append(sdk.ROS2Subscriber("/uav0/reference", msgs.POSE_STAMPED, refs.append, node_name="watcher", **where))
+        pub = sdk.ROS2Publisher("/uav0/cmd_reference", msgs.POSE_STAMPED, node_name="commander", **where)
+        entities.append(pub)
+        cls = sdk.get_message_class
+        Header, Stamp, Pose = cls("std_msgs/msg/Header"), cls("builtin_interfaces/msg/Time"), cls("geometry_msgs/msg/Pose")
+        Point, Quaternion = cls("geometry_msgs/msg/Point"), cls("geometry_msgs/msg/Quaternion")
+        t_end = time.monotonic() + 90
+        while proc.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.02)  # 50 Hz
+            if len(odoms) > seen_odoms:
+                seen_odoms, sent_while_flying = len(odoms), sent
+            if target is None:
+                if odoms and odoms[-1].pose.pose.position.z > 1.5:  # airborne: a point 5 m to its left
+                    p = odoms[-1].pose.pose.position
+                    start, target = (p.x, p.y, p.z), (p.x, p.y + 5.0, p.z)
+                    topics = dict(sdk.get_topic_names_and_types(timeout=2.0, **where))
+                continue
+            now = time.time()  # wall clock, as any node not on sim time stamps
+            pub.publish(
+                header=Header(stamp=Stamp(sec=int(now), nanosec=int(now % 1 * 1e9)), frame_id="world"),
+                pose=Pose(
+                    position=Point(x=target[0], y=target[1], z=target[2]), orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+                ),
+            )
+            sent += 1
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        for e in entities:
+            e.close()
+        sdk.ZenohSession.get_instance().close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    bridge = summary["ros2_bridge"]
+    print(f"\n[zenoh-ros2-sdk] sent {sent} ({sent_while_flying} by the last tick), bridge {json.dumps(bridge)}, world applied {summary['commands_applied']}, "
+          f"rejected {summary['commands_rejected']}")  # fmt: skip
+    # the ROS graph, as zenoh-ros2-sdk lists it (ros2 topic list -t)
+    assert topics.get("/uav0/odom") == [msgs.ODOMETRY] and topics.get("/uav1/odom") == [msgs.ODOMETRY]
+    assert topics.get("/uav0/reference") == [msgs.POSE_STAMPED] and topics.get("/uav0/cmd_reference") == [msgs.POSE_STAMPED]
+    assert topics.get("/tf") == [msgs.TF_MESSAGE] and topics.get("/clock") == [msgs.CLOCK]
+    assert topics.get("/swarm/order") == [msgs.FLOAT64]
+    # every command relayed while the run flew (after its last tick the bridge leaves), none dropped, each restamped
+    forwarded = bridge["commands_forwarded"]
+    assert sent_while_flying > 100 and bridge["exit_code"] == 0 and bridge["strict_publishers"] is False
+    assert bridge["commands_dropped"] == {} and bridge["commands_received"] == forwarded
+    assert sent_while_flying - 15 <= forwarded <= sent
+    assert bridge["commands_restamped"] == {"wall_clock": forwarded}
+    # the world flew the latest of each period: one per period applied, the others superseded, none refused for time
+    applied, rejected = summary["commands_applied"], summary["commands_rejected"]
+    assert applied >= 15 and rejected.get("superseded", 0) >= 5 * applied and "rate" not in rejected
+    assert forwarded - 15 <= applied + sum(rejected.values()) <= forwarded  # (the last few relayed after the world's last tick)
+    end = odoms[-1].pose.pose.position
+    assert start is not None and target is not None
+    assert math.dist((end.x, end.y, end.z), target) < 1.5
+    # /uav0/reference: the command flown, stamped in sim time, never the agent's own reference
+    assert len(refs) >= 10
+    assert all((r.pose.position.x, r.pose.position.y, r.pose.position.z) == pytest.approx(target) for r in refs)
+    assert all(r.header.frame_id == "world" and r.header.stamp.sec < 1000 for r in refs)

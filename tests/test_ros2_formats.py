@@ -242,6 +242,33 @@ def test_parse_token_rejects(token):
         rmw.parse_token(token)
 
 
+def test_the_14th_part_of_newer_rmw_zenoh():
+    """rmw_zenoh 0.10.5/0.12.0 liveliness_utils.cpp (ros2/rmw.py, LB): ``backends:``, then
+    ``name:metadata`` sorted by name, ``;``-joined, ``%`` ``;`` ``:`` ``/`` escaped."""
+    assert rmw.backends_part({"cpu": ""}) == "backends:cpu:"  # what a Buffer-aware publisher without plugins lists
+    assert rmw.backends_part({"cuda": "dev=0;ipc:1", "cpu": "", "a/b": "50%"}) == (
+        "backends:a%2Fb:50%25;cpu:;cuda:dev=0%3Bipc%3A1"
+    )
+    assert rmw.parse_backends("backends:a%2Fb:50%25;cpu:;cuda:dev=0%3Bipc%3A1") == {
+        "a/b": "50%",
+        "cpu": "",
+        "cuda": "dev=0;ipc:1",
+    }
+    assert rmw.parse_backends("backends:cpu") == {"cpu": ""}  # no colon: empty metadata (LB:718)
+    assert rmw.parse_backends("backends:") is None and rmw.parse_backends("cpu:") is None
+    token = DESIGN_PUB + "/backends:cpu:"
+    t = rmw.parse_token(token)
+    assert t.backends == {"cpu": ""} and t.qos == "::,7:,:,:,," and t.topic == "/chatter"
+    assert rmw.parse_token(DESIGN_PUB).backends is None
+    assert rmw.parse_token(DESIGN_PUB + "/somethingelse").backends is None  # a 14th part not read: ignored (LB:702-704)
+    spelled = rmw.publisher_token(
+        2, "8b20917502ee955ac4476e0266340d5c", 0, 10, "talker", "/chatter", "std_msgs/msg/String", STRING_HASH,
+        rmw.QoS(depth=7), backends={"cpu": ""},
+    )  # fmt: skip
+    assert spelled == token
+    assert rmw.entity_gid(token) != rmw.entity_gid(DESIGN_PUB)  # the GID hashes the whole token
+
+
 def test_token_arguments_are_checked():
     with pytest.raises(ValueError):
         rmw.node_token(0, "AAC3", 0, "n")  # Zenoh prints ids in lowercase

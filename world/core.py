@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import time
 from collections import defaultdict, deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -399,10 +400,10 @@ class WorldCore:
         i = ref.sender
         self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
         self._heard_tick[i] = max(self._heard_tick[i], ref.tick)
+        if self.external[i]:  # flown from outside: the agent is heard, its reference neither taken nor shown
+            return False
         self.reference[i] = ref.position  # what it asked for, taken or not (for the recorder)
         self.virtual[i] = np.nan
-        if self.external[i]:  # flown from outside: the agent is heard, its reference is not taken
-            return False
         if self.phase != Phase.FLOCK or self.swarm.crashed[i] or not self.failsafe.flown_by_agent(i) or self.sensors.outage[i]:
             return False
         target = self.gate.target(ref, self.sensors.error[i])
@@ -412,6 +413,17 @@ class WorldCore:
         self.swarm.set_goals(i, target, ref.heading)
         self.virtual[i] = ref.motion_heading
         return True
+
+    def apply_commands(self, refs: Iterable[Reference]) -> int:
+        """Take the commands from outside that arrived during one control period, in their
+        order of arrival: for each UAV the latest wins; each earlier one is dropped and counted
+        as ``superseded``. Returns how many were applied (:meth:`apply_command`)."""
+        latest: dict[int, Reference] = {}
+        for ref in refs:
+            if ref.sender in latest:
+                self.commands_rejected["superseded"] += 1
+            latest[ref.sender] = ref
+        return sum(self.apply_command(ref) for ref in latest.values())
 
     def apply_command(self, ref: Reference) -> bool:
         """Take a reference from outside the swarm (the ROS 2 bridge) for UAV ``ref.sender``,

@@ -435,8 +435,7 @@ def run_world(
             provenance()  # computed once per process (git, library versions: ~25 ms): not in the first record's cost
             try:
                 while not core.done and not stop.is_set():
-                    for ref in commands.drain():
-                        core.apply_command(ref)
+                    core.apply_commands(commands.drain())  # the latest of each UAV's wins
                     m = core.tick(link)
                     if _matching(truth_pub):
                         truth_pub.put(core.truth(m).encode())
