@@ -19,15 +19,9 @@ import pytest
 pytest.importorskip("rosbags")
 
 from zswarm.config import Scenario  # noqa: E402
+from zswarm.launch import ros2bridge as rb  # noqa: E402
 from zswarm.launch.inprocess import run_inprocess  # noqa: E402
-from zswarm.launch.ros2bridge import (  # noqa: E402
-    MAX_COMMAND_BYTES,
-    WALL_CLOCK_STAMP_S,
-    KnownPublishers,
-    check_command,
-    command_reference,
-    command_time,
-)
+from zswarm.launch.ros2bridge import KnownPublishers, command_reference  # noqa: E402
 from zswarm.ros2 import messages as msgs  # noqa: E402
 from zswarm.ros2 import rmw  # noqa: E402
 from zswarm.wire.messages import (  # noqa: E402
@@ -127,12 +121,12 @@ def test_any_publisher_with_rmw_zenohs_attachment_is_taken_by_default():
 
 def test_a_sample_too_large_is_refused_before_anything_else():
     payload, att = _sample(1, bytes(16))
-    big = payload + bytes(MAX_COMMAND_BYTES)  # a valid PoseStamped and trailing junk, over the cap
-    assert check_command(0, big, att).why == "too_large"
-    assert check_command(0, big, None).why == "too_large"  # the size first: no attachment looked at
+    big = payload + bytes(rb.MAX_COMMAND_BYTES)  # a valid PoseStamped and trailing junk, over the cap
+    assert rb.check_command(0, big, att).why == "too_large"
+    assert rb.check_command(0, big, None).why == "too_large"  # the size first: no attachment looked at
     long_frame = msgs.pose_stamped(3.0, (1.0, 2.0, 3.0), 0.0, frame_id="w" * 900)
-    assert len(long_frame) <= MAX_COMMAND_BYTES
-    assert check_command(0, long_frame, att).why == "wrong_frame"  # under the cap: decoded (and its frame refused)
+    assert len(long_frame) <= rb.MAX_COMMAND_BYTES
+    assert rb.check_command(0, long_frame, att).why == "wrong_frame"  # under the cap: decoded (and its frame refused)
     with pytest.raises(ValueError, match="larger than"):
         msgs.decode_pose_stamped(big)
 
@@ -141,8 +135,8 @@ def test_strict_publishers_are_checked_before_the_payload_is_decoded():
     known = KnownPublishers(0, {TOPIC: 0})
     garbage = b"\x00\x01\x00\x00" + bytes(8)  # not a PoseStamped
     att = rmw.attachment(1, 0, bytes(16))
-    assert check_command(0, garbage, att, known).why == "unknown_publisher"  # not "bad_message": never decoded
-    assert check_command(0, garbage, att).why == "bad_message"  # without strict publishers it is decoded
+    assert rb.check_command(0, garbage, att, known).why == "unknown_publisher"  # not "bad_message": never decoded
+    assert rb.check_command(0, garbage, att).why == "bad_message"  # without strict publishers it is decoded
 
 
 def test_strict_publishers_know_the_14_part_tokens_of_newer_rmw_zenoh():
@@ -161,15 +155,15 @@ def test_strict_publishers_know_the_14_part_tokens_of_newer_rmw_zenoh():
 
 
 def test_wall_clock_and_zero_stamps_mean_now():
-    assert command_time(0.0, 42.4) == (42.4, "zero")
-    assert command_time(1_700_000_000.25, 42.4) == (42.4, "wall_clock")  # a node not on sim time
-    assert command_time(WALL_CLOCK_STAMP_S, 42.4) == (42.4, "wall_clock")
-    assert command_time(WALL_CLOCK_STAMP_S - 1.0, 42.4) == (WALL_CLOCK_STAMP_S - 1.0, None)  # sim time, as sent
-    assert command_time(41.8, 42.4) == (41.8, None)
-    assert command_time(-3.0, 42.4) == (0.0, None)
+    assert rb.command_time(0.0, 42.4) == (42.4, "zero")
+    assert rb.command_time(1_700_000_000.25, 42.4) == (42.4, "wall_clock")  # a node not on sim time
+    assert rb.command_time(rb.WALL_CLOCK_STAMP_S, 42.4) == (42.4, "wall_clock")
+    assert rb.command_time(rb.WALL_CLOCK_STAMP_S - 1.0, 42.4) == (rb.WALL_CLOCK_STAMP_S - 1.0, None)  # sim time, as sent
+    assert rb.command_time(41.8, 42.4) == (41.8, None)
+    assert rb.command_time(-3.0, 42.4) == (0.0, None)
     # through the check: the world gets "now", in range for its decoder
     wall = msgs.pose_stamped(1_700_000_000.0, (1.0, 2.0, 3.0), 0.0, frame_id="world")
-    c = check_command(0, wall, rmw.attachment(1, 0, bytes(16)), now=17.2)
+    c = rb.check_command(0, wall, rmw.attachment(1, 0, bytes(16)), now=17.2)
     assert c.ref is not None and c.ref.t == 17.2 and c.restamped == "wall_clock"
     assert decode_reference(c.ref.encode()).t == 17.2
 
@@ -489,3 +483,99 @@ def test_a_uav_flown_from_zenoh_ros2_sdk(tmp_path: Path):
     assert len(refs) >= 10
     assert all((r.pose.position.x, r.pose.position.y, r.pose.position.z) == pytest.approx(target) for r in refs)
     assert all(r.header.frame_id == "world" and r.header.stamp.sec < 1000 for r in refs)
+
+
+# -- a 50 Hz stream: how long a UAV takes to answer a step -----------------------------------
+
+STEP_M = 1.0  # each step of the stream's target [m]
+STEP_HOLD_S = 4.0  # how long the stream holds each target [s, wall]: the UAV is at rest at the next step
+ONSET_M = 0.03  # a UAV has answered a step once it has moved this far towards the new target [m]
+
+
+def _step_onsets(out: Path, steps: int = 6) -> dict:
+    """Fly UAV 0 of a real-time run (``zswarm run --ros2 --ros2-control 0``) with a 50 Hz
+    PoseStamped stream from a plain Zenoh session as rmw_zenoh spells it (token, GID =
+    XXH3(token), sequence numbers from 1, sim-time stamps from the odometry: what every version
+    of the bridge takes) that holds UAV 0 where it is, then steps ``STEP_M`` back and forth, each
+    target held ``STEP_HOLD_S`` plus a share of a control period that differs from step to step
+    (so that the steps fall at every phase of the world's ticks). Returns, for each step, the
+    wall time from its first command to the first odometry (as received) that shows UAV 0
+    ``ONSET_M`` closer to the new target, and the run's summary. No wind: the UAV holds its
+    position within millimetres between steps."""
+    import zenoh
+
+    from zswarm.wire.session import open_client
+
+    holds = [STEP_HOLD_S + 0.2 * k / steps for k in range(steps + 1)]  # 0.2 s: the control period
+    proc, sc = _start_run(out, "--set", "wind.speed=0", "--set", "wind.gust_intensity=0", duration=8.0 + sum(holds))
+    odom_key = rmw.topic_key(0, "/uav0/odom", msgs.ODOMETRY, msgs.type_hash(msgs.ODOMETRY))
+    cmd_key = rmw.topic_key(0, TOPIC, msgs.POSE_STAMPED, msgs.type_hash(msgs.POSE_STAMPED))
+    odoms: list[tuple[float, float, np.ndarray]] = []  # (wall time received, sim time, position)
+    ts = msgs.typestore()
+
+    def on_odom(sample: zenoh.Sample) -> None:
+        m = ts.deserialize_cdr(sample.payload.to_bytes(), msgs.ODOMETRY)
+        p = m.pose.pose.position
+        odoms.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, np.array([p.x, p.y, p.z])))
+
+    lags: list[float] = []
+    try:
+        with open_client([sc["endpoint"]]) as s:
+            sub = s.declare_subscriber(odom_key, on_odom)
+            token = _pub_token(zid=str(s.zid()))
+            live = s.liveliness().declare_token(token)
+            pub = s.declare_publisher(cmd_key)
+            gid, seq = rmw.entity_gid(token), 0
+            home = None
+            targets: list[tuple[float, np.ndarray, np.ndarray]] = []  # (wall time of its first command, target, position then)
+            t_end = time.monotonic() + 120
+            while proc.poll() is None and time.monotonic() < t_end and len(targets) <= steps:
+                time.sleep(0.02)  # 50 Hz
+                if not odoms:
+                    continue
+                now, t_sim, p = odoms[-1]
+                if home is None:
+                    if p[2] > 1.5 and t_sim > 4.0:  # airborne and flocking: the stream starts, holding it there
+                        home = p.copy()
+                        targets.append((time.monotonic(), home, p.copy()))
+                    continue
+                if time.monotonic() - targets[-1][0] >= holds[len(targets) - 1]:
+                    goal = home + np.array([0.0, STEP_M if len(targets) % 2 == 1 else 0.0, 0.0])
+                    targets.append((time.monotonic(), goal, p.copy()))
+                goal = targets[-1][1]
+                seq += 1
+                pub.put(
+                    msgs.pose_stamped(t_sim, goal, 0.0, frame_id="world"), attachment=rmw.attachment(seq, time.time_ns(), gid)
+                )
+            sub.undeclare()
+            live.undeclare()
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr[-3000:]
+    for (t0, goal, p0), _next in zip(targets[1:], [*targets[2:], None]):
+        if _next is None:
+            break
+        direction = (goal - p0) / np.linalg.norm(goal - p0)
+        answered = [w for w, _, p in odoms if t0 < w < _next[0] and float(np.dot(p - p0, direction)) >= ONSET_M]
+        if answered:
+            lags.append(answered[0] - t0)
+    return {"lags": lags, "sent": seq, "summary": json.loads((out / "summary.json").read_text())}
+
+
+@pytest.mark.integration
+def test_a_50hz_stream_is_flown_with_its_latest_command(tmp_path: Path):
+    """A 50 Hz stream (ten commands per control period): the world takes the latest of each
+    period, so a step is answered within the flight stack's own response plus at most one
+    period; when the oldest won (before issue 34) a step waited one period more (the mean
+    below was 0.82 s then, docs/ros2.md)."""
+    r = _step_onsets(tmp_path / "run")
+    lags, s = r["lags"], r["summary"]
+    mean = sum(lags) / len(lags)
+    print(f"\n[50 Hz stream] step onsets {[round(x, 3) for x in lags]} s, mean {mean:.3f} s; sent {r['sent']}, "
+          f"applied {s['commands_applied']}, rejected {s['commands_rejected']}")  # fmt: skip
+    assert len(lags) >= 5  # every step answered
+    applied, rejected = s["commands_applied"], s["commands_rejected"]
+    assert "rate" not in rejected and rejected["superseded"] >= 8 * applied
+    assert mean < 0.75
