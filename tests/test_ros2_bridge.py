@@ -237,7 +237,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     """``zswarm run --ros2 --ros2-control 0 --ros2-strict-publishers``: a plain Zenoh subscriber
     on rmw_zenoh's Odometry key decodes UAVs' odometry with rmw_zenoh's attachment; a plain
     publisher with a token and a valid attachment on ``/uav0/cmd_reference`` moves UAV 0; a
-    malformed attachment and (strict) an unknown publisher are counted and dropped; its zero
+    malformed attachment, (strict) an unknown publisher and an 8 MiB sample are counted and dropped; its zero
     stamps are restamped "now" and counted."""
     import zenoh
 
@@ -298,6 +298,8 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
                         msgs.pose_stamped(0.0, target, 0.0, frame_id="world"),
                         attachment=rmw.attachment(1, time.time_ns(), bytes(16)),  # nobody's GID
                     )
+                    # 8 MiB: refused from its length, never decoded (its attachment is rmw_zenoh's)
+                    pub.put(bytes(8 << 20), attachment=rmw.attachment(seq, time.time_ns(), gid))
             sub.undeclare()
             live.undeclare()
         stdout, stderr = proc.communicate(timeout=60)
@@ -321,7 +323,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     assert summary["commands_applied"] >= 5 and summary["external_control"] == [0]
     bridge = summary["ros2_bridge"]
     assert bridge["exit_code"] == 0
-    assert bridge["commands_dropped"] == {"malformed_attachment": 1, "unknown_publisher": 1}
+    assert bridge["commands_dropped"] == {"malformed_attachment": 1, "unknown_publisher": 1, "too_large": 1}
     assert bridge["strict_publishers"] is True
     assert bridge["commands_restamped"] == {"zero": bridge["commands_forwarded"]}  # stamped 0: "now"
     # every valid sample sent while the run flew is relayed (after its last tick the bridge
