@@ -268,8 +268,13 @@ def main() -> int:
         help="run folders and each part's results (kept: parts run earlier are reused in the tables)",
     )
     ap.add_argument("--no-readme", action="store_true", help="do not rewrite the README's results")
+    ap.add_argument(
+        "--render",
+        action="store_true",
+        help="fly nothing: rewrite the tables from the parts saved in --out (each at the commit it was flown at)",
+    )
     args = ap.parse_args()
-    parts = [p for p in args.parts.split(",") if p]
+    parts = [] if args.render else [p for p in args.parts.split(",") if p]
     for p in parts:
         if p not in PARTS:
             ap.error(f"unknown part {p!r} (parts: {', '.join(PARTS)})")
@@ -314,10 +319,12 @@ def main() -> int:
             save(part, [[sc, key, v, rows] for sc, key, v, rows in run_sweep(args.sweep_seeds, which)])
     cached = {p: json.loads((out / f"{p}.json").read_text()) for p in PARTS if (out / f"{p}.json").exists()}
     commits = {c["commit"] for p, c in cached.items() if p not in ("main", "laws")}
+    flown = [p for p in PARTS if p in cached and p not in ("main", "laws")]
     cmd = (
         "python bench/experiments.py"
         + (f" --seeds {args.seeds}" if args.seeds != 10 else "")
         + (f" --sweep-seeds {args.sweep_seeds}" if args.sweep_seeds != 5 else "")
+        + ("" if len(flown) == len(PARTS) - 2 else f" --parts {','.join(flown)}")
     )
     lines = [f"Every number here: {provenance(cmd, commits)}", ""]
     gnss = cached.get("gnss", {}).get("data", [])
@@ -370,11 +377,14 @@ def main() -> int:
                 f"{sum(bool(r.get('flocked')) for r in rows)} of {len(rows)} | {g.mean():.1f}, {g.max():.0f} | "
                 f"{np.nanmean(pair):.2f}, {np.nanmin(pair):.2f} | {age_s} | {sum(r['collisions'] for r in rows)} | {ended} of {len(rows)} |"
             )
-    lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
+    if args.render:
+        lines += ["", f"(Rendered with --render from the parts saved by earlier invocations: {', '.join(flown) or 'none'}.)"]
+    else:
+        lines += ["", f"(This invocation: {(time.monotonic() - t0) / 60:.0f} minutes, parts {', '.join(parts) or 'none'}.)"]
     text = "\n".join(lines) + "\n"
     # the experiments' tables are rewritten only when one of their parts ran now (a run of
     # "main" or "laws" alone leaves them, and their "this invocation" line, as they were)
-    experiments_ran = any(p not in ("main", "laws") for p in parts)
+    experiments_ran = args.render or any(p not in ("main", "laws") for p in parts)
     if experiments_ran:
         (ROOT / "bench" / "EXPERIMENTS.md").write_text("# Experiments\n\n" + text)
         print(text)
