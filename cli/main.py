@@ -224,7 +224,7 @@ def run(
             )
         else:
             for _, rc_one, folder in api.fly_seeds(
-                runs, out_dir, quiet, make_report, view_url, auth, tls, agents_start=agents_start
+                runs, out_dir, quiet, make_report, view_url, auth, tls, agents_start=agents_start, ros2=bridge_args
             ):
                 rc = rc or rc_one
                 if (folder / "summary.json").exists():

@@ -308,11 +308,13 @@ def fly_seeds(
     show_summary: bool = True,
     announce: bool = True,
     agents_start: str = "fork",
+    ros2: list[str] | None = None,
 ) -> Iterator[tuple[int, int, Path]]:
     """Fly each of ``runs`` (prepared, one seed each) into ``folder/seed-N``, yielding
     (seed, exit code, its folder) after each: the caller keeps what finished if it is
-    interrupted. ``announce``: say which seed starts. Each ``seed-N`` must be new or empty
-    (ScenarioError before the first flies)."""
+    interrupted. ``announce``: say which seed starts; ``ros2``: a ROS 2 bridge beside each
+    seed's world, as in :func:`run_in`. Each ``seed-N`` must be new or empty (ScenarioError
+    before the first flies)."""
     for one in runs:
         _must_be_empty(folder / f"seed-{one.seed}")
     for k, one in enumerate(runs):
@@ -322,7 +324,7 @@ def fly_seeds(
             echo(f"== seed {one.seed} ({k + 1} of {len(runs)}) -> {sub}")
         rc = run_in(
             one, sub, quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls, show_summary=show_summary,
-            agents_start=agents_start,
+            agents_start=agents_start, ros2=ros2,
         )  # fmt: skip
         yield one.seed, rc, sub
 

@@ -582,3 +582,16 @@ def test_a_50hz_stream_is_flown_with_its_latest_command(tmp_path: Path):
     applied, rejected = s["commands_applied"], s["commands_rejected"]
     assert "rate" not in rejected and rejected["superseded"] >= 8 * applied
     assert mean < 0.75
+
+
+@pytest.mark.integration
+def test_seeds_with_ros2_start_a_bridge_beside_each_seed(tmp_path: Path):
+    """`zswarm run --seeds K --ros2` once lost the bridge (fly_seeds had no ros2): each
+    seed's summary has the bridge's record, and the UAV it flies is under external control."""
+    out = tmp_path / "seeds"
+    cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seeds", "1", "--duration", "3", "--hover", "1",
+           "--no-record", "-q", "--ros2", "--ros2-control", "0", "--out", str(out)]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    s = json.loads((out / "seed-1" / "summary.json").read_text())
+    assert s["ros2_bridge"] is not None and s["external_control"] == [0]
