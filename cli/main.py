@@ -333,6 +333,22 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
         echo(f"wrote {output}", err=True)
 
 
+def _image_options(f):
+    """--image-prefix and --tag, shared by zswarm compose and zswarm kube."""
+    f = click.option(
+        "--tag",
+        default="latest",
+        show_default=True,
+        help="the images' tag (a pinned tag: imagePullPolicy IfNotPresent; latest from a registry prefix: Always)",
+    )(f)
+    return click.option(
+        "--image-prefix",
+        default="zswarm",
+        show_default=True,
+        help="the images are PREFIX-agent, PREFIX-world, PREFIX-report (registry.example.org/lab/zswarm for a registry's)",
+    )(f)
+
+
 @cli.command("compose")
 @click.option(
     "-o",
@@ -354,9 +370,23 @@ def scenario_cmd(scenario_file, output, run_id, wifi_burst, wifi_partition, uvda
     metavar="NAME",
     help="put the run folder in this named volume  [default: ./runs/<run> beside the compose file]",
 )
+@_image_options
 @scenario_options
 def compose_cmd(
-    scenario_file, output, run_id, context, volume, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
+    scenario_file,
+    output,
+    run_id,
+    context,
+    volume,
+    image_prefix,
+    tag,
+    wifi_burst,
+    wifi_partition,
+    uvdar_cameras,
+    sets,
+    no_record,
+    faults,
+    **tree,
 ):
     """Write a docker compose file for a swarm: a router, the world, N agents, a report job.
 
@@ -366,11 +396,12 @@ def compose_cmd(
     once the report is written: the router leaves when the run is over. Health checks read
     each process's heartbeat file; restart policies and deploy keys let the same file serve
     docker stack deploy. docs/deploy.md has the whole story."""
-    from zswarm.compose.deploy import build_context, compose, context_warning, to_yaml
+    from zswarm.compose.deploy import build_context, check_image_names, compose, context_warning, to_yaml
     from zswarm.config import to_json
     from zswarm.wire.keys import check_run_id
 
     try:
+        check_image_names(image_prefix, tag)
         sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
         sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}"))
     except (ScenarioError, ValueError) as e:
@@ -388,7 +419,7 @@ def compose_cmd(
     out.parent.mkdir(parents=True, exist_ok=True)
     if volume is not None and not volume.replace("-", "").replace("_", "").isalnum():
         raise click.BadParameter(f"{volume!r} is not a volume name (letters, digits, - and _)", param_hint="--volume")
-    doc = compose(sc, context=ctx, volume=volume)
+    doc = compose(sc, context=ctx, volume=volume, image_prefix=image_prefix, tag=tag)
     header = (
         f"# zswarm swarm of {sc.agents} UAVs, run {sc.run_id} ({sc.sensing}, {sc.resolved_mode}, {sc.pace}).\n"
         "# Written by zswarm compose, with scenario.json beside it (the world's config).\n"
@@ -417,18 +448,32 @@ def compose_cmd(
     metavar="DIR",
     help="the run folder on this node's DIR (a single-node cluster)  [default: a PersistentVolumeClaim]",
 )
+@_image_options
 @scenario_options
 def kube_cmd(
-    scenario_file, output, run_id, host_path, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **tree
+    scenario_file,
+    output,
+    run_id,
+    host_path,
+    image_prefix,
+    tag,
+    wifi_burst,
+    wifi_partition,
+    uvdar_cameras,
+    sets,
+    no_record,
+    faults,
+    **tree,
 ):
     """Write Kubernetes manifests for a swarm that finishes: the scenario as a ConfigMap,
     the run folder's claim, the router (a Job + Service that leaves when the run is over),
     the world (a Job), the agents (one Indexed Job: the pod with completion index i is
     agent i) and a report Job. Apply them with kubectl apply -f DIR."""
-    from zswarm.compose.deploy import kube, to_yaml
+    from zswarm.compose.deploy import check_image_names, kube, to_yaml
     from zswarm.wire.keys import check_run_id
 
     try:
+        check_image_names(image_prefix, tag)
         sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
         sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}").lower())
     except (ScenarioError, ValueError) as e:
@@ -438,7 +483,7 @@ def kube_cmd(
     output.mkdir(parents=True, exist_ok=True)
     if host_path is not None and not host_path.startswith("/"):
         raise click.BadParameter(f"{host_path!r} is not an absolute path", param_hint="--host-path")
-    manifests = kube(sc, host_path=host_path)
+    manifests = kube(sc, host_path=host_path, image_prefix=image_prefix, tag=tag)
     for name, docs in manifests.items():
         (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
     echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")

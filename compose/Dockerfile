@@ -49,6 +49,15 @@ FROM deps AS agent
 RUN python deps.py nobullet
 COPY --from=source /src /src
 RUN pip install --no-deps /src && rm -rf /src
+# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
+# declared after the installs, so a new revision rebuilds no layer but this metadata
+ARG REVISION=unknown
+ARG VERSION=unknown
+ARG SOURCE=unknown
+LABEL org.opencontainers.image.revision=$REVISION \
+      org.opencontainers.image.version=$VERSION \
+      org.opencontainers.image.source=$SOURCE \
+      org.opencontainers.image.title=zswarm-agent
 WORKDIR /home/zswarm
 USER 10001
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
@@ -59,6 +68,15 @@ FROM deps AS world
 RUN python deps.py all record
 COPY --from=source /src /src
 RUN pip install --no-deps /src && rm -rf /src
+# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
+# declared after the installs, so a new revision rebuilds no layer but this metadata
+ARG REVISION=unknown
+ARG VERSION=unknown
+ARG SOURCE=unknown
+LABEL org.opencontainers.image.revision=$REVISION \
+      org.opencontainers.image.version=$VERSION \
+      org.opencontainers.image.source=$SOURCE \
+      org.opencontainers.image.title=zswarm-world
 WORKDIR /home/zswarm
 USER 10001
 HEALTHCHECK --interval=10s --timeout=3s --start-period=120s --retries=3 \
@@ -69,6 +87,15 @@ FROM deps AS report
 RUN python deps.py nobullet report
 COPY --from=source /src /src
 RUN pip install --no-deps /src && rm -rf /src
+# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
+# declared after the installs, so a new revision rebuilds no layer but this metadata
+ARG REVISION=unknown
+ARG VERSION=unknown
+ARG SOURCE=unknown
+LABEL org.opencontainers.image.revision=$REVISION \
+      org.opencontainers.image.version=$VERSION \
+      org.opencontainers.image.source=$SOURCE \
+      org.opencontainers.image.title=zswarm-report
 WORKDIR /home/zswarm
 USER 10001
 ENTRYPOINT ["zswarm", "report"]

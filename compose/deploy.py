@@ -95,6 +95,40 @@ def context_warning(compose_dir: Path, context: str) -> str | None:
     )
 
 
+#: the images' default prefix and tag: zswarm-agent:latest etc., the names the Dockerfile's header builds
+IMAGE_PREFIX, IMAGE_TAG = "zswarm", "latest"
+
+
+def image(prefix: str, target: str, tag: str) -> str:
+    """The image of a Dockerfile target: ``<prefix>-<target>:<tag>`` (``registry.example.org/lab/zswarm``
+    gives ``registry.example.org/lab/zswarm-agent:v1``)."""
+    return f"{prefix}-{target}:{tag}"
+
+
+def pull_policy(prefix: str, tag: str) -> str:
+    """``imagePullPolicy`` for images ``<prefix>-*:<tag>``. The rule: a pinned tag (anything
+    but ``latest``) is ``IfNotPresent`` (the tag names one build; a node that has it has the
+    right one); ``latest`` from a registry (a prefix with a ``/``: ``ghcr.io/lab/zswarm``) is
+    ``Always`` (the tag moves: a node's copy may be stale); ``latest`` with a bare prefix
+    (``zswarm``, the default) is ``IfNotPresent``: images built or side-loaded on the nodes
+    (``kind load``, ``k3s ctr images import``), which no registry serves."""
+    if tag != "latest":
+        return "IfNotPresent"
+    return "Always" if "/" in prefix else "IfNotPresent"
+
+
+def check_image_names(prefix: str, tag: str) -> None:
+    """ScenarioError (one line) unless ``prefix`` and ``tag`` make image references."""
+    import re
+
+    if not re.fullmatch(r"[a-z0-9]([a-z0-9._/:-]*[a-z0-9])?", prefix) or prefix.endswith(":"):
+        raise ScenarioError(
+            f"--image-prefix {prefix!r}: expected an image name prefix such as zswarm or registry.example.org/lab/zswarm"
+        )
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}", tag):
+        raise ScenarioError(f"--tag {tag!r}: expected an image tag (letters, digits, _ . -, at most 128)")
+
+
 def _heartbeat_check(interval: str = "5s", start: str = "30s") -> dict:
     return {
         "test": ["CMD-SHELL", probe_command(HEARTBEAT_IN_CONTAINER)],
@@ -105,10 +139,13 @@ def _heartbeat_check(interval: str = "5s", start: str = "30s") -> dict:
     }
 
 
-def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", volume: str | None = None) -> dict[str, Any]:
+def compose(
+    sc: Scenario, context: str = "..", image_prefix: str = "zswarm", volume: str | None = None, tag: str = "latest"
+) -> dict[str, Any]:
     """The compose document for ``sc`` (resolved, with a run id). ``context``: the build
     context (the repository root) relative to where the file will live; ``volume``: a named
-    volume for the run folder instead of ``./runs`` beside the file."""
+    volume for the run folder instead of ``./runs`` beside the file; the images are
+    ``<image_prefix>-agent:<tag>`` etc. (:func:`image`)."""
     run = sc.run_id
     endpoint = f"tcp/router:{ROUTER_PORT}"
     env = {"ZSWARM_RUN": run, "ZSWARM_CONNECT": endpoint}
@@ -126,7 +163,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
     router_up = {"router": {"condition": "service_healthy"}}
     services: dict[str, Any] = {
         "router": {
-            "image": f"{image_prefix}-agent:latest",
+            "image": image(image_prefix, "agent", tag),
             "build": build("agent"),
             "init": True,
             "entrypoint": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
@@ -135,7 +172,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
             "deploy": deploy("on-failure"),
         },
         "world": {
-            "image": f"{image_prefix}-world:latest",
+            "image": image(image_prefix, "world", tag),
             "build": build("world"),
             "init": True,
             "command": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
@@ -148,7 +185,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
     }
     for i in range(sc.agents):
         services[f"agent-{i}"] = {
-            "image": f"{image_prefix}-agent:latest",
+            "image": image(image_prefix, "agent", tag),
             "build": build("agent"),
             "init": True,
             "hostname": f"agent-{i}",
@@ -158,7 +195,7 @@ def compose(sc: Scenario, context: str = "..", image_prefix: str = "zswarm", vol
             "deploy": deploy("on-failure", "160M"),
         }
     services["report"] = {
-        "image": f"{image_prefix}-report:latest",
+        "image": image(image_prefix, "report", tag),
         "build": build("report"),
         "init": True,
         # it starts with the others and waits for the world's summary itself: no depends_on
@@ -214,7 +251,9 @@ def to_yaml(doc: Any, indent: int = 0) -> str:
     return "".join(lines)
 
 
-def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = None) -> dict[str, list[dict[str, Any]]]:
+def kube(
+    sc: Scenario, image_prefix: str = IMAGE_PREFIX, host_path: str | None = None, tag: str = IMAGE_TAG
+) -> dict[str, list[dict[str, Any]]]:
     """Kubernetes manifests for ``sc`` (resolved, with a run id), by file name. Everything
     is a Job, so the run finishes: the router (with a Service; it leaves once the run is
     over), the world, the agents as one Indexed Job (``completions = parallelism = N``; the
@@ -222,6 +261,7 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
     exited 0 is never started again), and a report Job that waits for the world's summary.
     The run folder is a PersistentVolumeClaim, or ``host_path`` on a single-node cluster."""
     run = sc.run_id
+    pull = pull_policy(image_prefix, tag)
     labels = {"app.kubernetes.io/part-of": "zswarm", "zswarm/run": run}
     endpoint = f"tcp/zswarm-router:{ROUTER_PORT}"
     env = [
@@ -288,8 +328,8 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
             "router",
             {
                 "name": "router",
-                "image": f"{image_prefix}-agent:latest",
-                "imagePullPolicy": "IfNotPresent",
+                "image": image(image_prefix, "agent", tag),
+                "imagePullPolicy": pull,
                 "command": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
                 "env": env,
                 "ports": [{"containerPort": ROUTER_PORT, "name": "zenoh"}],
@@ -310,8 +350,8 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
         "world",
         {
             "name": "world",
-            "image": f"{image_prefix}-world:latest",
-            "imagePullPolicy": "IfNotPresent",
+            "image": image(image_prefix, "world", tag),
+            "imagePullPolicy": pull,
             "args": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
             "env": env,
             "readinessProbe": heartbeat_probe(10),
@@ -327,8 +367,8 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
         "agent",
         {
             "name": "agent",
-            "image": f"{image_prefix}-agent:latest",
-            "imagePullPolicy": "IfNotPresent",
+            "image": image(image_prefix, "agent", tag),
+            "imagePullPolicy": pull,
             "env": env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
             "livenessProbe": heartbeat_probe(60),
             "resources": RESOURCES["agent"],
@@ -343,8 +383,8 @@ def kube(sc: Scenario, image_prefix: str = "zswarm", host_path: str | None = Non
         "report",
         {
             "name": "report",
-            "image": f"{image_prefix}-report:latest",
-            "imagePullPolicy": "IfNotPresent",
+            "image": image(image_prefix, "report", tag),
+            "imagePullPolicy": pull,
             "command": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
             "env": env[:2],  # the run and the router: a lost world ends the wait (no heartbeat: no probe)
             "volumeMounts": [runs_mount],

@@ -292,3 +292,39 @@ def test_the_build_context_is_a_checkout_or_a_one_line_refusal(tmp_path):
     with pytest.raises(ScenarioError, match="give --context <checkout>") as e:
         build_context(here, candidates=(tmp_path, None))  # zswarm from a wheel, outside a checkout
     assert "\n" not in str(e.value)
+
+
+def test_images_are_named_by_prefix_and_tag_and_pulled_by_the_stated_rule(tmp_path):
+    """--image-prefix / --tag name the images in the compose file and the manifests; the pull
+    policy: a pinned tag IfNotPresent, latest from a registry prefix Always, the default local
+    latest IfNotPresent (as before)."""
+    from zswarm.compose.deploy import pull_policy
+
+    assert pull_policy("zswarm", "latest") == "IfNotPresent"
+    assert pull_policy("ghcr.io/lab/zswarm", "latest") == "Always"
+    assert pull_policy("ghcr.io/lab/zswarm", "v1.2") == "IfNotPresent"
+    doc = _generate(
+        tmp_path / "c" / "compose.yaml", "-n", 2, "--run", "img", "--image-prefix", "reg.example/lab/zs", "--tag", "v1"
+    )
+    assert {s["image"] for s in doc["services"].values()} == {f"reg.example/lab/zs-{t}:v1" for t in ("agent", "world", "report")}
+    for prefix, tag, policy in (("reg.example/lab/zs", "latest", "Always"), ("reg.example/lab/zs", "abc123", "IfNotPresent")):
+        out = tmp_path / f"k-{tag}"
+        res = zswarm("kube", "-n", 2, "--run", "img", "--image-prefix", prefix, "--tag", tag, "-o", out)
+        assert res.returncode == 0, res.stderr
+        docs = [d for f in sorted(out.glob("[0-9]*.yaml")) for d in yaml.safe_load_all(f.read_text())]
+        containers = [c for d in docs if d["kind"] == "Job" for c in d["spec"]["template"]["spec"]["containers"]]
+        assert containers and all(c["image"].startswith(f"{prefix}-") and c["image"].endswith(f":{tag}") for c in containers)
+        assert {c["imagePullPolicy"] for c in containers} == {policy}
+    res = zswarm("kube", "-n", 2, "--tag", "no good", "-o", tmp_path / "bad")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "--tag" in res.stderr
+
+
+def test_the_dockerfile_stamps_oci_labels_from_build_args():
+    text = (ROOT_DIR / "compose" / "Dockerfile").read_text()
+    for stage in ("agent", "world", "report"):
+        body = text.split(f" AS {stage}\n", 1)[1].split("\nFROM ", 1)[0]
+        for arg, key in (("REVISION", "revision"), ("VERSION", "version"), ("SOURCE", "source")):
+            assert re.search(rf"^ARG {arg}=\S+$", body, re.M), (stage, arg)
+            assert f"org.opencontainers.image.{key}=${arg}" in body, (stage, key)
+        # after the installs: a new revision rebuilds no installed layer
+        assert body.index("ARG REVISION") > body.rindex("pip install")
