@@ -446,7 +446,19 @@ def compose_cmd(
     "--host-path",
     default=None,
     metavar="DIR",
-    help="the run folder on this node's DIR (a single-node cluster)  [default: a PersistentVolumeClaim]",
+    help="the run folder on this node's DIR (a single-node cluster; its pods then miss the restricted Pod Security profile: a hostPath volume, a root init container that chowns it)  [default: a ReadWriteMany PersistentVolumeClaim]",
+)
+@click.option(
+    "--namespace",
+    default="zswarm",
+    show_default=True,
+    help="the namespace kustomization.yaml puts everything in (kubectl apply -k DIR; the manifests name none)",
+)
+@click.option(
+    "--storage-class",
+    default=None,
+    metavar="NAME",
+    help="the run folder claim's storageClassName (one that serves ReadWriteMany)",
 )
 @_image_options
 @scenario_options
@@ -455,6 +467,8 @@ def kube_cmd(
     output,
     run_id,
     host_path,
+    namespace,
+    storage_class,
     image_prefix,
     tag,
     wifi_burst,
@@ -468,7 +482,8 @@ def kube_cmd(
     """Write Kubernetes manifests for a swarm that finishes: the scenario as a ConfigMap,
     the run folder's claim, the router (a Job + Service that leaves when the run is over),
     the world (a Job), the agents (one Indexed Job: the pod with completion index i is
-    agent i) and a report Job. Apply them with kubectl apply -f DIR."""
+    agent i) and a report Job, all named zswarm-<run>-…, under the restricted Pod Security
+    profile, with a kustomization.yaml (images, namespace): kubectl apply -k DIR."""
     from zswarm.compose.deploy import check_image_names, kube, to_yaml
     from zswarm.wire.keys import check_run_id
 
@@ -483,10 +498,18 @@ def kube_cmd(
     output.mkdir(parents=True, exist_ok=True)
     if host_path is not None and not host_path.startswith("/"):
         raise click.BadParameter(f"{host_path!r} is not an absolute path", param_hint="--host-path")
-    manifests = kube(sc, host_path=host_path, image_prefix=image_prefix, tag=tag)
+    try:
+        manifests = kube(
+            sc, host_path=host_path, image_prefix=image_prefix, tag=tag, namespace=namespace, storage_class=storage_class
+        )
+    except ScenarioError as e:
+        raise click.UsageError(str(e)) from None
     for name, docs in manifests.items():
         (output / name).write_text("".join("---\n" + to_yaml(d) for d in docs))
-    echo(f"wrote {len(manifests)} manifests in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -f {output}")
+    echo(
+        f"wrote {len(manifests)} files in {output} (run {sc.run_id}, {sc.agents} agents): kubectl apply -k {output}; "
+        f"after the report, kubectl apply -f {output / 'results-pod.yaml'} and kubectl cp (docs/deploy.md)"
+    )
 
 
 def _start_live_viewer():

@@ -251,80 +251,226 @@ def to_yaml(doc: Any, indent: int = 0) -> str:
     return "".join(lines)
 
 
+#: the uid and gid every image's processes run as (the Dockerfile's useradd)
+UID = 10001
+#: how long a finished Job (and its pods' logs) stays before Kubernetes deletes it [s]: a day
+#: to read the logs, then a second run in the namespace meets none of this run's Jobs
+TTL_AFTER_FINISHED_S = 86400
+#: activeDeadlineSeconds of every Job: the scenario's longest flight (take-off timeout + hover +
+#: duration) × DEADLINE_FLIGHT_FACTOR + DEADLINE_STARTUP_S. The factor: lockstep N = 300 flew
+#: at 0.43 × real time on the 2-core scale-bench VM (bench/RESULTS.md), 1 / 0.43 ≈ 2.3; the
+#: start-up allowance covers image pulls, a Pending claim, the agents' waits for the world
+#: and the report's figures.
+DEADLINE_FLIGHT_FACTOR = 3
+DEADLINE_STARTUP_S = 900
+#: how long an agent waits for the world's scenario before it exits 3 (zswarm agent
+#: --scenario-timeout's default) and how long one session waits for a router [s];
+#: tests/test_deploy.py checks them against zswarm.agent
+AGENT_SCENARIO_WAIT_S = 120
+AGENT_CONNECT_S = 10
+#: the agents' startupProbe: period × failures, longer than the agent's own wait for the
+#: scenario, so an agent whose world is slow exits 3 by itself (ignored by the Job's
+#: podFailurePolicy) instead of being killed by the kubelet (which would count)
+STARTUP_PERIOD_S = 10
+STARTUP_FAILURES = (AGENT_SCENARIO_WAIT_S + AGENT_CONNECT_S) // STARTUP_PERIOD_S + 6
+#: retries of one agent index that failed by accident (exit 1, a crash, the OOM killer)
+AGENT_RETRIES = RESTARTS
+#: a run id for Kubernetes: object names are DNS labels (lowercase, digits, -) and the longest,
+#: an agent pod's hostname zswarm-<run>-agent-<index>, stays within 63 characters
+KUBE_RUN_MAX = 40
+
+
+def flight_deadline_s(sc: Scenario) -> int:
+    """The Jobs' activeDeadlineSeconds for ``sc`` (see DEADLINE_FLIGHT_FACTOR)."""
+    longest = sc.takeoff_timeout_s + sc.hover_s + sc.duration_s
+    return int(DEADLINE_FLIGHT_FACTOR * longest + DEADLINE_STARTUP_S)
+
+
+def check_kube_run(run: str) -> str:
+    """``run`` if it can name Kubernetes objects (``zswarm-<run>-…``), else ScenarioError (one line)."""
+    import re
+
+    if len(run) > KUBE_RUN_MAX or not re.fullmatch(r"[a-z0-9]([a-z0-9-]*[a-z0-9])?", run):
+        raise ScenarioError(
+            f"run id {run!r}: Kubernetes object names need 1-{KUBE_RUN_MAX} of lowercase letters, digits and - "
+            "(starting and ending with a letter or digit)"
+        )
+    return run
+
+
+def _zswarm_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("zswarm")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _label_value(text: str) -> str:
+    """``text`` as a label value (letters, digits, - _ ., at most 63)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_.-]", ".", text)[:63].strip("-_.") or "unknown"
+
+
+#: container security context that meets the restricted Pod Security profile
+RESTRICTED_CONTAINER = {
+    "allowPrivilegeEscalation": False,
+    "capabilities": {"drop": ["ALL"]},
+    "runAsNonRoot": True,
+    "runAsUser": UID,
+    "runAsGroup": UID,
+}
+
+
 def kube(
-    sc: Scenario, image_prefix: str = IMAGE_PREFIX, host_path: str | None = None, tag: str = IMAGE_TAG
+    sc: Scenario,
+    image_prefix: str = IMAGE_PREFIX,
+    host_path: str | None = None,
+    tag: str = IMAGE_TAG,
+    namespace: str = "zswarm",
+    storage_class: str | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Kubernetes manifests for ``sc`` (resolved, with a run id), by file name. Everything
-    is a Job, so the run finishes: the router (with a Service; it leaves once the run is
-    over), the world, the agents as one Indexed Job (``completions = parallelism = N``; the
-    pod with completion index i is agent i; ``restartPolicy: OnFailure``, so an agent that
-    exited 0 is never started again), and a report Job that waits for the world's summary.
-    The run folder is a PersistentVolumeClaim, or ``host_path`` on a single-node cluster."""
-    run = sc.run_id
+    """Kubernetes manifests for ``sc`` (resolved, with a run id: :func:`check_kube_run`), by
+    file name. Everything is a Job, so the run finishes: the router (with a Service; it leaves
+    once the run is over), the world, the agents as one Indexed Job (``completions =
+    parallelism = N``; the pod with completion index i is agent i), and a report Job that
+    waits for the world's summary. Every object is named ``zswarm-<run>-…`` and labelled
+    with the recommended ``app.kubernetes.io/*`` labels (``instance`` = the run), so runs
+    share a namespace; every pod meets the restricted Pod Security profile (not with
+    ``host_path``: a hostPath volume and a root init container that hands it to uid 10001),
+    runs as a ServiceAccount without a token, and only the run's pods reach the router (a
+    NetworkPolicy). The run folder is a ReadWriteMany claim, or ``host_path`` on a
+    single-node cluster. ``kustomization.yaml`` lists the files with their images and
+    namespace; ``results-pod.yaml`` (not in it) is the pod to copy the results off the claim."""
+    run = check_kube_run(sc.run_id)
     pull = pull_policy(image_prefix, tag)
-    labels = {"app.kubernetes.io/part-of": "zswarm", "zswarm/run": run}
-    endpoint = f"tcp/zswarm-router:{ROUTER_PORT}"
+    version = _label_value(tag if tag != IMAGE_TAG else _zswarm_version())
+    prefix = f"zswarm-{run}"
+    instance = {"app.kubernetes.io/name": "zswarm", "app.kubernetes.io/instance": run}
+    labels = {
+        **instance,
+        "app.kubernetes.io/version": version,
+        "app.kubernetes.io/part-of": "zswarm",
+        "app.kubernetes.io/managed-by": "zswarm-kube",
+        "zswarm/run": run,
+    }
+    endpoint = f"tcp/{prefix}-router:{ROUTER_PORT}"
     env = [
         {"name": "ZSWARM_RUN", "value": run},
         {"name": "ZSWARM_CONNECT", "value": endpoint},
         {"name": "ZSWARM_HEARTBEAT", "value": HEARTBEAT_IN_CONTAINER},
     ]
-    security = {"runAsNonRoot": True, "runAsUser": 10001, "fsGroup": 10001}
+    pod_security = {
+        "runAsNonRoot": True,
+        "runAsUser": UID,
+        "runAsGroup": UID,
+        "fsGroup": UID,
+        "seccompProfile": {"type": "RuntimeDefault"},
+    }
+    account = f"{prefix}"
+    deadline = flight_deadline_s(sc)
 
     def meta(name: str, component: str) -> dict:
         return {"name": name, "labels": {**labels, "app.kubernetes.io/component": component}}
 
-    def heartbeat_probe(delay: int) -> dict:
+    def heartbeat_probe(delay: int, period: int = 10, failures: int = 3) -> dict:
         # a shell test of the file's age: no Python, no Zenoh session per probe
         return {
             "exec": {"command": ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)]},
             "initialDelaySeconds": delay,
-            "periodSeconds": 10,
+            "periodSeconds": period,
             "timeoutSeconds": 2,
-            "failureThreshold": 3,
+            "failureThreshold": failures,
         }
 
+    def failure_policy(*rules: tuple[str, str, list[int]]) -> dict:
+        # an evicted or preempted pod (a node drained) is no failure of the process: not counted
+        return {
+            "rules": [
+                *({"action": a, "onExitCodes": {"containerName": c, "operator": "In", "values": v}} for a, c, v in rules),
+                {"action": "Ignore", "onPodConditions": [{"type": "DisruptionTarget"}]},
+            ]
+        }
+
+    chown = {
+        # hostPath is root-owned (fsGroup does not apply to it): hand the run folder to uid 10001.
+        # root with CHOWN alone: the one thing here the restricted profile forbids (--host-path only)
+        "name": "chown-runs",
+        "image": image(image_prefix, "agent", tag),
+        "imagePullPolicy": pull,
+        "command": ["chown", f"{UID}:{UID}", RUNS_IN_CONTAINER],
+        "securityContext": {
+            "allowPrivilegeEscalation": False,
+            "capabilities": {"drop": ["ALL"], "add": ["CHOWN"]},
+            "runAsNonRoot": False,
+            "runAsUser": 0,
+        },
+        "volumeMounts": [{"name": "runs", "mountPath": RUNS_IN_CONTAINER}],
+        "resources": {"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "64Mi"}},
+    }
+
     def job(name: str, component: str, container: dict, volumes: list | None = None, **spec) -> dict:
-        pod: dict[str, Any] = {"restartPolicy": "OnFailure", "securityContext": security, "containers": [container]}
+        container = {**container, "securityContext": RESTRICTED_CONTAINER}
+        pod: dict[str, Any] = {
+            # Never: a failed pod is replaced, so podFailurePolicy decides what is retried
+            "restartPolicy": "Never",
+            "serviceAccountName": account,
+            "automountServiceAccountToken": False,
+            "securityContext": pod_security,
+            "containers": [container],
+        }
         if volumes:
             pod["volumes"] = volumes
+            if host_path and any(v["name"] == "runs" for v in volumes):
+                pod["initContainers"] = [chown]
         return {
             "apiVersion": "batch/v1",
             "kind": "Job",
-            "metadata": meta(name, component),
+            "metadata": meta(f"{prefix}-{name}", component),
             "spec": {
+                "ttlSecondsAfterFinished": TTL_AFTER_FINISHED_S,
+                "activeDeadlineSeconds": deadline,
                 **spec,
                 "template": {"metadata": {"labels": {**labels, "app.kubernetes.io/component": component}}, "spec": pod},
             },
         }
 
+    claim = f"{prefix}-runs"
     runs_volume = (
         {"name": "runs", "hostPath": {"path": host_path, "type": "DirectoryOrCreate"}}
         if host_path
-        else {"name": "runs", "persistentVolumeClaim": {"claimName": "zswarm-runs"}}
+        else {"name": "runs", "persistentVolumeClaim": {"claimName": claim}}
     )
     runs_mount = {"name": "runs", "mountPath": RUNS_IN_CONTAINER}
     config = {
         "apiVersion": "v1",
         "kind": "ConfigMap",
-        "metadata": meta("zswarm-scenario", "scenario"),
+        "metadata": meta(f"{prefix}-scenario", "scenario"),
         "data": {"scenario.json": to_json_text(sc)},
+    }
+    service_account = {
+        "apiVersion": "v1",
+        "kind": "ServiceAccount",
+        "metadata": meta(account, "serviceaccount"),
+        "automountServiceAccountToken": False,  # no pod talks to the API server
     }
     storage = []
     if not host_path:
-        storage.append(
-            {
-                "apiVersion": "v1",
-                "kind": "PersistentVolumeClaim",
-                "metadata": meta("zswarm-runs", "runs"),
-                # the world writes, then the report reads: one pod at a time
-                "spec": {"accessModes": ["ReadWriteOnce"], "resources": {"requests": {"storage": "1Gi"}}},
-            }
-        )
-    router_sel = {"app.kubernetes.io/component": "router", "zswarm/run": run}
+        claim_spec: dict[str, Any] = {
+            # the world writes while the report waits for its summary in the same folder, each
+            # pod on any node: ReadWriteMany (NFS, CephFS, EFS, Azure Files …); docs/deploy.md
+            "accessModes": ["ReadWriteMany"],
+            "resources": {"requests": {"storage": "1Gi"}},
+        }
+        if storage_class:
+            claim_spec["storageClassName"] = storage_class
+        storage.append({"apiVersion": "v1", "kind": "PersistentVolumeClaim", "metadata": meta(claim, "runs"), "spec": claim_spec})
+    router_sel = {**instance, "app.kubernetes.io/component": "router"}
     router = [
         job(
-            "zswarm-router",
+            "router",
             "router",
             {
                 "name": "router",
@@ -337,16 +483,33 @@ def kube(
                 "resources": RESOURCES["router"],
             },
             backoffLimit=3,
+            podFailurePolicy=failure_policy(("FailJob", "router", [2])),
         ),
         {
             "apiVersion": "v1",
             "kind": "Service",
-            "metadata": meta("zswarm-router", "router"),
+            "metadata": meta(f"{prefix}-router", "router"),
             "spec": {"selector": router_sel, "ports": [{"name": "zenoh", "port": ROUTER_PORT, "targetPort": ROUTER_PORT}]},
+        },
+        {
+            # the bus: only this run's pods reach the router's port
+            "apiVersion": "networking.k8s.io/v1",
+            "kind": "NetworkPolicy",
+            "metadata": meta(f"{prefix}-router", "router"),
+            "spec": {
+                "podSelector": {"matchLabels": router_sel},
+                "policyTypes": ["Ingress"],
+                "ingress": [
+                    {
+                        "from": [{"podSelector": {"matchLabels": instance}}],
+                        "ports": [{"protocol": "TCP", "port": ROUTER_PORT}],
+                    }
+                ],
+            },
         },
     ]
     world = job(
-        "zswarm-world",
+        "world",
         "world",
         {
             "name": "world",
@@ -359,47 +522,102 @@ def kube(
             "volumeMounts": [{"name": "scenario", "mountPath": "/etc/zswarm", "readOnly": True}, runs_mount],
             "resources": RESOURCES["world"],
         },
-        volumes=[{"name": "scenario", "configMap": {"name": "zswarm-scenario"}}, runs_volume],
+        volumes=[{"name": "scenario", "configMap": {"name": f"{prefix}-scenario"}}, runs_volume],
         backoffLimit=2,
+        # 2 a bad scenario, 3 agents missing at start, 5 its run already flew into the folder:
+        # a new pod would do the same
+        podFailurePolicy=failure_policy(("FailJob", "world", [2, 3, 5])),
     )
     agents = job(
-        "zswarm-agent",
+        "agent",
         "agent",
         {
             "name": "agent",
             "image": image(image_prefix, "agent", tag),
             "imagePullPolicy": pull,
             "env": env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
-            "livenessProbe": heartbeat_probe(60),
+            # the heartbeat starts once the agent has its scenario and its session: the wait
+            # for the world is the startupProbe's (longer than the agent's own wait)
+            "startupProbe": heartbeat_probe(0, STARTUP_PERIOD_S, STARTUP_FAILURES),
+            "livenessProbe": heartbeat_probe(0),
             "resources": RESOURCES["agent"],
         },
         completionMode="Indexed",
         completions=sc.agents,
         parallelism=sc.agents,
-        backoffLimit=sc.agents,  # restarts of failed agents, over all indices
+        backoffLimitPerIndex=AGENT_RETRIES,  # an index that failed by accident: retried, others unaffected
+        # 2 bad input (the same scenario for every index): no index can fly; 4 its world was gone
+        # for 10 s: a new pod would wait for a world that does not come back; 3 no world served
+        # the scenario within the wait (a slow world: an image pull, a Pending claim): not the
+        # agent's failure, a new pod asks again, activeDeadlineSeconds bounds it
+        podFailurePolicy=failure_policy(("FailJob", "agent", [2]), ("FailIndex", "agent", [4]), ("Ignore", "agent", [3])),
     )
+    report_cmd = ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)]
     report = job(
-        "zswarm-report",
+        "report",
         "report",
         {
             "name": "report",
             "image": image(image_prefix, "report", tag),
             "imagePullPolicy": pull,
-            "command": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+            "command": report_cmd,
             "env": env[:2],  # the run and the router: a lost world ends the wait (no heartbeat: no probe)
             "volumeMounts": [runs_mount],
             "resources": RESOURCES["report"],
         },
         volumes=[runs_volume],
         backoffLimit=1,
+        # 1 nothing within --wait, 2 a folder it cannot read, 4 the run ended without a summary
+        podFailurePolicy=failure_policy(("FailJob", "report", [1, 2, 4])),
     )
-    return {
-        "00-scenario.yaml": [config, *storage],
+    results = {
+        # applied after the report (kubectl apply -f results-pod.yaml): kubectl cp reads the claim through it
+        "apiVersion": "v1",
+        "kind": "Pod",
+        "metadata": meta(f"{prefix}-results", "results"),
+        "spec": {
+            "restartPolicy": "Never",
+            "serviceAccountName": account,
+            "automountServiceAccountToken": False,
+            "securityContext": pod_security,
+            "activeDeadlineSeconds": 3600,  # gone within an hour, copied or not
+            "containers": [
+                {
+                    "name": "results",
+                    "image": image(image_prefix, "report", tag),
+                    "imagePullPolicy": pull,
+                    "command": ["sleep", "3600"],
+                    "securityContext": RESTRICTED_CONTAINER,
+                    "volumeMounts": [{**runs_mount, "readOnly": True}],
+                    "resources": {"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "128Mi"}},
+                }
+            ],
+            "volumes": [runs_volume],
+        },
+    }
+    files: dict[str, list[dict[str, Any]]] = {
+        "00-scenario.yaml": [config, service_account, *storage],
         "10-router.yaml": router,
         "20-world.yaml": [world],
         "30-agents.yaml": [agents],
         "40-report.yaml": [report],
     }
+    kustomization = {
+        "apiVersion": "kustomize.config.k8s.io/v1beta1",
+        "kind": "Kustomization",
+        "namespace": namespace,
+        "resources": list(files),
+        # the operator's place to name other images (kustomize edit set image …): the manifests stay as written
+        "images": [
+            {
+                "name": image(image_prefix, t, tag).rsplit(":", 1)[0],
+                "newName": image(image_prefix, t, tag).rsplit(":", 1)[0],
+                "newTag": tag,
+            }
+            for t in ("agent", "world", "report")
+        ],
+    }
+    return {**files, "kustomization.yaml": [kustomization], "results-pod.yaml": [results]}
 
 
 def to_json_text(sc: Scenario) -> str:

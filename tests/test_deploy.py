@@ -120,7 +120,7 @@ def kube_files(tmp_path_factory) -> list[Path]:
     out = tmp_path_factory.mktemp("kube") / "kube"
     res = zswarm("kube", "-n", 100, "--run", "kube100", "-o", out)
     assert res.returncode == 0, res.stderr
-    return sorted(out.glob("*.yaml"))
+    return sorted(out.glob("[0-9]*.yaml")) + [out / "results-pod.yaml"]
 
 
 def test_kube_manifests_pass_kubernetes_validate(kube_files):
@@ -138,21 +138,30 @@ def test_kube_manifests_follow_the_run(kube_files):
     from zswarm.agent.__main__ import parse
 
     files = kube_files
-    assert [f.name for f in files] == ["00-scenario.yaml", "10-router.yaml", "20-world.yaml", "30-agents.yaml", "40-report.yaml"]
-    docs = [d for f in files for d in yaml.safe_load_all(f.read_text())]
+    assert [f.name for f in files] == [
+        "00-scenario.yaml",
+        "10-router.yaml",
+        "20-world.yaml",
+        "30-agents.yaml",
+        "40-report.yaml",
+        "results-pod.yaml",
+    ]
+    docs = [d for f in files[:-1] for d in yaml.safe_load_all(f.read_text())]
     kinds = {(d["kind"], d["metadata"]["name"]) for d in docs}
     assert kinds == {
-        ("ConfigMap", "zswarm-scenario"),
-        ("PersistentVolumeClaim", "zswarm-runs"),
-        ("Job", "zswarm-router"),
-        ("Service", "zswarm-router"),
-        ("Job", "zswarm-world"),
-        ("Job", "zswarm-agent"),
-        ("Job", "zswarm-report"),
+        ("ConfigMap", "zswarm-kube100-scenario"),
+        ("ServiceAccount", "zswarm-kube100"),
+        ("PersistentVolumeClaim", "zswarm-kube100-runs"),
+        ("Job", "zswarm-kube100-router"),
+        ("Service", "zswarm-kube100-router"),
+        ("NetworkPolicy", "zswarm-kube100-router"),
+        ("Job", "zswarm-kube100-world"),
+        ("Job", "zswarm-kube100-agent"),
+        ("Job", "zswarm-kube100-report"),
     }
-    jobs = {d["metadata"]["name"]: d for d in docs if d["kind"] == "Job"}
-    # every workload is a Job whose pods restart only on failure: an agent (or anything) that exits 0 is done
-    assert all(j["spec"]["template"]["spec"]["restartPolicy"] == "OnFailure" for j in jobs.values())
+    jobs = {d["metadata"]["name"].removeprefix("zswarm-kube100-").join(("zswarm-", "")): d for d in docs if d["kind"] == "Job"}
+    # every workload is a Job: a pod that exits 0 is done; a failed one is replaced (Never), as podFailurePolicy says
+    assert all(j["spec"]["template"]["spec"]["restartPolicy"] == "Never" for j in jobs.values())
     agents = jobs["zswarm-agent"]["spec"]
     assert agents["completionMode"] == "Indexed" and agents["completions"] == agents["parallelism"] == 100
     # each pod's id is its completion index (Kubernetes sets JOB_COMPLETION_INDEX = 0 … completions − 1)
@@ -177,14 +186,14 @@ def test_kube_manifests_follow_the_run(kube_files):
     out = world["containers"][0]["args"][world["containers"][0]["args"].index("--out") + 1]
     cmd = report["containers"][0]["command"]
     assert cmd[:3] == ["zswarm", "report", out] and "--wait" in cmd
-    claim = {"name": "runs", "persistentVolumeClaim": {"claimName": "zswarm-runs"}}
+    claim = {"name": "runs", "persistentVolumeClaim": {"claimName": "zswarm-kube100-runs"}}
     assert claim in world["volumes"] and claim in report["volumes"]
     # the router's Job leaves once the run is over, so the whole run finishes
     assert jobs["zswarm-router"]["spec"]["template"]["spec"]["containers"][0]["command"][-2:] == ["--exit-after-run", "kube100"]
     # probes read the heartbeat file in sh, none starts Python or a Zenoh session
     for j in jobs.values():
         for c in j["spec"]["template"]["spec"]["containers"]:
-            for probe in (c.get("livenessProbe"), c.get("readinessProbe")):
+            for probe in (c.get("livenessProbe"), c.get("readinessProbe"), c.get("startupProbe")):
                 if probe and "exec" in probe:
                     assert probe["exec"]["command"][:2] == ["sh", "-c"] and "python" not in probe["exec"]["command"][2]
                     assert not probe["exec"]["command"][2].startswith("zswarm")
@@ -192,7 +201,8 @@ def test_kube_manifests_follow_the_run(kube_files):
     sc = json.loads(next(d for d in docs if d["kind"] == "ConfigMap")["data"]["scenario.json"])
     assert sc["agents"] == 100 and sc["run_id"] == "kube100"
     # the committed example is what the generator writes
-    assert sorted(p.name for p in (ROOT / "compose" / "kube").glob("*.yaml")) == [f.name for f in files]
+    files = [*files, files[0].parent / "kustomization.yaml"]
+    assert sorted(p.name for p in (ROOT / "compose" / "kube").glob("*.yaml")) == sorted(f.name for f in files)
     for f in files:
         assert f.read_text() == (ROOT / "compose" / "kube" / f.name).read_text(), f.name
 
@@ -202,8 +212,19 @@ def test_kube_host_path_for_a_single_node_cluster(tmp_path):
     assert res.returncode == 0, res.stderr
     docs = [d for f in sorted((tmp_path / "k").glob("*.yaml")) for d in yaml.safe_load_all(f.read_text())]
     assert not any(d["kind"] == "PersistentVolumeClaim" for d in docs)
-    world = next(d for d in docs if d["metadata"]["name"] == "zswarm-world")["spec"]["template"]["spec"]
+    world = next(d for d in docs if d["metadata"]["name"] == "zswarm-k3-world")["spec"]["template"]["spec"]
     assert {"name": "runs", "hostPath": {"path": "/srv/zswarm", "type": "DirectoryOrCreate"}} in world["volumes"]
+    # the node's folder is root's: an init container hands it to the pods' uid before the world writes
+    (init,) = world["initContainers"]
+    assert init["command"] == ["chown", "10001:10001", "/runs"] and init["securityContext"]["runAsUser"] == 0
+    assert init["securityContext"]["capabilities"] == {"drop": ["ALL"], "add": ["CHOWN"]}
+    # which is what the restricted profile forbids: said, not hidden
+    assert {r for d in docs for r in restricted_violations(d)} == {
+        "hostPath volume",
+        "runAsUser 0",
+        "runAsNonRoot false",
+        "capability CHOWN",
+    }
     res = zswarm("kube", "-n", 3, "--host-path", "relative/dir", "-o", tmp_path / "k2")
     assert res.returncode == 2 and "absolute" in res.stderr
 
@@ -328,3 +349,196 @@ def test_the_dockerfile_stamps_oci_labels_from_build_args():
             assert f"org.opencontainers.image.{key}=${arg}" in body, (stage, key)
         # after the installs: a new revision rebuilds no installed layer
         assert body.index("ARG REVISION") > body.rindex("pip install")
+
+
+#: volume types the restricted profile allows
+_RESTRICTED_VOLUMES = {"configMap", "csi", "downwardAPI", "emptyDir", "ephemeral", "persistentVolumeClaim", "projected", "secret"}
+_BASELINE_CAPS = {"AUDIT_WRITE", "CHOWN", "DAC_OVERRIDE", "FOWNER", "FSETID", "KILL", "MKNOD", "NET_BIND_SERVICE"}
+_BASELINE_CAPS |= {"SETFCAP", "SETGID", "SETPCAP", "SETUID", "SYS_CHROOT"}
+
+
+def restricted_violations(doc: dict) -> list[str]:
+    """What in ``doc`` (a Pod or a Job's pod template) breaks the restricted Pod Security
+    profile, written from the Pod Security Standards' lists, baseline and restricted
+    (https://kubernetes.io/docs/concepts/security/pod-security-standards/): no host
+    namespaces, no privileged or hostProcess containers, capabilities: drop ALL and add only
+    NET_BIND_SERVICE (baseline: only its list), no hostPath, no hostPort, AppArmor and SELinux
+    and /proc mount and sysctls left at their defaults, volumes of the allowed types only,
+    allowPrivilegeEscalation false, runAsNonRoot true and runAsUser not 0 (pod or every
+    container), seccomp RuntimeDefault or Localhost (pod or every container), never Unconfined."""
+    spec = doc["spec"]["template"]["spec"] if doc["kind"] == "Job" else doc["spec"] if doc["kind"] == "Pod" else None
+    if spec is None:
+        return []
+    bad: list[str] = []
+    for key in ("hostNetwork", "hostPID", "hostIPC"):
+        if spec.get(key):
+            bad.append(key)
+    psc = spec.get("securityContext", {})
+    if psc.get("sysctls"):
+        bad.append("sysctls")
+    for v in spec.get("volumes", []):
+        kind = next(k for k in v if k != "name")
+        if kind == "hostPath":
+            bad.append("hostPath volume")
+        elif kind not in _RESTRICTED_VOLUMES:
+            bad.append(f"volume {kind}")
+    if psc.get("seLinuxOptions", {}).get("type") or psc.get("appArmorProfile", {}).get("type") == "Unconfined":
+        bad.append("pod SELinux/AppArmor")
+    containers = [*spec.get("initContainers", []), *spec["containers"], *spec.get("ephemeralContainers", [])]
+    for c in containers:
+        sc = c.get("securityContext", {})
+        if sc.get("privileged"):
+            bad.append("privileged")
+        if sc.get("windowsOptions", {}).get("hostProcess"):
+            bad.append("hostProcess")
+        if any(p.get("hostPort") for p in c.get("ports", [])):
+            bad.append("hostPort")
+        if sc.get("procMount", "Default") != "Default":
+            bad.append("procMount")
+        if sc.get("seLinuxOptions", {}).get("type") or sc.get("appArmorProfile", {}).get("type") == "Unconfined":
+            bad.append("container SELinux/AppArmor")
+        if sc.get("allowPrivilegeEscalation") is not False:
+            bad.append("allowPrivilegeEscalation")
+        caps = sc.get("capabilities", {})
+        if "ALL" not in caps.get("drop", []):
+            bad.append("capabilities not dropped")
+        for cap in caps.get("add", []):
+            if cap != "NET_BIND_SERVICE":
+                bad.append(f"capability {cap}" if cap in _BASELINE_CAPS else f"baseline capability {cap}")
+        non_root = sc.get("runAsNonRoot", psc.get("runAsNonRoot"))
+        if non_root is not True:
+            bad.append("runAsNonRoot false" if non_root is False else "runAsNonRoot unset")
+        if sc.get("runAsUser", psc.get("runAsUser")) == 0:
+            bad.append("runAsUser 0")
+        seccomp = sc.get("seccompProfile", psc.get("seccompProfile", {})).get("type")
+        if seccomp not in ("RuntimeDefault", "Localhost"):
+            bad.append(f"seccomp {seccomp}")
+    return bad
+
+
+def _kube_docs(out: Path, *args) -> dict[str, list[dict]]:
+    res = zswarm("kube", *args, "-o", out, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    return {f.name: list(yaml.safe_load_all(f.read_text())) for f in sorted(out.glob("*.yaml"))}
+
+
+def test_kube_pods_meet_the_restricted_pod_security_profile(tmp_path):
+    """N = 100 with a registry's image prefix: every pod (the Jobs' templates and the results
+    pod) passes the restricted rules, runs as the token-less ServiceAccount, and only the
+    run's pods reach the router (NetworkPolicy). The checker itself catches what it should."""
+    files = _kube_docs(tmp_path / "k", "-n", 100, "--run", "psa", "--image-prefix", "reg.example:5000/lab/zswarm", "--tag", "v3")
+    docs = [d for name, ds in files.items() if name != "kustomization.yaml" for d in ds]
+    pods = [d for d in docs if d["kind"] in ("Job", "Pod")]
+    assert len(pods) == 5 and all(restricted_violations(d) == [] for d in pods)
+    (sa,) = [d for d in docs if d["kind"] == "ServiceAccount"]
+    assert sa["automountServiceAccountToken"] is False
+    for d in pods:
+        spec = d["spec"]["template"]["spec"] if d["kind"] == "Job" else d["spec"]
+        assert spec["serviceAccountName"] == sa["metadata"]["name"] and spec["automountServiceAccountToken"] is False
+    (netpol,) = [d for d in docs if d["kind"] == "NetworkPolicy"]
+    router = next(d for d in docs if d["kind"] == "Job" and d["metadata"]["name"] == "zswarm-psa-router")
+    router_labels = router["spec"]["template"]["metadata"]["labels"]
+    assert netpol["spec"]["policyTypes"] == ["Ingress"]
+    assert all(router_labels[k] == v for k, v in netpol["spec"]["podSelector"]["matchLabels"].items())
+    (rule,) = netpol["spec"]["ingress"]
+    assert rule["ports"] == [{"protocol": "TCP", "port": 7447}]
+    assert rule["from"] == [
+        {"podSelector": {"matchLabels": {"app.kubernetes.io/name": "zswarm", "app.kubernetes.io/instance": "psa"}}}
+    ]
+    for d in pods:  # every pod of the run is admitted
+        labels = d["spec"]["template"]["metadata"]["labels"] if d["kind"] == "Job" else d["metadata"]["labels"]
+        assert labels["app.kubernetes.io/instance"] == "psa" and labels["app.kubernetes.io/name"] == "zswarm"
+    # the checker is not vacuous: each rule it holds fails on a pod that breaks it
+    import copy
+
+    job = copy.deepcopy(router)
+    c = job["spec"]["template"]["spec"]["containers"][0]
+    c["securityContext"] = {"capabilities": {"add": ["NET_ADMIN"]}}
+    job["spec"]["template"]["spec"]["securityContext"] = {"seccompProfile": {"type": "Unconfined"}}
+    job["spec"]["template"]["spec"]["hostNetwork"] = True
+    job["spec"]["template"]["spec"]["volumes"] = [{"name": "x", "nfs": {"server": "s", "path": "/"}}]
+    c["ports"] = [{"containerPort": 7447, "hostPort": 7447}]
+    assert set(restricted_violations(job)) == {
+        "hostNetwork",
+        "volume nfs",
+        "allowPrivilegeEscalation",
+        "capabilities not dropped",
+        "baseline capability NET_ADMIN",
+        "runAsNonRoot unset",
+        "seccomp Unconfined",
+        "hostPort",
+    }
+
+
+def test_two_runs_in_one_namespace_share_no_object_name(tmp_path):
+    def names(run: str) -> set[tuple[str, str]]:
+        files = _kube_docs(tmp_path / run, "-n", 3, "--run", run)
+        return {(d["kind"], d["metadata"]["name"]) for name, ds in files.items() if name != "kustomization.yaml" for d in ds}
+
+    a, b = names("alpha"), names("beta")
+    assert len(a) == len(b) == 10 and not a & b
+    assert all(n.startswith("zswarm-alpha") for _, n in a)
+    res = zswarm("kube", "-n", 3, "--run", "Has_Under", "-o", tmp_path / "bad")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "lowercase" in res.stderr
+
+
+def test_kube_labels_lifetimes_and_kustomization(tmp_path):
+    from zswarm.compose.deploy import DEADLINE_FLIGHT_FACTOR, DEADLINE_STARTUP_S
+
+    files = _kube_docs(tmp_path / "k", "-n", 4, "--run", "lbl", "--set", "duration_s=100", "--namespace", "lab", "--tag", "v9")
+    docs = [d for name, ds in files.items() if name != "kustomization.yaml" for d in ds]
+    for d in docs:
+        labels = d["metadata"]["labels"]
+        assert labels["app.kubernetes.io/name"] == "zswarm" and labels["app.kubernetes.io/instance"] == "lbl"
+        assert labels["app.kubernetes.io/version"] == "v9" and labels["app.kubernetes.io/part-of"] == "zswarm"
+        assert labels["app.kubernetes.io/managed-by"] == "zswarm-kube" and labels["app.kubernetes.io/component"]
+    jobs = [d for d in docs if d["kind"] == "Job"]
+    assert len(jobs) == 4
+    # the default take-off timeout (30 s) + hover (10 s) + 100 s of flocking, ×3, + the start-up allowance
+    assert {j["spec"]["activeDeadlineSeconds"] for j in jobs} == {DEADLINE_FLIGHT_FACTOR * 140 + DEADLINE_STARTUP_S}
+    assert all(j["spec"]["ttlSecondsAfterFinished"] == 86400 for j in jobs)
+    (k,) = files["kustomization.yaml"]
+    assert k["kind"] == "Kustomization" and k["namespace"] == "lab"
+    assert k["resources"] == sorted(n for n in files if n[0].isdigit())  # the results pod is applied by hand, later
+    images = {c["image"] for j in jobs for c in j["spec"]["template"]["spec"]["containers"]}
+    assert {f"{i['name']}:{i['newTag']}" for i in k["images"]} == images
+    claim = next(d for d in docs if d["kind"] == "PersistentVolumeClaim")
+    assert claim["spec"]["accessModes"] == ["ReadWriteMany"] and "storageClassName" not in claim["spec"]
+    classed = _kube_docs(tmp_path / "sc", "-n", 2, "--run", "sc", "--storage-class", "nfs")
+    assert (
+        next(d for d in classed["00-scenario.yaml"] if d["kind"] == "PersistentVolumeClaim")["spec"]["storageClassName"] == "nfs"
+    )
+    kubectl = tool("kubectl")
+    if kubectl:  # kustomize itself builds it (kubectl's built-in kustomize, offline)
+        built = subprocess.run([kubectl, "kustomize", str(tmp_path / "k")], capture_output=True, text=True)
+        assert built.returncode == 0, built.stderr
+        assert all(d["metadata"]["namespace"] == "lab" for d in yaml.safe_load_all(built.stdout))
+
+
+def test_agent_start_up_cannot_fail_the_job(tmp_path):
+    """The agents' Job: a pod replaced (Never) as the failure policy says — 2 (bad input)
+    fails the Job, 4 (world lost) fails the index, 3 (no world within the wait) is ignored,
+    an eviction is ignored, anything else counts against the index's own backoff. The
+    startupProbe outlasts the agent's wait for the scenario, whose constants are the agent's."""
+    import inspect
+
+    from zswarm.agent import node
+    from zswarm.agent.__main__ import parser
+    from zswarm.compose import deploy
+
+    assert parser().get_default("scenario_timeout") == deploy.AGENT_SCENARIO_WAIT_S
+    assert node.FETCH_CONNECT_MS / 1000 == deploy.AGENT_CONNECT_S
+    assert (node.EXIT_NO_WORLD, node.EXIT_WORLD_LOST) == (3, 4)
+    assert "return 2" in inspect.getsource(node.main)
+    files = _kube_docs(tmp_path / "k", "-n", 5, "--run", "start")
+    (agents,) = files["30-agents.yaml"]
+    spec = agents["spec"]
+    assert spec["backoffLimitPerIndex"] == 5 and "backoffLimit" not in spec
+    rules = {(r["action"], tuple(r["onExitCodes"]["values"])) for r in spec["podFailurePolicy"]["rules"] if "onExitCodes" in r}
+    assert rules == {("FailJob", (2,)), ("FailIndex", (4,)), ("Ignore", (3,))}
+    assert {"action": "Ignore", "onPodConditions": [{"type": "DisruptionTarget"}]} in spec["podFailurePolicy"]["rules"]
+    c = spec["template"]["spec"]["containers"][0]
+    window = c["startupProbe"]["periodSeconds"] * c["startupProbe"]["failureThreshold"]
+    assert window > deploy.AGENT_SCENARIO_WAIT_S + deploy.AGENT_CONNECT_S + 30
+    world = files["20-world.yaml"][0]["spec"]["podFailurePolicy"]["rules"][0]
+    assert world["action"] == "FailJob" and world["onExitCodes"]["values"] == [2, 3, 5]

@@ -1,0 +1,20 @@
+---
+apiVersion: "kustomize.config.k8s.io/v1beta1"
+kind: "Kustomization"
+namespace: "zswarm"
+resources:
+  - "00-scenario.yaml"
+  - "10-router.yaml"
+  - "20-world.yaml"
+  - "30-agents.yaml"
+  - "40-report.yaml"
+images:
+  - name: "zswarm-agent"
+    newName: "zswarm-agent"
+    newTag: "latest"
+  - name: "zswarm-world"
+    newName: "zswarm-world"
+    newTag: "latest"
+  - name: "zswarm-report"
+    newName: "zswarm-report"
+    newTag: "latest"
