@@ -42,7 +42,11 @@ from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_por
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
 from zswarm.world.metrics import METRIC_COLUMNS
-from zswarm.world.verdict import CONTROLLER_FAILED_MAX_SHARE, controller_health
+from zswarm.world.verdict import (
+    controller_health,
+    controller_warnings,
+    summary_warnings,
+)
 
 STOP_GRACE_S = 5.0
 #: ``zswarm run``'s exit codes beyond 0 (complete) and 2 (bad input): the run did not complete
@@ -53,10 +57,6 @@ EXIT_INCOMPLETE, EXIT_CONTROLLER_FAILED = 1, 4
 AGENTS_START = ("fork", "exec")
 #: How long the agents get to leave on their own once the world has exited [s]: a base, and
 #: more per agent (300 agents exiting at once on two cores took ≈ 6 s to write their records)
-#: A real-time run that falls further behind the wall clock than this [s], or whose real-time
-#: factor is below REALTIME_MIN_RTF, says so (summary warning, progress, world log)
-REALTIME_SLACK_S = 0.5
-REALTIME_MIN_RTF = 0.98
 #: a real-time world whose record has not changed for this long is noted as maybe stuck [s]
 STALL_NOTE_S = 10.0
 AGENT_EXIT_BASE_S = 5.0
@@ -999,46 +999,14 @@ def ended_line(s: dict) -> str:
 
 
 def warning_lines(s: dict) -> list[str]:
-    """Lines that say what makes this run's numbers suspect (crashes, collisions, no order)."""
-    out = []
-    crashed = s.get("crashed_agents") or []
-    if crashed or s.get("collisions"):
-        out.append(f"warning: {s.get('collisions', 0)} collision(s); crashed agents {crashed}: the flight lost UAVs")
-    if s.get("order_valid") is False:
-        out.append(f"warning: no order value: {s.get('order_invalid_reason')}")
-    behind = s.get("realtime_behind_s") or 0.0
-    if s.get("pace") == "realtime" and (behind > REALTIME_SLACK_S or (s.get("real_time_factor") or 1.0) < REALTIME_MIN_RTF):
-        out.append(
-            f"warning: real time not kept: the world fell {behind:.1f} s behind the wall clock "
-            f"(real-time factor {s.get('real_time_factor')}); timings in this run are not real time"
-        )
-    if s.get("agents_stopped"):
-        out.append(f"warning: agents {s['agents_stopped']} had to be stopped after the run (they did not exit on their own)")
-    if s.get("agent_records_missing"):
-        out.append(f"warning: no exit record from agents {s['agent_records_missing']}: the summary lacks their data")
-    return out
+    """Lines that say what makes this run's numbers suspect (world/verdict.py's summary_warnings)."""
+    return summary_warnings(s)
 
 
 def controller_lines(s: dict) -> list[str]:
-    """The summary's first line when the controller failed at any flocking instant: an error
-    above CONTROLLER_FAILED_MAX_SHARE of them (the run's numbers are not the law's), else a warning."""
-    share = s.get("failed_instant_share") or 0.0
-    if share <= 0.0:
-        return []
-    parts = []
-    for key, what in (
-        ("controller_errors", "raised or gave a non-finite command"),
-        ("agent_missed_instants", "went without a reference"),
-        ("agent_refused_references", "had their reference refused"),
-    ):
-        v = s.get(key)
-        count = sum(v) if isinstance(v, list) else (v or 0)
-        if count:
-            parts.append(f"{count} {what}")
-    text = f"the controller failed at {share:.1%} of the flocking instants ({', '.join(parts)}; see logs/)"
-    if s.get("controller_failed"):
-        return [f"error: {text}: above {CONTROLLER_FAILED_MAX_SHARE:.0%}, this run did not fly its law (exit code 4)"]
-    return [f"warning: {text}"]
+    """The summary's first line when the controller failed at any flocking instant
+    (world/verdict.py's controller_warnings)."""
+    return controller_warnings(s)
 
 
 def _term_then_kill(children: list[Child]) -> None:

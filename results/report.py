@@ -29,6 +29,7 @@ from zswarm.config import Scenario, ScenarioError, from_json
 from zswarm.palette import uav_colours_float
 from zswarm.results.reader import read_columns, read_summary, summary_dict
 from zswarm.world.runlog import rounded
+from zswarm.world.verdict import controller_warnings, summary_warnings
 
 #: The report's figures (PNG names; with ``--format svg|pdf`` only the extension changes).
 #: The first four are the original contract; add names, never rename them.
@@ -693,6 +694,9 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
             "",
         ]
     lines += [line for note in notes for line in (f"> {note}", "")]
+    if run.summary is not None:  # what the terminal's summary warns of, said here too
+        said = controller_warnings(run.summary) + summary_warnings(run.summary)
+        lines += [line for w in said for line in (f"> **{w.split(':', 1)[0]}**:{w.split(':', 1)[1]}", "")]
     lines += _refusal_lines(run_dir)
     if sc.description.strip():
         lines += [sc.description.strip(), ""]

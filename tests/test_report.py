@@ -293,6 +293,21 @@ def test_the_steady_state_window_is_the_one_used(finished):
 
 
 @pytest.mark.integration
+def test_report_md_says_what_the_terminal_warns_of(finished, tmp_path):
+    """A real-time run that fell behind and had no order value: report.md carries the same
+    warnings as the terminal's summary (world/verdict.py's summary_warnings)."""
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    s = json.loads((run / "summary.json").read_text())
+    s |= {"pace": "realtime", "realtime_behind_s": 2.4, "real_time_factor": 0.93}
+    s |= {"order_valid": False, "order_invalid_reason": "only 1 UAV flying in the window"}
+    (run / "summary.json").write_text(json.dumps(s))
+    md = write_report(run).read_text()
+    assert "> **warning**: real time not kept: the world fell 2.4 s behind" in md
+    assert "> **warning**: no order value: only 1 UAV flying in the window" in md
+
+
+@pytest.mark.integration
 def test_report_md_carries_the_provenance_and_says_the_run_finished(finished):
     md = write_report(finished).read_text()
     p = json.loads((finished / "summary.json").read_text())["provenance"]

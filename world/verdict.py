@@ -103,3 +103,53 @@ def judge(order_moving: float | None, groups_final: int, centre_moved_m: float |
         ),
     ]  # fmt: skip
     return Verdict(aligned, one_group, travelled, flocked, f"{'flocked' if flocked else 'did not flock'}: {', '.join(parts)}")
+
+
+#: A real-time run that falls further behind the wall clock than this [s], or whose real-time
+#: factor is below REALTIME_MIN_RTF, says so (summary warning, progress, world log, report.md)
+REALTIME_SLACK_S = 0.5
+REALTIME_MIN_RTF = 0.98
+
+
+def summary_warnings(s: dict) -> list[str]:
+    """Lines that say what makes a run's numbers suspect (crashes, collisions, no order, real time
+    not kept, agents stopped or missing), from its summary as a dict; the terminal and report.md show them."""
+    out = []
+    crashed = s.get("crashed_agents") or []
+    if crashed or s.get("collisions"):
+        out.append(f"warning: {s.get('collisions', 0)} collision(s); crashed agents {crashed}: the flight lost UAVs")
+    if s.get("order_valid") is False:
+        out.append(f"warning: no order value: {s.get('order_invalid_reason')}")
+    behind = s.get("realtime_behind_s") or 0.0
+    if s.get("pace") == "realtime" and (behind > REALTIME_SLACK_S or (s.get("real_time_factor") or 1.0) < REALTIME_MIN_RTF):
+        out.append(
+            f"warning: real time not kept: the world fell {behind:.1f} s behind the wall clock "
+            f"(real-time factor {s.get('real_time_factor')}); timings in this run are not real time"
+        )
+    if s.get("agents_stopped"):
+        out.append(f"warning: agents {s['agents_stopped']} had to be stopped after the run (they did not exit on their own)")
+    if s.get("agent_records_missing"):
+        out.append(f"warning: no exit record from agents {s['agent_records_missing']}: the summary lacks their data")
+    return out
+
+
+def controller_warnings(s: dict) -> list[str]:
+    """The summary's first line when the controller failed at any flocking instant: an error
+    above CONTROLLER_FAILED_MAX_SHARE of them (the run's numbers are not the law's), else a warning."""
+    share = s.get("failed_instant_share") or 0.0
+    if share <= 0.0:
+        return []
+    parts = []
+    for key, what in (
+        ("controller_errors", "raised or gave a non-finite command"),
+        ("agent_missed_instants", "went without a reference"),
+        ("agent_refused_references", "had their reference refused"),
+    ):
+        v = s.get(key)
+        count = sum(v) if isinstance(v, list) else (v or 0)
+        if count:
+            parts.append(f"{count} {what}")
+    text = f"the controller failed at {share:.1%} of the flocking instants ({', '.join(parts)}; see logs/)"
+    if s.get("controller_failed"):
+        return [f"error: {text}: above {CONTROLLER_FAILED_MAX_SHARE:.0%}, this run did not fly its law (exit code 4)"]
+    return [f"warning: {text}"]
