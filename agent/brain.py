@@ -7,6 +7,7 @@ the same messages directly, so both fly the same law on the same inputs.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 
@@ -28,7 +29,13 @@ class Brain:
     It keeps what the UAV knows (the neighbour table, the UVDAR filter) and asks its
     :class:`~zswarm.agent.controller.Controller` for a reference at each flocking instant.
     A controller that raises or answers with a non-finite command gets the UAV held where
-    it is; the error is logged once (with its traceback) and counted in ``controller_errors``."""
+    it is; the error is logged once (with its traceback) and counted in ``controller_errors``.
+
+    Without a GNSS fix the controller is not asked (there is nothing to fly by), unless it
+    has a ``no_fix(obs, fix_age_s)`` method: then, at each flocking instant of the outage,
+    it is shown what the UAV knows (:meth:`observe_without_fix`); its answer is not flown.
+    The learning env's controllers have it, so that a UAV in an outage still has an
+    observation at every step; the built-in laws do not."""
 
     def __init__(
         self,
@@ -48,6 +55,7 @@ class Brain:
         self.uvdar: UvdarFilter | None = None  # UVDAR sensing: the onboard filter; None with GNSS + radio
         self._uvdar_kalman = uvdar_filter == "kalman"
         self.last_target: tuple[tuple[float, float, float], float] | None = None  # (position [m], heading [rad])
+        self.last_fix: SensorFrame | None = None  # the newest frame with a valid GNSS fix
         self.controller_errors = 0
 
     @classmethod
@@ -97,9 +105,37 @@ class Brain:
             dt=self.dt,
         )
 
+    def observe_without_fix(self, f: SensorFrame) -> tuple[Observation, float]:
+        """What the UAV knows at frame ``f``'s instant without a GNSS fix: the observation
+        built on its last fix (position and velocity then; none yet: the origin, at rest,
+        and no neighbours), with the current heading, height and neighbours; and the age of
+        that fix [s]."""
+        last = self.last_fix
+        if last is None:
+            obs = self.observe(f)
+            none = np.zeros((0, 3))
+            obs = dataclasses.replace(
+                obs,
+                neighbour_ids=obs.neighbour_ids[:0],
+                neighbours=none,
+                neighbour_velocities=none,
+                neighbour_heights=np.zeros(0),
+                neighbour_ages=np.zeros(0),
+            )
+            return obs, f.t
+        return self.observe(dataclasses.replace(f, position=last.position, velocity=last.velocity)), f.t - last.t
+
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""
-        if not f.fix_valid:
+        if f.fix_valid:
+            self.last_fix = f
+        else:
+            no_fix = getattr(self.controller, "no_fix", None)
+            if no_fix is not None and f.phase == Phase.FLOCK:
+                try:
+                    no_fix(*self.observe_without_fix(f))
+                except Exception:
+                    self._failed(f)
             # no GNSS fix: keep asking for the last reference (the world ignores it anyway)
             pos, heading = self.last_target or ((0.0, 0.0, 0.0), f.heading)
             return Reference(self.id, f.tick, f.t, pos, heading)
@@ -120,14 +156,18 @@ class Brain:
             motion = getattr(cmd, "motion_heading", None)
             motion = float(motion) if motion is not None and math.isfinite(motion) else math.nan
         except Exception:
-            self.controller_errors += 1
-            if self.controller_errors == 1:
-                log.exception(
-                    "agent %d: controller %s failed at t=%.2f s; holding the UAV (logged once, counted in controller_errors)",
-                    self.id,
-                    type(self.controller).__name__,
-                    f.t,
-                )
+            self._failed(f)
             target, motion = (f.position, f.heading), math.nan
         self.last_target = target
         return Reference(self.id, f.tick, f.t, target[0], target[1], motion)
+
+    def _failed(self, f: SensorFrame) -> None:
+        """The controller raised at frame ``f``'s instant (inside ``except``): count it, log the first."""
+        self.controller_errors += 1
+        if self.controller_errors == 1:
+            log.exception(
+                "agent %d: controller %s failed at t=%.2f s; holding the UAV (logged once, counted in controller_errors)",
+                self.id,
+                type(self.controller).__name__,
+                f.t,
+            )
