@@ -102,6 +102,8 @@ PROCESS_START_TIMEOUT_S = 300.0
 PROCESS_STEP_TIMEOUT_S = 60.0
 #: ... how long a step waits for the observation of an agent that is there and was sent its frame [s]
 PROCESS_ANSWER_TIMEOUT_S = 5.0
+#: ... the same at the first flocking instant (each agent opens its link to the env then) [s]
+PROCESS_FIRST_ANSWER_TIMEOUT_S = 60.0
 #: how long close() waits for the episode's processes to stop before it kills them [s]
 CLOSE_GRACE_S = 30.0
 #: the reasons a UAV leaves an episode terminated (the others truncate it)
@@ -519,7 +521,8 @@ class _Processes:
                         return self._end(tick, "world gone")
                 if tick is not None and len(frames) == self.n and tick in self.truth:
                     framed_at = framed_at or time.monotonic()
-                    inst = self._instant(tick, frames, time.monotonic() - framed_at > PROCESS_ANSWER_TIMEOUT_S)
+                    patience = PROCESS_FIRST_ANSWER_TIMEOUT_S if first else PROCESS_ANSWER_TIMEOUT_S
+                    inst = self._instant(tick, frames, time.monotonic() - framed_at > patience)
                     if inst is not None:
                         self.tick, self.asked = tick, set(inst.obs)
                         return inst

@@ -345,6 +345,32 @@ def test_black_death_keeps_every_uav_with_zero_observations_until_the_episode_en
 
 
 @pytest.mark.integration
+def test_supersuit_vector_env_steps_through_auto_resets():
+    """The standard conversion (SuperSuit's pettingzoo_env_to_vec_env_v1 and concat_vec_envs_v1,
+    what Stable-Baselines3 trains on) without wrappers of one's own: a few hundred random
+    steps, every observation in its box, each episode's end an auto-reset to a new flight."""
+    ss = pytest.importorskip("supersuit")
+    env = SwarmParallelEnv(_scenario(n=3, duration=40.0), in_process=True, max_steps=40, black_death=True)
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0, base_class="gymnasium")
+    space = env.observation_space("uav0")
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (3, *space.shape) and obs.dtype == np.float32
+    rng = np.random.default_rng(0)
+    act = env.action_space("uav0")
+    ends, rewards, seeds = 0, [], {0}
+    for _ in range(300):
+        obs, rew, term, trunc, infos = venv.step(rng.uniform(act.low, act.high, size=(3, 4)).astype(np.float32))
+        assert np.all(obs >= space.low) and np.all(obs <= space.high)
+        rewards.append(rew)
+        if np.all(term | trunc):  # the episode's end, and the next flight's first observation
+            ends += 1
+            seeds.add(infos[0]["seed"])
+            assert infos[0]["ended"] == "max_steps" and infos[0]["terminal_observation"].shape == space.shape
+    assert ends == 300 // 40 and len(seeds) == ends + 1 and np.all(np.isfinite(rewards))
+    venv.close()
+
+
+@pytest.mark.integration
 def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
     env = SwarmParallelEnv(_scenario(), in_process=False)
     parallel_api_test(env, num_cycles=8)

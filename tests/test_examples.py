@@ -15,7 +15,9 @@ pytestmark = pytest.mark.integration
 
 EXAMPLES = sorted((ROOT_DIR / "examples").glob("*.py"))
 #: what an example leaves in its --out folder beyond the run itself
-EXPECT = {"sweep.py": ["sweep.png", "sweep.csv"], "rl_random_policy.py": ["steps.csv"]}
+EXPECT = {"sweep.py": ["sweep.png", "sweep.csv"], "rl_random_policy.py": ["steps.csv"], "train_ppo.py": ["train.csv", "ppo.zip"]}
+#: examples that need a learner CI does not install (torch): skipped, saying so, where it is absent
+NEEDS = {"train_ppo.py": ("torch", "stable_baselines3", "supersuit")}
 
 
 def _quick_args(path) -> list[str]:
@@ -35,6 +37,8 @@ def _run_ids(out) -> dict[str, str]:
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_the_example_runs_and_reruns(tmp_path, path):
+    for module in NEEDS.get(path.name, ()):
+        pytest.importorskip(module, reason=f"{path.name} needs {module}: pip install supersuit stable-baselines3 and a CPU torch")
     out = tmp_path / "out"
     ids = []
     for attempt in ("first", "again"):  # a rerun into the same --out, as a user's second try
