@@ -13,8 +13,9 @@ Each round, alternating:
 * ``in process``: ``SwarmParallelEnv(in_process=True)``, random actions, the same ticks
   (``reset`` excluded: take-off and hover are not steps);
 * ``process graph``: ``SwarmParallelEnv()`` (one agent process per UAV), the same;
-* with ``--against REV``: ``in process at REV``, the env/ package of git revision REV
-  (exported beside this run, on today's world and brain), in process, the same.
+* with ``--against REV``: ``... at REV``, the env/ package of git revision REV (exported
+  beside this run as a package of its own, on today's world, brain and launcher; its agents
+  load their RemotePolicy from it), in process and over the process graph, the same.
 
 Wall time and CPU time (this process's; none for the process graph, whose processes' CPU
 includes their start-up); agent-steps/s = UAVs x steps / wall time; ``vs flight``: the wall
@@ -88,6 +89,7 @@ def env_at(rev: str):
                 text.replace("zswarm.env.", f"{name}.").replace("from zswarm.env import", f"from {name} import")
             )
     sys.path.insert(0, str(where))
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(where), *filter(None, [os.environ.get("PYTHONPATH")])])  # its agents
     return importlib.import_module(f"{name}.parallel").SwarmParallelEnv
 
 
@@ -130,7 +132,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-graph", action="store_true", help="skip the process graph")
-    ap.add_argument("--against", metavar="REV", help="also the env of this git revision, in process")
+    ap.add_argument("--against", metavar="REV", help="also the env of this git revision")
     a = ap.parse_args()
     old = env_at(a.against) if a.against else None
     sc = Scenario.load(None, agents=a.agents, hover_s=1.0, seed=a.seed, duration_s=60.0 + a.steps / 5.0)
@@ -144,9 +146,11 @@ def main() -> None:
                 continue
             w, c, n = episode(sc, in_process, a.steps)
             rows.append((r + 1, label, n, w, c, fw))
-        if old is not None:
-            w, c, n = episode(sc, True, a.steps, old)
-            rows.append((r + 1, f"in process at {a.against}", n, w, c, fw))
+        for label, in_process in (("in process", True), ("process graph", False)):
+            if old is None or (not in_process and a.no_graph):
+                continue
+            w, c, n = episode(sc, in_process, a.steps, old)
+            rows.append((r + 1, f"{label} at {a.against}", n, w, c, fw))
     print(f"\n{a.agents} UAVs, {a.steps} steps per variant, load average {os.getloadavg()[0]:.2f} at the end\n")
     print("| round | variant | agent-steps | wall s | CPU s | steps/s | agent-steps/s | vs flight |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|")

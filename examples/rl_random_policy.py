@@ -4,7 +4,7 @@
 flight one control tick (0.2 s) at a time; each UAV's action is a position step (forward,
 left, up) [m] and a heading step [rad] within what its tracker can fly. It runs the policy
 over the process graph (one agent process per UAV) and in process, and says how many steps
-per second each took; the mean reward and the order of each step go to ``OUT/steps.csv``
+per second each took (and agent-steps: steps × UAVs); the mean reward and the order of each step go to ``OUT/steps.csv``
 (replaced on a rerun).
 
     python examples/rl_random_policy.py                         # 9 UAVs, 100 steps, both variants
@@ -62,7 +62,10 @@ def main() -> None:
         sys.exit(2)
     rows, rate = episode(sc, False, a.steps, a.seed)
     same, rate_in = episode(sc, True, a.steps, a.seed)
-    print(f"{len(rows)} steps of {a.agents} UAVs: {rate:.1f} steps/s over the process graph, {rate_in:.1f} in process")
+    print(
+        f"{len(rows)} steps of {a.agents} UAVs: {rate:.1f} steps/s ({rate * a.agents:.0f} agent-steps/s) over the process graph, "
+        f"{rate_in:.1f} ({rate_in * a.agents:.0f}) in process"
+    )
     print(f"the two variants flew the same episode: {rows == same}")
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "steps.csv", "w", newline="") as f:
