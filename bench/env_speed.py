@@ -3,7 +3,7 @@ beside the flight's own cost, measured in one run (the machine is shared: compar
 
     python bench/env_speed.py                        # 9 UAVs, 200 steps, 2 rounds
     python bench/env_speed.py --against 39a21d0      # and the env of that commit, in process
-    python bench/env_speed.py --agents 3 --steps 50 --rounds 1 --no-graph
+    python bench/env_speed.py --agents 3 --steps 50 --rounds 1 --variants flight,in-process
 
 Each round, alternating:
 
@@ -131,33 +131,33 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--no-graph", action="store_true", help="skip the process graph")
+    ap.add_argument("--variants", default="flight,in-process,graph", help="which of flight, in-process, graph (comma-separated)")
     ap.add_argument("--against", metavar="REV", help="also the env of this git revision")
     a = ap.parse_args()
     old = env_at(a.against) if a.against else None
     sc = Scenario.load(None, agents=a.agents, hover_s=1.0, seed=a.seed, duration_s=60.0 + a.steps / 5.0)
     print(machine())
+    want = set(a.variants.split(","))
     rows = []
     for r in range(a.rounds):
-        fw, fc = flight(sc, a.steps)
-        rows.append((r + 1, "flight", a.agents * a.steps, fw, fc, fw))
-        for label, in_process in (("in process", True), ("process graph", False)):
-            if not in_process and a.no_graph:
-                continue
-            w, c, n = episode(sc, in_process, a.steps)
-            rows.append((r + 1, label, n, w, c, fw))
-        for label, in_process in (("in process", True), ("process graph", False)):
-            if old is None or (not in_process and a.no_graph):
-                continue
-            w, c, n = episode(sc, in_process, a.steps, old)
-            rows.append((r + 1, f"{label} at {a.against}", n, w, c, fw))
+        fw = None
+        if "flight" in want:
+            fw, fc = flight(sc, a.steps)
+            rows.append((r + 1, "flight", a.agents * a.steps, fw, fc, fw))
+        for env_class, at in ((SwarmParallelEnv, ""), (old, f" at {a.against}")):
+            for label, key, in_process in (("in process", "in-process", True), ("process graph", "graph", False)):
+                if env_class is None or key not in want:
+                    continue
+                w, c, n = episode(sc, in_process, a.steps, env_class)
+                rows.append((r + 1, label + at, n, w, c, fw))
     print(f"\n{a.agents} UAVs, {a.steps} steps per variant, load average {os.getloadavg()[0]:.2f} at the end\n")
     print("| round | variant | agent-steps | wall s | CPU s | steps/s | agent-steps/s | vs flight |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|")
     for r, label, n, w, c, fw in rows:
         steps = n / a.agents
         cpu = "–" if c is None else f"{c:.2f}"
-        print(f"| {r} | {label} | {n} | {w:.2f} | {cpu} | {steps / w:.1f} | {n / w:.0f} | {fw / w * steps / a.steps:.2f} |")
+        versus = "–" if fw is None else f"{fw / w * steps / a.steps:.2f}"
+        print(f"| {r} | {label} | {n} | {w:.2f} | {cpu} | {steps / w:.1f} | {n / w:.0f} | {versus} |")
 
 
 if __name__ == "__main__":
