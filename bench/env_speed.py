@@ -26,10 +26,12 @@ flight). The machine, Python and library versions go on the first line.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -75,6 +77,7 @@ def env_at(rev: str):
     of its own (``zswarm.env.`` imports pointed at it)."""
     root = Path(__file__).resolve().parent.parent
     where = Path(tempfile.mkdtemp(prefix="zswarm-env-at-"))
+    atexit.register(shutil.rmtree, where, True)
     name = f"env_at_{rev}"
     (where / name).mkdir()
     files = subprocess.run(

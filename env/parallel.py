@@ -567,40 +567,50 @@ class _Processes:
     def close(self) -> None:
         """Stop the episode and wait for every one of its processes to be gone; then remove its folder."""
         import shutil
+
+        try:
+            if self.token is not None:
+                token, self.token = self.token, None
+                token.undeclare()  # every agent waiting for an action stops waiting
+            if self.proc is not None:
+                self._stop(self.proc)
+        finally:
+            try:
+                if self.session is not None:
+                    session, self.session = self.session, None
+                    for sub in self.subs:
+                        sub.undeclare()
+                    session.close()
+            finally:
+                self.log.close()
+                shutil.rmtree(self.dir, ignore_errors=True)
+
+    @staticmethod
+    def _stop(proc) -> None:
+        """SIGTERM the episode's launcher (it stops the world and the agents), SIGKILL its tree
+        after CLOSE_GRACE_S; return once every process of the tree is gone."""
         import subprocess
 
-        if self.token is not None:
-            self.token.undeclare()  # every agent waiting for an action stops waiting
-            self.token = None
-        proc = self.proc
-        if proc is not None:
-            tree = _process_tree(proc.pid)
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)  # the launcher stops the world and the agents
-                try:
-                    proc.wait(timeout=CLOSE_GRACE_S)
-                except subprocess.TimeoutExpired:
-                    tree.update(_process_tree(proc.pid))
-                    _kill(tree)
-                    proc.kill()
-                    proc.wait()
-            if proc.stdin is not None:
-                try:
-                    proc.stdin.close()
-                except OSError:
-                    pass
-            # the episode's launcher reaps what it started before it exits: this only makes sure
-            deadline = time.monotonic() + CLOSE_GRACE_S
-            while any(_running(p, s) for p, s in tree.items()) and time.monotonic() < deadline:
-                time.sleep(0.05)
-            _kill(tree)
-        if self.session is not None:
-            for sub in self.subs:
-                sub.undeclare()
-            self.session.close()
-            self.session = None
-        self.log.close()
-        shutil.rmtree(self.dir, ignore_errors=True)
+        tree = _process_tree(proc.pid)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=CLOSE_GRACE_S)
+            except subprocess.TimeoutExpired:
+                tree.update(_process_tree(proc.pid))
+                _kill(tree)
+                proc.kill()
+                proc.wait()
+        if proc.stdin is not None:
+            try:
+                proc.stdin.close()
+            except OSError:
+                pass
+        # the episode's launcher reaps what it started before it exits: this only makes sure
+        deadline = time.monotonic() + CLOSE_GRACE_S
+        while any(_running(p, s) for p, s in tree.items()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        _kill(tree)
 
 
 def _kill(tree: dict[int, int]) -> None:

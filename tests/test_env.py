@@ -229,6 +229,28 @@ def test_actions_fly_the_uavs_and_close_leaves_nothing():
     assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world" and t.is_alive()]
 
 
+@pytest.mark.integration
+def test_the_env_flies_the_world_cores_flight(tmp_path):
+    """The env adds nothing to the flight: zero steps in the env fly, bit for bit, what the
+    world core and the brains fly alone (zswarm.launch.inprocess) with a law that holds."""
+    from zswarm.launch.inprocess import run_inprocess
+
+    env = SwarmParallelEnv(_scenario(n=3, duration=20.0), in_process=True, max_steps=30)
+    env.reset(seed=6)
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.zeros(4, np.float32) for a in env.agents})
+    t_end = float(infos["uav0"]["t"])
+    law = tmp_path / "hold.py"
+    law.write_text(
+        "from zswarm.agent.controller import Command, Controller\n\n"
+        "class Hold(Controller):\n    def decide(self, obs):\n        return Command(obs.position, obs.heading)\n"
+    )
+    core, _ = run_inprocess(env.scenario.replace(controller={"name": f"{law}:Hold"}), until_s=t_end)
+    assert core.t == pytest.approx(t_end)
+    alone = np.column_stack([core.swarm.state.position, core.swarm.state.velocity]).astype(np.float32).ravel()
+    assert np.array_equal(env.state(), alone)
+
+
 def _first_instant(sc: Scenario, seed: int) -> float:
     env = SwarmParallelEnv(sc, in_process=True)
     _, infos = env.reset(seed=seed)
