@@ -468,7 +468,7 @@ def test_a_killed_parent_leaves_no_process():
     assert len(held["tree"]) >= 5
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
-    assert wait_for(lambda: not _left(held), timeout=30.0), _left(held)
+    assert wait_for(lambda: not _left(held), timeout=20.0), _left(held)
     assert wait_for(lambda: not os.path.exists(held["dir"]), timeout=5.0)  # its folder too
 
 
