@@ -233,6 +233,28 @@ def test_actions_fly_the_uavs_and_close_leaves_nothing():
     assert not [t for t in threading.enumerate() if t.name == "zswarm-env-world" and t.is_alive()]
 
 
+@pytest.mark.integration
+def test_the_env_flies_the_world_cores_flight(tmp_path):
+    """The env adds nothing to the flight: zero steps in the env fly, bit for bit, what the
+    world core and the brains fly alone (zswarm.launch.inprocess) with a law that holds."""
+    from zswarm.launch.inprocess import run_inprocess
+
+    env = SwarmParallelEnv(_scenario(n=3, duration=20.0), in_process=True, max_steps=30)
+    env.reset(seed=6)
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.zeros(4, np.float32) for a in env.agents})
+    t_end = float(infos["uav0"]["t"])
+    law = tmp_path / "hold.py"
+    law.write_text(
+        "from zswarm.agent.controller import Command, Controller\n\n"
+        "class Hold(Controller):\n    def decide(self, obs):\n        return Command(obs.position, obs.heading)\n"
+    )
+    core, _ = run_inprocess(env.scenario.replace(controller={"name": f"{law}:Hold"}), until_s=t_end)
+    assert core.t == pytest.approx(t_end)
+    alone = np.column_stack([core.swarm.state.position, core.swarm.state.velocity]).astype(np.float32).ravel()
+    assert np.array_equal(env.state(), alone)
+
+
 def _first_instant(sc: Scenario, seed: int) -> float:
     env = SwarmParallelEnv(sc, in_process=True)
     _, infos = env.reset(seed=seed)
@@ -349,6 +371,32 @@ def test_black_death_keeps_every_uav_with_zero_observations_until_the_episode_en
 
 
 @pytest.mark.integration
+def test_supersuit_vector_env_steps_through_auto_resets():
+    """The standard conversion (SuperSuit's pettingzoo_env_to_vec_env_v1 and concat_vec_envs_v1,
+    what Stable-Baselines3 trains on) without wrappers of one's own: a few hundred random
+    steps, every observation in its box, each episode's end an auto-reset to a new flight."""
+    ss = pytest.importorskip("supersuit")
+    env = SwarmParallelEnv(_scenario(n=3, duration=40.0), in_process=True, max_steps=40, black_death=True)
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0, base_class="gymnasium")
+    space = env.observation_space("uav0")
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (3, *space.shape) and obs.dtype == np.float32
+    rng = np.random.default_rng(0)
+    act = env.action_space("uav0")
+    ends, rewards, seeds = 0, [], {0}
+    for _ in range(300):
+        obs, rew, term, trunc, infos = venv.step(rng.uniform(act.low, act.high, size=(3, 4)).astype(np.float32))
+        assert np.all(obs >= space.low) and np.all(obs <= space.high)
+        rewards.append(rew)
+        if np.all(term | trunc):  # the episode's end, and the next flight's first observation
+            ends += 1
+            seeds.add(infos[0]["seed"])
+            assert infos[0]["ended"] == "max_steps" and infos[0]["terminal_observation"].shape == space.shape
+    assert ends == 300 // 40 and len(seeds) == ends + 1 and np.all(np.isfinite(rewards))
+    venv.close()
+
+
+@pytest.mark.integration
 def test_pettingzoo_api_and_seed_tests_over_the_process_graph():
     """Seven episodes (each reset is a new process graph): two UAVs, not three, is enough for the API."""
     env = SwarmParallelEnv(_scenario(n=2), in_process=False)
@@ -427,7 +475,7 @@ def test_a_killed_parent_leaves_no_process():
     assert len(held["tree"]) >= 5
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
-    assert wait_for(lambda: not _left(held), timeout=30.0), _left(held)
+    assert wait_for(lambda: not _left(held), timeout=20.0), _left(held)
     assert wait_for(lambda: not os.path.exists(held["dir"]), timeout=5.0)  # its folder too
 
 
