@@ -192,6 +192,193 @@ class _Answerer:
                 self.heard_from[pkt.sender] = self.heard_from.get(pkt.sender, 0) + 1
 
 
+#: What the agent's heartbeat file says (:mod:`zswarm.heartbeat`): from the process start
+#: until its world's token is there, then while it flies.
+WAITING_FOR_WORLD, FLYING = "waiting for world", "flying"
+
+
+class _Health:
+    """The agent's heartbeat, from the process start (before it has its scenario):
+    ``waiting for world`` — healthy, router or not — for ``wait_s`` (the agent's own wait for
+    its world plus one connect: by then it has exited 3 by itself), then ``flying`` once the
+    world's token was seen: healthy while its session is linked to a router."""
+
+    def __init__(self, wait_s: float):
+        self.wait_s = wait_s
+        self.since = time.monotonic()
+        self.session: zenoh.Session | None = None
+        self.world: _World | None = None
+
+    def status(self) -> str:
+        return FLYING if self.world is not None and self.world.seen.is_set() else WAITING_FOR_WORLD
+
+    def healthy(self) -> bool:
+        if self.status() == WAITING_FOR_WORLD:
+            return time.monotonic() - self.since < self.wait_s
+        return self.session is not None and bool(self.session.info.routers_zid())
+
+
+class _Outputs:
+    """The agent's publishers: its reference, and its radio transmissions — through the world,
+    or direct (``comms = direct``: best effort, never blocking, on a session of its own when
+    given its own endpoints, a UDP link, say, where a real network may lose packets)."""
+
+    def __init__(self, session: zenoh.Session, run: str, agent_id: int, sc: Scenario, radio_connect: Endpoints):
+        block = zenoh.CongestionControl.BLOCK
+        self.ref = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
+        self.direct = sc.comms == "direct"
+        self.radio_session = open_client(radio_connect, lease_ms=RADIO_LEASE_MS) if self.direct and radio_connect else None
+        self.radio = self.radio_session or session
+        if self.direct:
+            self.tx = self.radio.declare_publisher(
+                keys.radio_direct(run, agent_id),
+                reliability=zenoh.Reliability.BEST_EFFORT,
+                congestion_control=zenoh.CongestionControl.DROP,
+            )
+        else:
+            self.tx = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
+
+    def close(self) -> None:
+        if self.radio_session is not None:
+            self.radio_session.close()
+
+
+class _Inbox:
+    """The Zenoh callbacks: each message decoded, checked (:class:`FrameGuard`) and handed to
+    the answerer, in the callback that delivers it. A bad message is counted (``rejects``)
+    and never raised into Zenoh, which would only print it and drop it."""
+
+    def __init__(self, agent_id: int, run: str, sc: Scenario, answer: _Answerer, rejects: Rejects, done: threading.Event):
+        self.agent_id, self.answer, self.rejects, self.done = agent_id, answer, rejects, done
+        self.failed = threading.Event()  # the brain raised: exit 1
+        self.guard = FrameGuard(sc.agents, 1.0 / sc.control_hz, sc.terrain.extent_m)
+        self.checks = {"sensors": self.guard.frame, "radio": self.guard.delivery, "uvdar": self.guard.detections}
+        # what the world sends this agent, by the last part(s) of the key
+        self.inputs = {
+            keys.sensors(run, agent_id): ("sensors", decode_sensors),
+            keys.radio_rx(run, agent_id): ("radio", decode_delivery),
+            keys.uvdar(run, agent_id): ("uvdar", decode_detections),
+        }
+        self.own_reference = keys.reference(run, agent_id)
+
+    def _refuse(self, kind: str, e: Exception) -> None:
+        """A message that failed to decode or check. A DecodeError is the message's fault:
+        counted. Anything else is a bug in a decoder or a check, not in the message: counted
+        too (the callback must not raise), and logged with its traceback, so it is seen."""
+        if not isinstance(e, DecodeError):
+            log.error("agent %d: decoding a %s message raised", self.agent_id, kind, exc_info=e)
+        self.rejects.add(kind, str(e))
+
+    def on_direct(self, sample: zenoh.Sample) -> None:
+        """Direct radio: another agent's packet, straight from the network."""
+        try:
+            pkt = decode_radio(sample.payload.to_bytes())
+            if keys.agent_id_of(sample.key_expr) != pkt.sender or pkt.sender == self.agent_id:
+                raise DecodeError("sender does not match key")
+        except Exception as e:  # never raise into a zenoh callback: counted, and logged if not a bad packet
+            self._refuse("radio", e)
+            return
+        why = self.guard.direct(pkt)
+        if why is not None:
+            self.rejects.add(f"radio_{why}", f"agent {pkt.sender}, tick {pkt.tick}: {why}")
+            return
+        self.answer.hear_direct(pkt)
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """The world's messages to this agent: its frame, its radio delivery, its UVDAR tracks."""
+        clock, add = self.answer.costs.clock, self.answer.costs.add
+        c0 = clock()
+        key = str(sample.key_expr)
+        if key == self.own_reference:
+            return  # not an input: what is published there is the world's to judge (and count)
+        kind, decode = self.inputs.get(key, ("unknown", None))
+        try:
+            if decode is None:
+                raise DecodeError(f"not an input key: {key}")
+            data = sample.payload.to_bytes()
+            c1 = clock()
+            msg = decode(data)
+            if msg.agent != self.agent_id:
+                raise DecodeError("addressed to another agent")
+            why = self.checks[kind](msg, time.monotonic())
+            if why is not None:
+                self.rejects.add(f"{kind}_{why}", f"tick {msg.tick}, t={msg.t:.3f} s: {why}")
+                return
+            add("receive", c1 - c0)
+            add("decode", clock() - c1)
+        except Exception as e:  # never raise into a zenoh callback: counted, and logged if not a bad message
+            self._refuse(kind, e)
+            return
+        try:
+            self.answer.handle(kind, msg)
+        except Exception:
+            # the law or its bookkeeping raised (a user controller's own errors are caught and
+            # counted in Brain): the agent's state may be broken, so it stops and exits 1
+            log.exception("agent %d failed on a %s message", self.agent_id, kind)
+            self.failed.set()
+            self.done.set()
+
+
+def _subscribe(session: zenoh.Session, out: _Outputs, inbox: _Inbox, world: _World, run: str, agent_id: int) -> list:
+    """The agent's subscribers: direct radio (if so), its inputs, the world's token."""
+    remote = zenoh.Locality.REMOTE
+    subs = (
+        []
+        if not out.direct
+        else [out.radio.declare_subscriber(keys.radio_direct(run, "*"), inbox.on_direct, allowed_origin=remote)]
+    )
+    return subs + [
+        # one subscriber (one callback thread) for all three inputs, in the order they
+        # arrive; our own reference (same key space) does not come back to us
+        session.declare_subscriber(keys.agent_inputs(run, agent_id), inbox.on_sample, allowed_origin=remote),
+        session.liveliness().declare_subscriber(keys.alive(run, "world", 0), world.on_sample, history=True),
+    ]
+
+
+class _Watch:
+    """The main thread's loop while the callbacks fly the UAV: the run's end, a world that
+    never came, a world lost (exit 4), the router lost (and back), its exit code."""
+
+    def __init__(self, session: zenoh.Session, world: _World, answer: _Answerer, rejects: Rejects):
+        self.session, self.world, self.answer, self.rejects = session, world, answer, rejects
+        self.t_start = time.monotonic()
+        self.router_lost_at: float | None = None
+
+    def run(self, stop: threading.Event, done: threading.Event) -> int:
+        while not stop.is_set() and not done.wait(0.2):
+            rc = self.step(time.monotonic())
+            if rc is not None:
+                return rc
+        return 0
+
+    def step(self, now: float) -> int | None:
+        """One look; the exit code once the agent should go, else None."""
+        world = self.world
+        if self.answer.confirm_done(now, self.rejects):
+            return 0
+        if not world.seen.is_set() and now - self.t_start > WORLD_STARTUP_S:
+            log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
+            return EXIT_NO_WORLD
+        if self.router_lost_at is not None and self.session.info.routers_zid():
+            log.info("router back after %.1f s", now - self.router_lost_at)
+            self.router_lost_at = None
+        if world.lost_at is None:
+            return None
+        # without a router the world's token is gone too: that is not the world's end
+        if not self.session.info.routers_zid():
+            if self.router_lost_at is None:
+                self.router_lost_at = now
+                log.warning("router lost; waiting for it (up to %.0f s)", ROUTER_GRACE_S)
+            if now - self.router_lost_at > ROUTER_GRACE_S:
+                log.warning("router gone for %.0f s; exiting", ROUTER_GRACE_S)
+                return 0
+            world.lost_at = now
+        elif now - world.lost_at > WORLD_GRACE_S:
+            log.warning("world gone for %.0f s; exiting (exit code %d)", WORLD_GRACE_S, EXIT_WORLD_LOST)
+            return EXIT_WORLD_LOST
+        return None
+
+
 def run_agent(
     agent_id: int,
     sc: Scenario,
@@ -200,171 +387,74 @@ def run_agent(
     record_path: Path | None = None,
     listen: Endpoints = (),
     radio_connect: Endpoints = (),
+    health: _Health | None = None,
 ) -> int:
-    """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to ``record_path``."""
+    """Fly UAV ``agent_id`` of ``sc`` until the run ends or ``stop``; write an exit record to
+    ``record_path``. ``health``: the process's heartbeat state (:func:`main` starts it at the
+    process start); without it, a heartbeat of its own."""
+    if health is None:
+        health = _Health(WORLD_STARTUP_S + FETCH_CONNECT_MS / 1000)
+        with Heartbeat.from_env(health.healthy, health.status):
+            return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect, health)
     run = keys.check_run_id(sc.run_id)
     brain = Brain.for_scenario(agent_id, sc)
     rejects = Rejects(log)
     world = _World()
     done = threading.Event()
-    failed = threading.Event()  # the brain raised: exit 1
-
     with open_client(connect, listen) as session:
-        block = zenoh.CongestionControl.BLOCK
-        ref_pub = session.declare_publisher(keys.reference(run, agent_id), congestion_control=block)
-        direct = sc.comms == "direct"
-        # direct radio: its own session when given its own endpoints (a UDP link, say,
-        # where a real network may lose packets), best effort, never blocking
-        radio_session = open_client(radio_connect, lease_ms=RADIO_LEASE_MS) if direct and radio_connect else None
-        radio = radio_session or session
-        if direct:
-            tx_pub = radio.declare_publisher(
-                keys.radio_direct(run, agent_id),
-                reliability=zenoh.Reliability.BEST_EFFORT,
-                congestion_control=zenoh.CongestionControl.DROP,
-            )
-        else:
-            tx_pub = session.declare_publisher(keys.radio_tx(run, agent_id), congestion_control=block)
+        out = _Outputs(session, run, agent_id, sc, radio_connect)
         answer = _Answerer(
-            brain, sc.sensing == "gnss", ref_pub, tx_pub, done, direct=direct, world_gone=lambda: world.lost_at is not None
+            brain, sc.sensing == "gnss", out.ref, out.tx, done, direct=out.direct, world_gone=lambda: world.lost_at is not None
         )
-        guard = FrameGuard(sc.agents, 1.0 / sc.control_hz, sc.terrain.extent_m)
-        checks = {"sensors": guard.frame, "radio": guard.delivery, "uvdar": guard.detections}
-
-        def on_direct(sample: zenoh.Sample) -> None:
-            try:
-                pkt = decode_radio(sample.payload.to_bytes())
-                if keys.agent_id_of(sample.key_expr) != pkt.sender or pkt.sender == agent_id:
-                    raise DecodeError("sender does not match key")
-            except Exception as e:  # never raise into a zenoh callback
-                rejects.add("radio", str(e))
-                return
-            why = guard.direct(pkt)
-            if why is not None:
-                rejects.add(f"radio_{why}", f"agent {pkt.sender}, tick {pkt.tick}: {why}")
-                return
-            answer.hear_direct(pkt)
-
-        # what the world sends this agent, by the last part(s) of the key
-        inputs = {
-            keys.sensors(run, agent_id): ("sensors", decode_sensors),
-            keys.radio_rx(run, agent_id): ("radio", decode_delivery),
-            keys.uvdar(run, agent_id): ("uvdar", decode_detections),
-        }
-
-        clock, add = answer.costs.clock, answer.costs.add
-
-        own_reference = keys.reference(run, agent_id)
-
-        def on_sample(sample: zenoh.Sample) -> None:
-            c0 = clock()
-            key = str(sample.key_expr)
-            if key == own_reference:
-                return  # not an input: what is published there is the world's to judge (and count)
-            kind, decode = inputs.get(key, ("unknown", None))
-            try:
-                if decode is None:
-                    raise DecodeError(f"not an input key: {key}")
-                data = sample.payload.to_bytes()
-                c1 = clock()
-                msg = decode(data)
-                if msg.agent != agent_id:
-                    raise DecodeError("addressed to another agent")
-                why = checks[kind](msg, time.monotonic())
-                if why is not None:
-                    rejects.add(f"{kind}_{why}", f"tick {msg.tick}, t={msg.t:.3f} s: {why}")
-                    return
-                add("receive", c1 - c0)
-                add("decode", clock() - c1)
-            except Exception as e:  # never raise into a zenoh callback
-                rejects.add(kind, str(e))
-                return
-            try:
-                answer.handle(kind, msg)
-            except Exception:
-                log.exception("agent %d failed on a %s message", agent_id, kind)
-                failed.set()
-                done.set()
-
-        subs = (
-            []
-            if not direct
-            else [radio.declare_subscriber(keys.radio_direct(run, "*"), on_direct, allowed_origin=zenoh.Locality.REMOTE)]
-        )
-        subs += [
-            # one subscriber (one callback thread) for all three inputs, in the order they
-            # arrive; our own reference (same key space) does not come back to us
-            session.declare_subscriber(keys.agent_inputs(run, agent_id), on_sample, allowed_origin=zenoh.Locality.REMOTE),
-            session.liveliness().declare_subscriber(keys.alive(run, "world", 0), world.on_sample, history=True),
-        ]
+        inbox = _Inbox(agent_id, run, sc, answer, rejects, done)
+        subs = _subscribe(session, out, inbox, world, run, agent_id)
         # the token comes last: once the world sees it, everything above is in place
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
-        beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
+        health.session, health.world = session, world
         log.info("agent %d up (%s, %s)", agent_id, sc.pace, sc.resolved_mode)
-        t_start = time.monotonic()
-        router_lost_at: float | None = None
-        rc = 0
         try:
             # the callbacks fly the UAV; this loop only watches the world and the router
-            while not stop.is_set() and not done.wait(0.2):
-                if answer.confirm_done(time.monotonic(), rejects):
-                    break
-                if not world.seen.is_set() and time.monotonic() - t_start > WORLD_STARTUP_S:
-                    log.error("no world after %.0f s; exiting", WORLD_STARTUP_S)
-                    rc = 3
-                    break
-                if world.lost_at is not None:
-                    # without a router the world's token is gone too: that is not the world's end
-                    if not session.info.routers_zid():
-                        if router_lost_at is None:
-                            router_lost_at = time.monotonic()
-                            log.warning("router lost; waiting for it (up to %.0f s)", ROUTER_GRACE_S)
-                        if time.monotonic() - router_lost_at > ROUTER_GRACE_S:
-                            log.warning("router gone for %.0f s; exiting", ROUTER_GRACE_S)
-                            break
-                        world.lost_at = time.monotonic()
-                    elif time.monotonic() - world.lost_at > WORLD_GRACE_S:
-                        log.warning("world gone for %.0f s; exiting (exit code %d)", WORLD_GRACE_S, EXIT_WORLD_LOST)
-                        rc = EXIT_WORLD_LOST
-                        break
-                    else:
-                        router_lost_at = None
-            if failed.is_set():
+            rc = _Watch(session, world, answer, rejects).run(stop, done)
+            if inbox.failed.is_set():
                 rc = 1
         finally:
             done.set()  # callbacks still in flight do nothing more
-            beat.__exit__()
             token.undeclare()
             for s in subs:
                 s.undeclare()
-            if radio_session is not None:
-                radio_session.close()
+            out.close()
+    return _exit_record(agent_id, rc, record_path, brain, answer, rejects)
+
+
+def _exit_record(agent_id: int, rc: int, record_path: Path | None, brain: Brain, answer: _Answerer, rejects: Rejects) -> int:
+    """Log the agent's end and write its exit record; the exit code (1 if the record could not be written)."""
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     pss_mb, uss_mb = records.memory_mb()
     log.info("agent %d exits (rejected %d messages, max RSS %.1f MB)", agent_id, rejects.total, rss_mb)
-    if record_path is not None:
-        try:
-            records.write(
-                record_path,
-                records.AgentRecord(
-                    agent=agent_id,
-                    exit_code=rc,
-                    rejected=rejects.total,
-                    rejected_by_kind=dict(rejects.counts),
-                    max_rss_mb=round(rss_mb, 1),
-                    references_sent=answer.sent,
-                    controller_errors=brain.controller_errors,
-                    instant_cpu_us=answer.costs.per_instant_us(),
-                    radio_sent=answer.radio_sent,
-                    radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
-                    cpu_s=records.cpu_seconds(),
-                    pss_mb=pss_mb,
-                    uss_mb=uss_mb,
-                ),
-            )
-        except OSError as e:  # a full disk, say: one line, not a traceback; the launcher counts the record missing
-            log.error("agent %d: could not write its exit record %s: %s", agent_id, record_path, e.strerror or e)
-            rc = rc or 1
+    if record_path is None:
+        return rc
+    try:
+        records.write(
+            record_path,
+            records.AgentRecord(
+                agent=agent_id,
+                exit_code=rc,
+                rejected=rejects.total,
+                rejected_by_kind=dict(rejects.counts),
+                max_rss_mb=round(rss_mb, 1),
+                references_sent=answer.sent,
+                controller_errors=brain.controller_errors,
+                instant_cpu_us=answer.costs.per_instant_us(),
+                radio_sent=answer.radio_sent,
+                radio_heard={str(k): v for k, v in sorted(answer.heard_from.items())} if answer.direct else None,
+                cpu_s=records.cpu_seconds(),
+                pss_mb=pss_mb,
+                uss_mb=uss_mb,
+            ),
+        )
+    except OSError as e:  # a full disk, say: one line, not a traceback; the launcher counts the record missing
+        log.error("agent %d: could not write its exit record %s: %s", agent_id, record_path, e.strerror or e)
+        rc = rc or 1
     return rc
 
 
@@ -387,7 +477,7 @@ def fetch_scenario(connect: Endpoints, run: str, timeout_s: float, stop: threadi
     while not stop.is_set() and time.monotonic() < deadline:
         try:
             session = open_client(connect, connect_timeout_ms=FETCH_CONNECT_MS)
-        except Exception as e:  # zenoh.ZError: no router within the timeout
+        except zenoh.ZError as e:  # no router within the timeout: said, and a new session tries
             log.warning(
                 "no router at %s within %.0f s (%s); trying a new session",
                 ", ".join(endpoint_list(connect)),
@@ -415,34 +505,41 @@ def main(
     radio_connect: Endpoints = (),
 ) -> int:
     """The agent process: its scenario from ``scenario_path``, or else from the world of
-    run ``run_id`` over Zenoh; then fly until the run ends."""
+    run ``run_id`` over Zenoh; then fly until the run ends. Its heartbeat starts here, before
+    it has a scenario: ``waiting for world`` for its wait (``scenario_timeout``, or
+    WORLD_STARTUP_S with a scenario at hand) plus one connect, then ``flying``."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    if scenario_path is not None:
-        data = Path(scenario_path).read_bytes()
-    else:
-        assert run_id
-        log.info(
-            "agent %d: asking the world of run %s for the scenario at %s", agent_id, run_id, ", ".join(endpoint_list(connect))
-        )
-        fetched = fetch_scenario(connect, run_id, scenario_timeout, stop)
-        if fetched is None:
-            if not stop.is_set():
-                log.error("no world of run %s served its scenario within %.0f s; exiting", run_id, scenario_timeout)
-            return EXIT_NO_WORLD
-        data = fetched
-    try:
-        sc = for_run(from_json(data), run_id)
-    except ScenarioError as e:
-        log.error("%s", e)
-        return 2
-    if not 0 <= agent_id < sc.agents:
-        log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
-        return 2
-    try:
-        return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect)
-    except ControllerError as e:
-        log.error("%s", e)
-        return 2
+    health = _Health((WORLD_STARTUP_S if scenario_path is not None else scenario_timeout) + FETCH_CONNECT_MS / 1000)
+    with Heartbeat.from_env(health.healthy, health.status):
+        if scenario_path is not None:
+            data = Path(scenario_path).read_bytes()
+        else:
+            assert run_id
+            log.info(
+                "agent %d: asking the world of run %s for the scenario at %s",
+                agent_id,
+                run_id,
+                ", ".join(endpoint_list(connect)),
+            )
+            fetched = fetch_scenario(connect, run_id, scenario_timeout, stop)
+            if fetched is None:
+                if not stop.is_set():
+                    log.error("no world of run %s served its scenario within %.0f s; exiting", run_id, scenario_timeout)
+                return EXIT_NO_WORLD
+            data = fetched
+        try:
+            sc = for_run(from_json(data), run_id)
+        except ScenarioError as e:
+            log.error("%s", e)
+            return 2
+        if not 0 <= agent_id < sc.agents:
+            log.error("agent id %d out of range for %d agents", agent_id, sc.agents)
+            return 2
+        try:
+            return run_agent(agent_id, sc, connect, stop, record_path, listen, radio_connect, health)
+        except ControllerError as e:
+            log.error("%s", e)
+            return 2

@@ -7,14 +7,21 @@ fail and kill the agent). Instead the process (router, world, agent) touches a f
 liveliness token declared — and the probe is a shell test of the file's age
 (:func:`probe_command`: ``sh``, ``date`` and ``stat``, no interpreter). The file is named by
 ``ZSWARM_HEARTBEAT`` (the images set it); unset, nothing is written.
+
+A process may also say what it is doing (``status``): the file then holds that one line
+(an agent writes ``waiting for world`` from its start until its world is there, then
+``flying``); the probe still reads only the file's age, a human or a script its text.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import threading
 from collections.abc import Callable
 from pathlib import Path
+
+log = logging.getLogger("zswarm.heartbeat")
 
 #: environment variable naming the heartbeat file
 ENV = "ZSWARM_HEARTBEAT"
@@ -35,25 +42,49 @@ class Heartbeat:
     Use as a context manager around the healthy part of the process; the file is removed
     on exit, so a probe fails at once once the process is done."""
 
-    def __init__(self, path: str | Path | None, healthy: Callable[[], bool] = lambda: True):
+    def __init__(
+        self, path: str | Path | None, healthy: Callable[[], bool] = lambda: True, status: Callable[[], str] | None = None
+    ):
         self.path = Path(path) if path else None
         self.healthy = healthy
+        self.status = status  # the file's one line, if given (else it is only touched)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._warned = False
 
     @classmethod
-    def from_env(cls, healthy: Callable[[], bool] = lambda: True) -> Heartbeat:
-        return cls(os.environ.get(ENV) or None, healthy)
+    def from_env(cls, healthy: Callable[[], bool] = lambda: True, status: Callable[[], str] | None = None) -> Heartbeat:
+        return cls(os.environ.get(ENV) or None, healthy, status)
 
     def beat(self) -> None:
-        """Touch the file now if healthy (never raises: a full disk must not stop a flight)."""
+        """Touch the file now if healthy, with its status line if there is one."""
         if self.path is None:
             return
         try:
-            if self.healthy():
+            ok = self.healthy()
+        except Exception as e:
+            # the check reads a Zenoh session (zenoh.ZError once it is closing, say) and runs in
+            # this thread alone: an error is "not healthy now" (no beat), said once, not a dead thread
+            self._warn_once(f"heartbeat {self.path}: the health check raised {type(e).__name__}: {e}")
+            return
+        if not ok:
+            return
+        try:
+            if self.status is None:
                 self.path.touch()
-        except Exception:
-            pass
+            else:  # whole or not at all: a reader never sees half a line
+                tmp = self.path.with_name(self.path.name + ".tmp")
+                tmp.write_text(self.status() + "\n")
+                os.replace(tmp, self.path)
+        except OSError as e:
+            # a full disk or a removed folder must not stop a flight: the probe sees the file
+            # age and fails, which is what it is for; said once, not every beat
+            self._warn_once(f"heartbeat {self.path}: {e.strerror or e} (the health probe will fail)")
+
+    def _warn_once(self, text: str) -> None:
+        if not self._warned:
+            self._warned = True
+            log.warning("%s", text)
 
     def _run(self) -> None:
         while not self._stop.wait(PERIOD_S):

@@ -268,9 +268,11 @@ DEADLINE_STARTUP_S = 900
 #: tests/test_deploy.py checks them against zswarm.agent
 AGENT_SCENARIO_WAIT_S = 120
 AGENT_CONNECT_S = 10
-#: the agents' startupProbe: period × failures, longer than the agent's own wait for the
-#: scenario, so an agent whose world is slow exits 3 by itself (ignored by the Job's
-#: podFailurePolicy) instead of being killed by the kubelet (which would count)
+#: the agents' startupProbe: period × failures. The agent's heartbeat says "waiting for world"
+#: (healthy) from its start for its own wait for the scenario plus a connect, so the probe
+#: passes within seconds; its window is longer than that wait all the same, so even an agent
+#: whose first beat is late exits 3 by itself (ignored by the Job's podFailurePolicy) instead
+#: of being killed by the kubelet (which would count)
 STARTUP_PERIOD_S = 10
 STARTUP_FAILURES = (AGENT_SCENARIO_WAIT_S + AGENT_CONNECT_S) // STARTUP_PERIOD_S + 6
 #: retries of one agent index that failed by accident (exit 1, a crash, the OOM killer)
@@ -536,8 +538,9 @@ def kube(
             "image": image(image_prefix, "agent", tag),
             "imagePullPolicy": pull,
             "env": env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
-            # the heartbeat starts once the agent has its scenario and its session: the wait
-            # for the world is the startupProbe's (longer than the agent's own wait)
+            # the heartbeat starts with the process ("waiting for world", healthy for the
+            # agent's own wait + a connect, then it exits 3): the startupProbe passes within
+            # seconds; it allows longer than that wait all the same (STARTUP_FAILURES)
             "startupProbe": heartbeat_probe(0, STARTUP_PERIOD_S, STARTUP_FAILURES),
             "livenessProbe": heartbeat_probe(0),
             "resources": RESOURCES["agent"],

@@ -103,6 +103,11 @@ def test_router_restart_agents_reconnect(run_dir):
         assert _first(s, "agent_resumed", f"agent {i}") > t_kill
     assert len(s["processes"]["router"]) == 2
     assert s["agent_exit_codes"] == {f"agent-{i}": 0 for i in range(3)}
+    # each agent said both: the router lost, then back (it said only the first before)
+    for i in range(3):
+        log = (run_dir / "logs" / f"agent-{i}.log").read_text()
+        assert "router lost" in log and "router back after" in log
+        assert log.index("router lost") < log.index("router back after")
 
 
 def test_uvdar_camera_failure_blinds_one_agent(run_dir):

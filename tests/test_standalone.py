@@ -35,13 +35,21 @@ def test_router_world_and_agents_started_by_hand_from_the_environment(tmp_path):
         procs.append(_start(["router", "--listen", endpoint], env, tmp_path / "router.log"))
         out = tmp_path / "run"
         # agents first, with no scenario at hand: they wait for the world to serve it
-        agents = [_start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i)}, tmp_path / f"agent-{i}.log") for i in range(3)]
+        beat = tmp_path / "agent-1.heartbeat"
+        agents = [
+            _start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i), "ZSWARM_HEARTBEAT": str(beat)}, tmp_path / f"agent-{i}.log")
+            if i == 1
+            else _start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i)}, tmp_path / f"agent-{i}.log")
+            for i in range(3)
+        ]
         procs += agents
         time.sleep(1.0)
         world = _start(["world", "--scenario", str(sc_path), "--out", str(out)], env, tmp_path / "world.log")
         procs.append(world)
         # each comes up (however long a loaded machine takes: the world was started just now)
         assert wait_for(lambda: zswarm("health", "--id", 1, "--timeout", 10, env=env).returncode == 0, 120)
+        # its heartbeat says so once its world is there (the file is rewritten every 2 s)
+        assert wait_for(lambda: beat.is_file() and beat.read_text() == "flying\n", 10)
         assert wait_for(lambda: zswarm("health", "--role", "world", "--timeout", 10, env=env).returncode == 0, 120)
         assert zswarm("health", "--id", 7, "--timeout", 0.5, env=env).returncode == 1  # no such agent
         assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
@@ -75,6 +83,41 @@ def test_an_agent_with_no_world_to_ask_gives_up_with_exit_3(tmp_path):
     finally:
         router.terminate()
         router.wait(timeout=10)
+
+
+def _probe(path) -> bool:
+    """The images' health check (a shell test of the heartbeat file's age), run for real."""
+    from zswarm.heartbeat import probe_command
+
+    return subprocess.run(["sh", "-c", probe_command(str(path))]).returncode == 0
+
+
+def test_an_agent_waiting_for_its_world_is_healthy_until_its_wait_ends(tmp_path):
+    """The heartbeat starts with the process, before it has a scenario: against a router
+    with no world, the agent says "waiting for world" and the probe passes within seconds;
+    it stays healthy through its wait (--scenario-timeout, short here), then exits 3 and the
+    probe fails (the file is gone). A Job's startupProbe need not cover the wait."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    beat = tmp_path / "heartbeat"
+    router = _start(["router", "--listen", endpoint], dict(os.environ), tmp_path / "router.log")
+    env = {**os.environ, "ZSWARM_HEARTBEAT": str(beat)}
+    t0 = time.monotonic()
+    args = ["agent", "--id", "0", "--run", "nobody", "--connect", endpoint, "--scenario-timeout", "8"]
+    agent = _start(args, env, tmp_path / "agent.log")
+    try:
+        assert wait_for(lambda: beat.is_file() and _probe(beat), 10), (tmp_path / "agent.log").read_text()
+        up = time.monotonic() - t0
+        assert beat.read_text() == "waiting for world\n" and up < 10
+        time.sleep(5.0)  # later in its wait: still beating
+        assert agent.poll() is None and _probe(beat) and beat.read_text() == "waiting for world\n"
+        assert agent.wait(timeout=30) == 3
+        assert not beat.exists() and not _probe(beat)
+        assert "no world of run nobody served its scenario within 8 s" in (tmp_path / "agent.log").read_text()
+    finally:
+        for p in (agent, router):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
 
 
 def test_a_process_waiting_for_a_router_that_is_not_there_ends_on_sigterm(tmp_path):
