@@ -8,6 +8,14 @@
 # report: the figures and report.md from a run folder (matplotlib; no PyBullet, no rerun).
 # Health checks are a shell test of the heartbeat file each process touches while its
 # Zenoh session is linked and its token declared (zswarm.heartbeat): no interpreter per probe.
+# Layers: the dependencies (from pyproject.toml alone), then the zswarm wheel (built once, in
+# its own stage), then the OCI labels: a code change rebuilds the wheel and the layers after it.
+# provenance, from the build (docs/deploy.md): --build-arg REVISION="$(git rev-parse HEAD)" etc.;
+# the defaults here, declared once; each image stamps them after its installs, so a new
+# revision rebuilds no installed layer (a LABEL before them would: every commit a reinstall)
+ARG REVISION=unknown
+ARG VERSION=unknown
+ARG SOURCE=unknown
 # the source alone: every folder pyproject.toml's package-dir maps into zswarm (tests/test_deploy.py checks)
 FROM scratch AS source
 COPY pyproject.toml README.md /src/
@@ -45,15 +53,23 @@ RUN printf '%s\n' \
     'deps += [d for e in extras for d in p["optional-dependencies"][e]]' \
     'subprocess.check_call([sys.executable, "-m", "pip", "install", *deps])' > deps.py
 
+# the zswarm wheel, built once for the three images: its build backend (pyproject.toml's
+# build-system) installed before the source comes in, so a code change rebuilds only the
+# wheel, with nothing downloaded (pip install /src did both each time: 21-53 s)
+FROM deps AS wheel
+RUN python -c 'import tomllib; print(*tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"], sep="\n")' \
+        > build-requires.txt \
+    && pip install --requirement build-requires.txt "wheel>=0.38"
+COPY --from=source /src /src
+RUN pip wheel --no-deps --no-build-isolation --wheel-dir /wheel /src
+
 FROM deps AS agent
 RUN python deps.py nobullet
-COPY --from=source /src /src
-RUN pip install --no-deps /src && rm -rf /src
-# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
-# declared after the installs, so a new revision rebuilds no layer but this metadata
-ARG REVISION=unknown
-ARG VERSION=unknown
-ARG SOURCE=unknown
+COPY --from=wheel /wheel /wheel
+RUN pip install --no-deps /wheel/*.whl && rm -rf /wheel
+ARG REVISION
+ARG VERSION
+ARG SOURCE
 LABEL org.opencontainers.image.revision=$REVISION \
       org.opencontainers.image.version=$VERSION \
       org.opencontainers.image.source=$SOURCE \
@@ -66,13 +82,11 @@ ENTRYPOINT ["python", "-m", "zswarm.agent"]
 
 FROM deps AS world
 RUN python deps.py all record
-COPY --from=source /src /src
-RUN pip install --no-deps /src && rm -rf /src
-# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
-# declared after the installs, so a new revision rebuilds no layer but this metadata
-ARG REVISION=unknown
-ARG VERSION=unknown
-ARG SOURCE=unknown
+COPY --from=wheel /wheel /wheel
+RUN pip install --no-deps /wheel/*.whl && rm -rf /wheel
+ARG REVISION
+ARG VERSION
+ARG SOURCE
 LABEL org.opencontainers.image.revision=$REVISION \
       org.opencontainers.image.version=$VERSION \
       org.opencontainers.image.source=$SOURCE \
@@ -85,13 +99,11 @@ ENTRYPOINT ["zswarm", "world"]
 
 FROM deps AS report
 RUN python deps.py nobullet report
-COPY --from=source /src /src
-RUN pip install --no-deps /src && rm -rf /src
-# provenance, from the build: docker build --build-arg REVISION="$(git rev-parse HEAD)" --build-arg VERSION=... (docs/deploy.md);
-# declared after the installs, so a new revision rebuilds no layer but this metadata
-ARG REVISION=unknown
-ARG VERSION=unknown
-ARG SOURCE=unknown
+COPY --from=wheel /wheel /wheel
+RUN pip install --no-deps /wheel/*.whl && rm -rf /wheel
+ARG REVISION
+ARG VERSION
+ARG SOURCE
 LABEL org.opencontainers.image.revision=$REVISION \
       org.opencontainers.image.version=$VERSION \
       org.opencontainers.image.source=$SOURCE \

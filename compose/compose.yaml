@@ -5,6 +5,28 @@
 # podman-compose -f THIS up --abort-on-container-failure    (the first container that fails stops the whole run)
 # docker compose -f THIS up -d    |    docker stack deploy -c THIS zswarm
 name: "zswarm-desert9"
+x-run-env: &run-env
+  ZSWARM_RUN: "desert9"
+  ZSWARM_CONNECT: "tcp/router:7447"
+x-agent: &agent
+  image: "zswarm-agent:latest"
+  build:
+    context: ".."
+    dockerfile: "compose/Dockerfile"
+    target: "agent"
+  init: true
+  depends_on:
+    router:
+      condition: "service_healthy"
+  restart: "on-failure:5"
+  deploy:
+    restart_policy:
+      condition: "on-failure"
+      delay: "2s"
+      max_attempts: 5
+    resources:
+      limits:
+        memory: "160M"
 services:
   router:
     image: "zswarm-agent:latest"
@@ -34,6 +56,9 @@ services:
         condition: "on-failure"
         delay: "2s"
         max_attempts: 5
+      resources:
+        limits:
+          memory: "256M"
   world:
     image: "zswarm-world:latest"
     build:
@@ -46,9 +71,7 @@ services:
       - "/etc/zswarm/scenario.json"
       - "--out"
       - "/runs/desert9"
-    environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+    environment: *run-env
     volumes:
       - "./scenario.json:/etc/zswarm/scenario.json:ro"
       - "./runs:/runs"
@@ -61,222 +84,63 @@ services:
         condition: "on-failure"
         delay: "2s"
         max_attempts: 5
+      resources:
+        limits:
+          memory: "1G"
   agent-0:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-0"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "0"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-1:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-1"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "1"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-2:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-2"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "2"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-3:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-3"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "3"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-4:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-4"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "4"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-5:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-5"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "5"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-6:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-6"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "6"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-7:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-7"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "7"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   agent-8:
-    image: "zswarm-agent:latest"
-    build:
-      context: ".."
-      dockerfile: "compose/Dockerfile"
-      target: "agent"
-    init: true
+    <<: *agent
     hostname: "agent-8"
     environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+      <<: *run-env
       ZSWARM_AGENT_ID: "8"
-    depends_on:
-      router:
-        condition: "service_healthy"
-    restart: "on-failure:5"
-    deploy:
-      restart_policy:
-        condition: "on-failure"
-        delay: "2s"
-        max_attempts: 5
-      resources:
-        limits:
-          memory: "160M"
   report:
     image: "zswarm-report:latest"
     build:
@@ -290,9 +154,7 @@ services:
       - "/runs/desert9"
       - "--wait"
       - "3600"
-    environment:
-      ZSWARM_RUN: "desert9"
-      ZSWARM_CONNECT: "tcp/router:7447"
+    environment: *run-env
     volumes:
       - "./runs:/runs"
     restart: "no"
@@ -301,3 +163,6 @@ services:
         condition: "none"
         delay: "2s"
         max_attempts: 5
+      resources:
+        limits:
+          memory: "1G"

@@ -34,9 +34,19 @@ RESTARTS = 5
 #: the run folder inside the world and report containers
 RUNS_IN_CONTAINER = "/runs"
 
+#: the largest RSS measured of each process [MB], the base of its memory limit:
+#: agent 61.6 and world 400 (bench/RESULTS.md, scale table, N = 300, no recording); the world
+#: recording, 409 (`zswarm run --seed 1 --duration 15 --out D`: world_max_rss_mb); the router,
+#: 53 (its VmHWM in /proc during `zswarm run --seed 1 --duration 10 --no-record`, N = 9); the
+#: report, 110 (`/usr/bin/time -v zswarm report D` of that recorded run; it grows with the run)
+MEASURED_PEAK_MB = {"agent": 61.6, "world": 409, "router": 53, "report": 110}
+#: the rule for every memory limit, in compose and in Kubernetes: at least this × the peak
+MEMORY_LIMIT_FACTOR = 2
+
 #: resource requests from the scale bench (bench/RESULTS.md, realtime, N = 100, 2-core VM):
 #: an agent used ≈ 0.33 CPU-s over ≈ 40 s (≈ 10 mCPU), RSS 46 MB (PSS 20 MB); the world
-#: ≈ 10 CPU-s over ≈ 40 s (≈ 0.25 CPU), RSS 380 MB. Requests hold that with margin.
+#: ≈ 10 CPU-s over ≈ 40 s (≈ 0.25 CPU), RSS 380 MB. Requests hold that with margin; limits
+#: are MEMORY_LIMIT_FACTOR × MEASURED_PEAK_MB or more, rounded up (tests/test_deploy.py checks).
 RESOURCES = {
     "agent": {"requests": {"cpu": "25m", "memory": "64Mi"}, "limits": {"memory": "160Mi"}},
     "world": {"requests": {"cpu": "500m", "memory": "512Mi"}, "limits": {"memory": "1Gi"}},
@@ -139,76 +149,99 @@ def _heartbeat_check(interval: str = "5s", start: str = "30s") -> dict:
     }
 
 
+class Anchored(dict):
+    """A mapping :func:`to_yaml` writes with a YAML anchor (``key: &name``), for :class:`Alias`
+    to name: compose's ``x-`` extension fields are where such shared parts live."""
+
+    def __init__(self, name: str, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.anchor = name
+
+
+class Alias:
+    """A reference :func:`to_yaml` writes as ``*name`` to an :class:`Anchored` mapping; as the
+    value of key ``<<`` it is a YAML merge key (the mapping's keys, then the ones beside it)."""
+
+    def __init__(self, target: Anchored):
+        self.anchor, self.target = target.anchor, target
+
+
+#: a service's memory limit in compose units, from RESOURCES' Kubernetes quantities (160Mi -> 160M)
+def _compose_memory(service: str) -> str:
+    quantity = RESOURCES[service]["limits"]["memory"]
+    return quantity[:-2] + {"Mi": "M", "Gi": "G"}[quantity[-2:]]
+
+
 def compose(
     sc: Scenario, context: str = "..", image_prefix: str = "zswarm", volume: str | None = None, tag: str = "latest"
 ) -> dict[str, Any]:
     """The compose document for ``sc`` (resolved, with a run id). ``context``: the build
     context (the repository root) relative to where the file will live; ``volume``: a named
     volume for the run folder instead of ``./runs`` beside the file; the images are
-    ``<image_prefix>-agent:<tag>`` etc. (:func:`image`)."""
+    ``<image_prefix>-agent:<tag>`` etc. (:func:`image`). The agents are one ``x-agent``
+    anchor merged into each ``agent-<i>`` (``<<: *agent``) with only its host name and id
+    beside it; every service has the memory limit of RESOURCES (the same as in Kubernetes)."""
     run = sc.run_id
-    endpoint = f"tcp/router:{ROUTER_PORT}"
-    env = {"ZSWARM_RUN": run, "ZSWARM_CONNECT": endpoint}
+    env = Anchored("run-env", {"ZSWARM_RUN": run, "ZSWARM_CONNECT": f"tcp/router:{ROUTER_PORT}"})
     runs = f"{volume or './runs'}:{RUNS_IN_CONTAINER}"
 
-    def build(target: str) -> dict:
-        return {"context": context, "dockerfile": DOCKERFILE, "target": target}
-
-    def deploy(condition: str, memory: str | None = None) -> dict:
-        d: dict[str, Any] = {"restart_policy": {"condition": condition, "delay": "2s", "max_attempts": RESTARTS}}
-        if memory:
-            d["resources"] = {"limits": {"memory": memory}}
-        return d
+    def service(target: str, limits: str, restart: str, **keys) -> dict:
+        return {
+            "image": image(image_prefix, target, tag),
+            "build": {"context": context, "dockerfile": DOCKERFILE, "target": target},
+            "init": True,  # an init as PID 1: SIGTERM stops the process, a crash is an exit code
+            **keys,
+            "restart": restart,
+            "deploy": {
+                "restart_policy": {
+                    "condition": "none" if restart == "no" else "on-failure",
+                    "delay": "2s",
+                    "max_attempts": RESTARTS,
+                },
+                "resources": {"limits": {"memory": _compose_memory(limits)}},
+            },
+        }
 
     router_up = {"router": {"condition": "service_healthy"}}
+    agent = Anchored("agent", service("agent", "agent", f"on-failure:{RESTARTS}", depends_on=router_up))
     services: dict[str, Any] = {
-        "router": {
-            "image": image(image_prefix, "agent", tag),
-            "build": build("agent"),
-            "init": True,
-            "entrypoint": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
-            "healthcheck": _heartbeat_check(start="10s"),
-            "restart": "on-failure",
-            "deploy": deploy("on-failure"),
-        },
-        "world": {
-            "image": image(image_prefix, "world", tag),
-            "build": build("world"),
-            "init": True,
-            "command": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
-            "environment": dict(env),
-            "volumes": [f"./scenario.json:{SCENARIO_IN_CONTAINER}:ro", runs],
-            "depends_on": dict(router_up),
-            "restart": f"on-failure:{RESTARTS}",
-            "deploy": deploy("on-failure"),
-        },
+        "router": service(
+            "agent",
+            "router",
+            "on-failure",
+            entrypoint=["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
+            healthcheck=_heartbeat_check(start="10s"),
+        ),
+        "world": service(
+            "world",
+            "world",
+            f"on-failure:{RESTARTS}",
+            command=["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
+            environment=Alias(env),
+            volumes=[f"./scenario.json:{SCENARIO_IN_CONTAINER}:ro", runs],
+            depends_on=router_up,
+        ),
     }
     for i in range(sc.agents):
         services[f"agent-{i}"] = {
-            "image": image(image_prefix, "agent", tag),
-            "build": build("agent"),
-            "init": True,
+            "<<": Alias(agent),
             "hostname": f"agent-{i}",
-            "environment": {**env, "ZSWARM_AGENT_ID": str(i)},
-            "depends_on": dict(router_up),
-            "restart": f"on-failure:{RESTARTS}",
-            "deploy": deploy("on-failure", "160M"),
+            "environment": {"<<": Alias(env), "ZSWARM_AGENT_ID": str(i)},
         }
-    services["report"] = {
-        "image": image(image_prefix, "report", tag),
-        "build": build("report"),
-        "init": True,
-        # it starts with the others and waits for the world's summary itself: no depends_on
-        # (podman-compose does not wait for service_completed_successfully, and podman 4.3
-        # cannot start a container whose dependency has exited)
-        "entrypoint": ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
-        # the run and the router: it watches the world's liveliness token, so a lost world ends its wait
-        "environment": dict(env),
-        "volumes": [runs],
-        "restart": "no",
-        "deploy": deploy("none"),
-    }
-    doc: dict[str, Any] = {"name": f"zswarm-{run}".lower(), "services": services}
+    services["report"] = service(
+        "report",
+        "report",
+        "no",
+        # it starts with the others and waits for the world's summary itself (--wait), watching
+        # the world's token (ZSWARM_RUN, ZSWARM_CONNECT): a lost world ends its wait. Not
+        # depends_on world service_completed_successfully: podman-compose 1.6.0 makes that
+        # `podman wait --condition=stopped` plus `--requires=world`, and podman 4.3.1 then
+        # starts the completed world again when it starts the report (docs/deploy.md)
+        entrypoint=["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)],
+        environment=Alias(env),
+        volumes=[runs],
+    )
+    doc: dict[str, Any] = {"name": f"zswarm-{run}".lower(), "x-run-env": env, "x-agent": agent, "services": services}
     if volume:
         doc["volumes"] = {volume: {}}
     return doc
@@ -222,20 +255,27 @@ def _scalar(v: Any) -> str:
     return json.dumps(str(v), ensure_ascii=False)  # a JSON string is a YAML double-quoted scalar
 
 
+def _key(k: Any) -> str:
+    """A mapping key: bare if it is a plain word (or ``<<``, the merge key), else quoted."""
+    return str(k) if k == "<<" or str(k).replace("-", "").replace("_", "").isalnum() else _scalar(k)
+
+
 def to_yaml(doc: Any, indent: int = 0) -> str:
-    """Block-style YAML for nested dicts and lists of scalars, dicts and lists."""
+    """Block-style YAML for nested dicts and lists of scalars, dicts and lists; an
+    :class:`Anchored` mapping gets its anchor, an :class:`Alias` is written ``*name``."""
     pad = "  " * indent
     lines: list[str] = []
     if isinstance(doc, dict):
         if not doc:
             return pad + "{}\n"
         for k, v in doc.items():
-            if isinstance(v, (dict, list)) and v:
-                lines.append(f"{pad}{_scalar(k) if not str(k).replace('-', '').replace('_', '').isalnum() else k}:\n")
+            if isinstance(v, Alias):
+                lines.append(f"{pad}{_key(k)}: *{v.anchor}\n")
+            elif isinstance(v, (dict, list)) and v:
+                lines.append(f"{pad}{_key(k)}:{f' &{v.anchor}' if isinstance(v, Anchored) else ''}\n")
                 lines.append(to_yaml(v, indent + 1))
             else:
-                key = k if str(k).replace("-", "").replace("_", "").isalnum() else _scalar(k)
-                lines.append(f"{pad}{key}: {'{}' if v == {} else '[]' if v == [] else _scalar(v)}\n")
+                lines.append(f"{pad}{_key(k)}: {'{}' if v == {} else '[]' if v == [] else _scalar(v)}\n")
     elif isinstance(doc, list):
         for v in doc:
             if isinstance(v, dict) and v:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from zswarm.compose.deploy import RESTARTS
+from zswarm.compose.deploy import RESOURCES, RESTARTS
 
 from conftest import ROOT_DIR, wait_for, zswarm
 
@@ -69,6 +69,7 @@ def podman() -> dict[str, str]:
     for name, value in re.findall(r"^export (\w+)=(.*)$", r.stdout, re.M):
         env[name] = value.strip("'\"")
     env["PATH"] = f"{venv / 'bin'}:{env['PATH']}"
+    dangling = _dangling(env)
     for target in IMAGES:
         b = _timed(
             f"build {target} image",
@@ -96,6 +97,14 @@ def podman() -> dict[str, str]:
         )
         if b.returncode != 0:
             pytest.fail(f"podman build --target {target} failed: {b.stderr[-3000:]}")
+    # what the builds left untagged (the previous images of these tags, the source and wheel
+    # stages): removed, so that a build leaves no dangling image behind (it left one of each per run)
+    ours = sorted(_dangling(env) - dangling)
+    if ours:
+        subprocess.run(["podman", "rmi", *ours], env=env, capture_output=True, text=True)
+    left = _dangling(env) - dangling
+    assert not left, f"the image builds left dangling images: {sorted(left)}"
+    _say(f"dangling images the builds left and this test removed: {len(ours)}")
     sizes = {}
     for target in IMAGES:
         out = subprocess.run(
@@ -106,6 +115,14 @@ def podman() -> dict[str, str]:
     _say("image sizes [MB]: " + ", ".join(f"{k} {v}" for k, v in sizes.items()))
     env["ZSWARM_TEST_IMAGE_SIZES"] = json.dumps(sizes)
     return env
+
+
+def _dangling(env) -> set[str]:
+    """The ids of the untagged images no other image builds on (``podman images -f dangling=true``)."""
+    r = subprocess.run(
+        ["podman", "images", "-f", "dangling=true", "-q", "--no-trunc"], env=env, capture_output=True, text=True, check=True
+    )
+    return set(r.stdout.split())
 
 
 def _compose(folder: Path, run: str, *args) -> Path:
@@ -143,6 +160,18 @@ def _containers(env, run: str) -> dict[str, dict]:
             "pid": info["State"]["Pid"],
         }
     return out
+
+
+def _memory_limit(env, container: str) -> int:
+    r = subprocess.run(
+        ["podman", "inspect", "-f", "{{.HostConfig.Memory}}", container], env=env, capture_output=True, text=True, check=True
+    )
+    return int(r.stdout.strip())
+
+
+def _bytes(quantity: str) -> int:
+    """A Kubernetes memory quantity (160Mi, 1Gi) in bytes."""
+    return int(quantity[:-2]) * {"Mi": 2**20, "Gi": 2**30}[quantity[-2:]]
 
 
 def _leftovers(env, run: str) -> list[str]:
@@ -210,6 +239,11 @@ def test_a_compose_swarm_flies_to_its_report_in_containers_and_down_leaves_nothi
         assert (folder / "scenario.json").exists() and (folder / "logs" / "world.log").exists()
         assert (folder / "recording.rrd").stat().st_size > 0  # rerun in the world image
         assert (folder / "report.md").exists() and all((folder / f).stat().st_size > 0 for f in figure_names())
+        # the report came after the world's summary (its own wait: docs/deploy.md says why not depends_on)
+        assert (folder / "report.md").stat().st_mtime >= (folder / "summary.json").stat().st_mtime
+        # every container ran under the memory limit the compose file gives its service
+        limits = {k: _memory_limit(podman, v["name"]) for k, v in state.items()}
+        assert limits == {k: _bytes(RESOURCES[k.split("-")[0]]["limits"]["memory"]) for k in state}, limits
         # lockstep: the containers flew what the world core flies in process, digit for digit
         _, ref = run_inprocess(from_json((tmp_path / "scenario.json").read_bytes()))
         assert (s["order_steady_state"], s["collisions"], s["groups_final"]) == (

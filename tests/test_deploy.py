@@ -92,6 +92,38 @@ def test_compose_file_is_self_consistent(compose_file, tmp_path):
     assert (out.parent / services["world"]["build"]["context"] / "compose" / "Dockerfile").exists()
 
 
+def test_compose_agents_are_one_anchor_every_service_has_a_memory_limit_and_the_report_comes_last(compose_file):
+    """Anchors: one ``x-agent`` (and ``x-run-env``) written once, each agent service only the
+    merge key, its host name and its id. Limits: every service's, the same as Kubernetes',
+    at least 2 × the measured peak. Ordering: router first (agents and world depend on its
+    health), the report after the world's summary by its own wait, not depends_on."""
+    from zswarm.compose.deploy import MEASURED_PEAK_MB, MEMORY_LIMIT_FACTOR, RESOURCES
+
+    out, doc = compose_file
+    text = out.read_text()
+    assert text.count("\nx-agent: &agent\n") == 1 and text.count("\nx-run-env: &run-env\n") == 1
+    assert text.count("    <<: *agent\n") == 4 and text.count("image:") == 4  # x-agent, router, world, report
+    services_text = text.split("\nservices:\n", 1)[1]
+    for i in range(4):
+        block = re.search(rf"^  agent-{i}:\n((?:    .*\n)+)", services_text, re.M)
+        assert block and block.group(1) == (
+            f'    <<: *agent\n    hostname: "agent-{i}"\n    environment:\n      <<: *run-env\n      ZSWARM_AGENT_ID: "{i}"\n'
+        )
+    # what the merge gives each agent (as yaml.safe_load, podman-compose and compose-go read it)
+    assert doc["services"]["agent-3"]["image"] == "zswarm-agent:latest" and doc["services"]["agent-3"]["init"] is True
+    mib = {"Mi": 2**20, "Gi": 2**30}
+    for name, svc in doc["services"].items():
+        role = name.split("-")[0]
+        limit = RESOURCES[role]["limits"]["memory"]
+        assert svc["deploy"]["resources"]["limits"]["memory"] == limit.replace("i", ""), name
+        assert int(limit[:-2]) * mib[limit[-2:]] >= MEMORY_LIMIT_FACTOR * MEASURED_PEAK_MB[role] * 1e6, name
+    s = doc["services"]
+    assert all(s[n]["depends_on"] == {"router": {"condition": "service_healthy"}} for n in s if n not in ("router", "report"))
+    assert "depends_on" not in s["router"] and "depends_on" not in s["report"]
+    assert s["report"]["entrypoint"][3:] == ["--wait", "3600"] and s["report"]["environment"] == s["world"]["environment"]
+    assert s["report"]["restart"] == "no" and s["report"]["deploy"]["restart_policy"]["condition"] == "none"
+
+
 def test_the_committed_compose_file_is_what_the_generator_writes(tmp_path):
     committed = ROOT / "compose" / "compose.yaml"
     out = tmp_path / "compose.yaml"
@@ -342,13 +374,30 @@ def test_images_are_named_by_prefix_and_tag_and_pulled_by_the_stated_rule(tmp_pa
 
 def test_the_dockerfile_stamps_oci_labels_from_build_args():
     text = (ROOT_DIR / "compose" / "Dockerfile").read_text()
+    preamble = text.split("\nFROM ", 1)[0]
     for stage in ("agent", "world", "report"):
         body = text.split(f" AS {stage}\n", 1)[1].split("\nFROM ", 1)[0]
         for arg, key in (("REVISION", "revision"), ("VERSION", "version"), ("SOURCE", "source")):
-            assert re.search(rf"^ARG {arg}=\S+$", body, re.M), (stage, arg)
+            assert re.search(rf"^ARG {arg}=unknown$", preamble, re.M), arg  # the default, once, before every stage
+            assert re.search(rf"^ARG {arg}$", body, re.M), (stage, arg)
             assert f"org.opencontainers.image.{key}=${arg}" in body, (stage, key)
+        assert f"org.opencontainers.image.title=zswarm-{stage}" in body
         # after the installs: a new revision rebuilds no installed layer
         assert body.index("ARG REVISION") > body.rindex("pip install")
+
+
+def test_the_dockerfile_puts_the_package_in_its_own_layer_after_the_dependencies():
+    """A code change rebuilds the wheel and what follows it, never a dependency: the wheel is
+    built once (its build backend installed before the source comes in, so nothing is
+    downloaded then), and each image installs its dependencies before it copies the wheel."""
+    text = (ROOT_DIR / "compose" / "Dockerfile").read_text()
+    wheel = text.split(" AS wheel\n", 1)[1].split("\nFROM ", 1)[0]
+    assert wheel.index("build-system") < wheel.index("COPY --from=source") < wheel.index("--no-build-isolation")
+    assert text.count("COPY --from=source") == 1  # the source reaches the wheel stage only
+    for stage in ("agent", "world", "report"):
+        body = text.split(f" AS {stage}\n", 1)[1].split("\nFROM ", 1)[0]
+        assert body.index("RUN python deps.py") < body.index("COPY --from=wheel /wheel /wheel")
+        assert "RUN pip install --no-deps /wheel/*.whl" in body
 
 
 #: volume types the restricted profile allows
