@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import secrets
 import signal
@@ -349,6 +350,41 @@ def _image_options(f):
     )(f)
 
 
+def deploy_options(lowercase_run: bool = False):
+    """What ``zswarm compose`` and ``zswarm kube`` share, as one decorator: ``--run``,
+    ``--image-prefix`` / ``--tag`` and the scenario (the same SCENARIO_FILE, flags, --set and
+    --fault as zswarm run), handed to the command as one resolved ``sc`` with its run id (a
+    new one by default; lowercased for Kubernetes names), ``image_prefix`` and ``tag``. Bad
+    input, and faults only the launcher can carry out, are one-line usage errors."""
+
+    def decorate(f):
+        @functools.wraps(f)
+        def command(
+            run_id, image_prefix, tag, scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, **rest
+        ):
+            from zswarm.compose.deploy import check_image_names
+            from zswarm.wire.keys import check_run_id
+
+            tree = {k: rest.pop(k) for k in [k for k in rest if k.startswith("tree__")]}
+            try:
+                check_image_names(image_prefix, tag)
+                sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
+                run = check_run_id(run_id or f"r{secrets.token_hex(4)}")
+                sc = msgspec.structs.replace(sc, run_id=run.lower() if lowercase_run else run)
+            except (ScenarioError, ValueError) as e:
+                raise click.UsageError(str(e)) from None
+            if sc.launcher_faults():
+                raise click.UsageError(
+                    "faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run"
+                )
+            return f(sc=sc, image_prefix=image_prefix, tag=tag, **rest)
+
+        decorated = _image_options(scenario_options(command))
+        return click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")(decorated)
+
+    return decorate
+
+
 @cli.command("compose")
 @click.option(
     "-o",
@@ -358,7 +394,6 @@ def _image_options(f):
     show_default=True,
     help="the compose file; scenario.json is written beside it",
 )
-@click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
 @click.option(
     "--context",
     default=None,
@@ -370,24 +405,8 @@ def _image_options(f):
     metavar="NAME",
     help="put the run folder in this named volume  [default: ./runs/<run> beside the compose file]",
 )
-@_image_options
-@scenario_options
-def compose_cmd(
-    scenario_file,
-    output,
-    run_id,
-    context,
-    volume,
-    image_prefix,
-    tag,
-    wifi_burst,
-    wifi_partition,
-    uvdar_cameras,
-    sets,
-    no_record,
-    faults,
-    **tree,
-):
+@deploy_options()
+def compose_cmd(sc, image_prefix, tag, output, context, volume):
     """Write a docker compose file for a swarm: a router, the world, N agents, a report job.
 
     The same SCENARIO_FILE, flags, --set and --fault as zswarm run (-n sets the number of
@@ -396,18 +415,9 @@ def compose_cmd(
     once the report is written: the router leaves when the run is over. Health checks read
     each process's heartbeat file; restart policies and deploy keys let the same file serve
     docker stack deploy. docs/deploy.md has the whole story."""
-    from zswarm.compose.deploy import build_context, check_image_names, compose, context_warning, to_yaml
+    from zswarm.compose.deploy import build_context, compose, context_warning, to_yaml
     from zswarm.config import to_json
-    from zswarm.wire.keys import check_run_id
 
-    try:
-        check_image_names(image_prefix, tag)
-        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
-        sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}"))
-    except (ScenarioError, ValueError) as e:
-        raise click.UsageError(str(e)) from None
-    if sc.launcher_faults():
-        raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
     out = output.resolve()
     try:
         ctx = build_context(out.parent, context)
@@ -441,7 +451,6 @@ def compose_cmd(
 
 @cli.command("kube")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True, help="folder for the manifests")
-@click.option("--run", "run_id", default=None, help="the run id  [default: a new one]")
 @click.option(
     "--host-path",
     default=None,
@@ -460,41 +469,15 @@ def compose_cmd(
     metavar="NAME",
     help="the run folder claim's storageClassName (one that serves ReadWriteMany)",
 )
-@_image_options
-@scenario_options
-def kube_cmd(
-    scenario_file,
-    output,
-    run_id,
-    host_path,
-    namespace,
-    storage_class,
-    image_prefix,
-    tag,
-    wifi_burst,
-    wifi_partition,
-    uvdar_cameras,
-    sets,
-    no_record,
-    faults,
-    **tree,
-):
+@deploy_options(lowercase_run=True)
+def kube_cmd(sc, image_prefix, tag, output, host_path, namespace, storage_class):
     """Write Kubernetes manifests for a swarm that finishes: the scenario as a ConfigMap,
     the run folder's claim, the router (a Job + Service that leaves when the run is over),
     the world (a Job), the agents (one Indexed Job: the pod with completion index i is
     agent i) and a report Job, all named zswarm-<run>-…, under the restricted Pod Security
     profile, with a kustomization.yaml (images, namespace): kubectl apply -k DIR."""
-    from zswarm.compose.deploy import check_image_names, kube, to_yaml
-    from zswarm.wire.keys import check_run_id
+    from zswarm.compose.deploy import kube, to_yaml
 
-    try:
-        check_image_names(image_prefix, tag)
-        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
-        sc = msgspec.structs.replace(sc, run_id=check_run_id(run_id or f"r{secrets.token_hex(4)}").lower())
-    except (ScenarioError, ValueError) as e:
-        raise click.UsageError(str(e)) from None
-    if sc.launcher_faults():
-        raise click.UsageError("faults that the launcher carries out (kill, freeze, respawn, router ones) need zswarm run")
     output.mkdir(parents=True, exist_ok=True)
     if host_path is not None and not host_path.startswith("/"):
         raise click.BadParameter(f"{host_path!r} is not an absolute path", param_hint="--host-path")

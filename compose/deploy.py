@@ -366,6 +366,292 @@ RESTRICTED_CONTAINER = {
 }
 
 
+#: the pods' security context: non-root as the images' user, the runtime's seccomp profile
+POD_SECURITY = {
+    "runAsNonRoot": True,
+    "runAsUser": UID,
+    "runAsGroup": UID,
+    "fsGroup": UID,
+    "seccompProfile": {"type": "RuntimeDefault"},
+}
+
+
+def _failure_policy(*rules: tuple[str, str, list[int]]) -> dict:
+    """A Job's podFailurePolicy: ``(action, container, exit codes)`` rules, and an evicted or
+    preempted pod (a node drained), no failure of the process, not counted."""
+    return {
+        "rules": [
+            *({"action": a, "onExitCodes": {"containerName": c, "operator": "In", "values": v}} for a, c, v in rules),
+            {"action": "Ignore", "onPodConditions": [{"type": "DisruptionTarget"}]},
+        ]
+    }
+
+
+def _heartbeat_probe(delay: int, period: int = 10, failures: int = 3) -> dict:
+    """A probe of the heartbeat file: a shell test of its age, no Python, no Zenoh session per probe."""
+    return {
+        "exec": {"command": ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)]},
+        "initialDelaySeconds": delay,
+        "periodSeconds": period,
+        "timeoutSeconds": 2,
+        "failureThreshold": failures,
+    }
+
+
+class _Kube:
+    """What every manifest of one run shares (names, labels, images, the run folder's volume),
+    and the objects, one method each; :func:`kube` puts them in their files."""
+
+    def __init__(self, sc: Scenario, image_prefix: str, host_path: str | None, tag: str, storage_class: str | None):
+        self.sc, self.run = sc, check_kube_run(sc.run_id)
+        self.image_prefix, self.tag, self.host_path, self.storage_class = image_prefix, tag, host_path, storage_class
+        self.pull = pull_policy(image_prefix, tag)
+        self.prefix = f"zswarm-{self.run}"
+        self.instance = {"app.kubernetes.io/name": "zswarm", "app.kubernetes.io/instance": self.run}
+        self.labels = {
+            **self.instance,
+            "app.kubernetes.io/version": _label_value(tag if tag != IMAGE_TAG else _zswarm_version()),
+            "app.kubernetes.io/part-of": "zswarm",
+            "app.kubernetes.io/managed-by": "zswarm-kube",
+            "zswarm/run": self.run,
+        }
+        self.env = [
+            {"name": "ZSWARM_RUN", "value": self.run},
+            {"name": "ZSWARM_CONNECT", "value": f"tcp/{self.prefix}-router:{ROUTER_PORT}"},
+            {"name": "ZSWARM_HEARTBEAT", "value": HEARTBEAT_IN_CONTAINER},
+        ]
+        self.account = self.prefix
+        self.claim = f"{self.prefix}-runs"
+        self.runs_volume = (
+            {"name": "runs", "hostPath": {"path": host_path, "type": "DirectoryOrCreate"}}
+            if host_path
+            else {"name": "runs", "persistentVolumeClaim": {"claimName": self.claim}}
+        )
+        self.runs_mount = {"name": "runs", "mountPath": RUNS_IN_CONTAINER}
+
+    def meta(self, name: str, component: str) -> dict:
+        return {"name": name, "labels": {**self.labels, "app.kubernetes.io/component": component}}
+
+    def container(self, name: str, target: str, **keys) -> dict:
+        return {"name": name, "image": image(self.image_prefix, target, self.tag), "imagePullPolicy": self.pull, **keys}
+
+    def chown(self) -> dict:
+        """hostPath is root-owned (fsGroup does not apply to it): an init container hands the run
+        folder to uid 10001, root with CHOWN alone: the one thing here the restricted profile
+        forbids (--host-path only)."""
+        return self.container(
+            "chown-runs",
+            "agent",
+            command=["chown", f"{UID}:{UID}", RUNS_IN_CONTAINER],
+            securityContext={
+                "allowPrivilegeEscalation": False,
+                "capabilities": {"drop": ["ALL"], "add": ["CHOWN"]},
+                "runAsNonRoot": False,
+                "runAsUser": 0,
+            },
+            volumeMounts=[{"name": "runs", "mountPath": RUNS_IN_CONTAINER}],
+            resources={"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "64Mi"}},
+        )
+
+    def job(self, name: str, component: str, container: dict, volumes: list | None = None, **spec) -> dict:
+        pod: dict[str, Any] = {
+            # Never: a failed pod is replaced, so podFailurePolicy decides what is retried
+            "restartPolicy": "Never",
+            "serviceAccountName": self.account,
+            "automountServiceAccountToken": False,
+            "securityContext": POD_SECURITY,
+            "containers": [{**container, "securityContext": RESTRICTED_CONTAINER}],
+        }
+        if volumes:
+            pod["volumes"] = volumes
+            if self.host_path and any(v["name"] == "runs" for v in volumes):
+                pod["initContainers"] = [self.chown()]
+        return {
+            "apiVersion": "batch/v1",
+            "kind": "Job",
+            "metadata": self.meta(f"{self.prefix}-{name}", component),
+            "spec": {
+                "ttlSecondsAfterFinished": TTL_AFTER_FINISHED_S,
+                "activeDeadlineSeconds": flight_deadline_s(self.sc),
+                **spec,
+                "template": {
+                    "metadata": {"labels": {**self.labels, "app.kubernetes.io/component": component}},
+                    "spec": pod,
+                },
+            },
+        }
+
+    def scenario(self) -> list[dict]:
+        """The scenario's ConfigMap, the token-less ServiceAccount, the run folder's claim."""
+        config = {
+            "apiVersion": "v1",
+            "kind": "ConfigMap",
+            "metadata": self.meta(f"{self.prefix}-scenario", "scenario"),
+            "data": {"scenario.json": to_json_text(self.sc)},
+        }
+        account = {
+            "apiVersion": "v1",
+            "kind": "ServiceAccount",
+            "metadata": self.meta(self.account, "serviceaccount"),
+            "automountServiceAccountToken": False,  # no pod talks to the API server
+        }
+        if self.host_path:
+            return [config, account]
+        claim_spec: dict[str, Any] = {
+            # the world writes while the report waits for its summary in the same folder, each
+            # pod on any node: ReadWriteMany (NFS, CephFS, EFS, Azure Files …); docs/deploy.md
+            "accessModes": ["ReadWriteMany"],
+            "resources": {"requests": {"storage": "1Gi"}},
+        }
+        if self.storage_class:
+            claim_spec["storageClassName"] = self.storage_class
+        claim = {
+            "apiVersion": "v1",
+            "kind": "PersistentVolumeClaim",
+            "metadata": self.meta(self.claim, "runs"),
+            "spec": claim_spec,
+        }
+        return [config, account, claim]
+
+    def router(self) -> list[dict]:
+        """The router's Job, its Service, and the NetworkPolicy that admits only the run's pods."""
+        selector = {**self.instance, "app.kubernetes.io/component": "router"}
+        command = ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", self.run]
+        router = self.container(
+            "router",
+            "agent",
+            command=command,
+            env=self.env,
+            ports=[{"containerPort": ROUTER_PORT, "name": "zenoh"}],
+            readinessProbe={"tcpSocket": {"port": ROUTER_PORT}, "periodSeconds": 5},
+            resources=RESOURCES["router"],
+        )
+        service = {
+            "apiVersion": "v1",
+            "kind": "Service",
+            "metadata": self.meta(f"{self.prefix}-router", "router"),
+            "spec": {"selector": selector, "ports": [{"name": "zenoh", "port": ROUTER_PORT, "targetPort": ROUTER_PORT}]},
+        }
+        policy = {
+            # the bus: only this run's pods reach the router's port
+            "apiVersion": "networking.k8s.io/v1",
+            "kind": "NetworkPolicy",
+            "metadata": self.meta(f"{self.prefix}-router", "router"),
+            "spec": {
+                "podSelector": {"matchLabels": selector},
+                "policyTypes": ["Ingress"],
+                "ingress": [
+                    {
+                        "from": [{"podSelector": {"matchLabels": self.instance}}],
+                        "ports": [{"protocol": "TCP", "port": ROUTER_PORT}],
+                    }
+                ],
+            },
+        }
+        job = self.job("router", "router", router, backoffLimit=3, podFailurePolicy=_failure_policy(("FailJob", "router", [2])))
+        return [job, service, policy]
+
+    def world(self) -> dict:
+        world = self.container(
+            "world",
+            "world",
+            args=["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{self.run}"],
+            env=self.env,
+            readinessProbe=_heartbeat_probe(10),
+            livenessProbe=_heartbeat_probe(120),
+            volumeMounts=[{"name": "scenario", "mountPath": "/etc/zswarm", "readOnly": True}, self.runs_mount],
+            resources=RESOURCES["world"],
+        )
+        return self.job(
+            "world",
+            "world",
+            world,
+            volumes=[{"name": "scenario", "configMap": {"name": f"{self.prefix}-scenario"}}, self.runs_volume],
+            backoffLimit=2,
+            # 2 a bad scenario, 3 agents missing at start, 5 its run already flew into the folder:
+            # a new pod would do the same
+            podFailurePolicy=_failure_policy(("FailJob", "world", [2, 3, 5])),
+        )
+
+    def agents(self) -> dict:
+        agent = self.container(
+            "agent",
+            "agent",
+            env=self.env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
+            # the heartbeat starts with the process ("waiting for world", healthy for the
+            # agent's own wait + a connect, then it exits 3): the startupProbe passes within
+            # seconds; it allows longer than that wait all the same (STARTUP_FAILURES)
+            startupProbe=_heartbeat_probe(0, STARTUP_PERIOD_S, STARTUP_FAILURES),
+            livenessProbe=_heartbeat_probe(0),
+            resources=RESOURCES["agent"],
+        )
+        return self.job(
+            "agent",
+            "agent",
+            agent,
+            completionMode="Indexed",
+            completions=self.sc.agents,
+            parallelism=self.sc.agents,
+            backoffLimitPerIndex=AGENT_RETRIES,  # an index that failed by accident: retried, others unaffected
+            # 2 bad input (the same scenario for every index): no index can fly; 4 its world was gone
+            # for 10 s: a new pod would wait for a world that does not come back; 3 no world served
+            # the scenario within the wait (a slow world: an image pull, a Pending claim): not the
+            # agent's failure, a new pod asks again, activeDeadlineSeconds bounds it
+            podFailurePolicy=_failure_policy(("FailJob", "agent", [2]), ("FailIndex", "agent", [4]), ("Ignore", "agent", [3])),
+        )
+
+    def report(self) -> dict:
+        report = self.container(
+            "report",
+            "report",
+            command=["zswarm", "report", f"{RUNS_IN_CONTAINER}/{self.run}", "--wait", str(REPORT_WAIT_S)],
+            env=self.env[:2],  # the run and the router: a lost world ends the wait (no heartbeat: no probe)
+            volumeMounts=[self.runs_mount],
+            resources=RESOURCES["report"],
+        )
+        return self.job(
+            "report",
+            "report",
+            report,
+            volumes=[self.runs_volume],
+            backoffLimit=1,
+            # 1 nothing within --wait, 2 a folder it cannot read, 4 the run ended without a summary
+            podFailurePolicy=_failure_policy(("FailJob", "report", [1, 2, 4])),
+        )
+
+    def results(self) -> dict:
+        """The pod to ``kubectl cp`` the run folder through (kubectl apply -f, after the report)."""
+        copier = self.container(
+            "results",
+            "report",
+            command=["sleep", "3600"],
+            securityContext=RESTRICTED_CONTAINER,
+            volumeMounts=[{**self.runs_mount, "readOnly": True}],
+            resources={"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "128Mi"}},
+        )
+        spec = {
+            "restartPolicy": "Never",
+            "serviceAccountName": self.account,
+            "automountServiceAccountToken": False,
+            "securityContext": POD_SECURITY,
+            "activeDeadlineSeconds": 3600,  # gone within an hour, copied or not
+            "containers": [copier],
+            "volumes": [self.runs_volume],
+        }
+        return {"apiVersion": "v1", "kind": "Pod", "metadata": self.meta(f"{self.prefix}-results", "results"), "spec": spec}
+
+    def kustomization(self, namespace: str, files: list[str]) -> dict:
+        names = [image(self.image_prefix, t, self.tag).rsplit(":", 1)[0] for t in ("agent", "world", "report")]
+        return {
+            "apiVersion": "kustomize.config.k8s.io/v1beta1",
+            "kind": "Kustomization",
+            "namespace": namespace,
+            "resources": files,
+            # the operator's place to name other images (kustomize edit set image …): the manifests stay as written
+            "images": [{"name": n, "newName": n, "newTag": self.tag} for n in names],
+        }
+
+
 def kube(
     sc: Scenario,
     image_prefix: str = IMAGE_PREFIX,
@@ -386,281 +672,15 @@ def kube(
     NetworkPolicy). The run folder is a ReadWriteMany claim, or ``host_path`` on a
     single-node cluster. ``kustomization.yaml`` lists the files with their images and
     namespace; ``results-pod.yaml`` (not in it) is the pod to copy the results off the claim."""
-    run = check_kube_run(sc.run_id)
-    pull = pull_policy(image_prefix, tag)
-    version = _label_value(tag if tag != IMAGE_TAG else _zswarm_version())
-    prefix = f"zswarm-{run}"
-    instance = {"app.kubernetes.io/name": "zswarm", "app.kubernetes.io/instance": run}
-    labels = {
-        **instance,
-        "app.kubernetes.io/version": version,
-        "app.kubernetes.io/part-of": "zswarm",
-        "app.kubernetes.io/managed-by": "zswarm-kube",
-        "zswarm/run": run,
-    }
-    endpoint = f"tcp/{prefix}-router:{ROUTER_PORT}"
-    env = [
-        {"name": "ZSWARM_RUN", "value": run},
-        {"name": "ZSWARM_CONNECT", "value": endpoint},
-        {"name": "ZSWARM_HEARTBEAT", "value": HEARTBEAT_IN_CONTAINER},
-    ]
-    pod_security = {
-        "runAsNonRoot": True,
-        "runAsUser": UID,
-        "runAsGroup": UID,
-        "fsGroup": UID,
-        "seccompProfile": {"type": "RuntimeDefault"},
-    }
-    account = f"{prefix}"
-    deadline = flight_deadline_s(sc)
-
-    def meta(name: str, component: str) -> dict:
-        return {"name": name, "labels": {**labels, "app.kubernetes.io/component": component}}
-
-    def heartbeat_probe(delay: int, period: int = 10, failures: int = 3) -> dict:
-        # a shell test of the file's age: no Python, no Zenoh session per probe
-        return {
-            "exec": {"command": ["sh", "-c", probe_command(HEARTBEAT_IN_CONTAINER)]},
-            "initialDelaySeconds": delay,
-            "periodSeconds": period,
-            "timeoutSeconds": 2,
-            "failureThreshold": failures,
-        }
-
-    def failure_policy(*rules: tuple[str, str, list[int]]) -> dict:
-        # an evicted or preempted pod (a node drained) is no failure of the process: not counted
-        return {
-            "rules": [
-                *({"action": a, "onExitCodes": {"containerName": c, "operator": "In", "values": v}} for a, c, v in rules),
-                {"action": "Ignore", "onPodConditions": [{"type": "DisruptionTarget"}]},
-            ]
-        }
-
-    chown = {
-        # hostPath is root-owned (fsGroup does not apply to it): hand the run folder to uid 10001.
-        # root with CHOWN alone: the one thing here the restricted profile forbids (--host-path only)
-        "name": "chown-runs",
-        "image": image(image_prefix, "agent", tag),
-        "imagePullPolicy": pull,
-        "command": ["chown", f"{UID}:{UID}", RUNS_IN_CONTAINER],
-        "securityContext": {
-            "allowPrivilegeEscalation": False,
-            "capabilities": {"drop": ["ALL"], "add": ["CHOWN"]},
-            "runAsNonRoot": False,
-            "runAsUser": 0,
-        },
-        "volumeMounts": [{"name": "runs", "mountPath": RUNS_IN_CONTAINER}],
-        "resources": {"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "64Mi"}},
-    }
-
-    def job(name: str, component: str, container: dict, volumes: list | None = None, **spec) -> dict:
-        container = {**container, "securityContext": RESTRICTED_CONTAINER}
-        pod: dict[str, Any] = {
-            # Never: a failed pod is replaced, so podFailurePolicy decides what is retried
-            "restartPolicy": "Never",
-            "serviceAccountName": account,
-            "automountServiceAccountToken": False,
-            "securityContext": pod_security,
-            "containers": [container],
-        }
-        if volumes:
-            pod["volumes"] = volumes
-            if host_path and any(v["name"] == "runs" for v in volumes):
-                pod["initContainers"] = [chown]
-        return {
-            "apiVersion": "batch/v1",
-            "kind": "Job",
-            "metadata": meta(f"{prefix}-{name}", component),
-            "spec": {
-                "ttlSecondsAfterFinished": TTL_AFTER_FINISHED_S,
-                "activeDeadlineSeconds": deadline,
-                **spec,
-                "template": {"metadata": {"labels": {**labels, "app.kubernetes.io/component": component}}, "spec": pod},
-            },
-        }
-
-    claim = f"{prefix}-runs"
-    runs_volume = (
-        {"name": "runs", "hostPath": {"path": host_path, "type": "DirectoryOrCreate"}}
-        if host_path
-        else {"name": "runs", "persistentVolumeClaim": {"claimName": claim}}
-    )
-    runs_mount = {"name": "runs", "mountPath": RUNS_IN_CONTAINER}
-    config = {
-        "apiVersion": "v1",
-        "kind": "ConfigMap",
-        "metadata": meta(f"{prefix}-scenario", "scenario"),
-        "data": {"scenario.json": to_json_text(sc)},
-    }
-    service_account = {
-        "apiVersion": "v1",
-        "kind": "ServiceAccount",
-        "metadata": meta(account, "serviceaccount"),
-        "automountServiceAccountToken": False,  # no pod talks to the API server
-    }
-    storage = []
-    if not host_path:
-        claim_spec: dict[str, Any] = {
-            # the world writes while the report waits for its summary in the same folder, each
-            # pod on any node: ReadWriteMany (NFS, CephFS, EFS, Azure Files …); docs/deploy.md
-            "accessModes": ["ReadWriteMany"],
-            "resources": {"requests": {"storage": "1Gi"}},
-        }
-        if storage_class:
-            claim_spec["storageClassName"] = storage_class
-        storage.append({"apiVersion": "v1", "kind": "PersistentVolumeClaim", "metadata": meta(claim, "runs"), "spec": claim_spec})
-    router_sel = {**instance, "app.kubernetes.io/component": "router"}
-    router = [
-        job(
-            "router",
-            "router",
-            {
-                "name": "router",
-                "image": image(image_prefix, "agent", tag),
-                "imagePullPolicy": pull,
-                "command": ["zswarm", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}", "--exit-after-run", run],
-                "env": env,
-                "ports": [{"containerPort": ROUTER_PORT, "name": "zenoh"}],
-                "readinessProbe": {"tcpSocket": {"port": ROUTER_PORT}, "periodSeconds": 5},
-                "resources": RESOURCES["router"],
-            },
-            backoffLimit=3,
-            podFailurePolicy=failure_policy(("FailJob", "router", [2])),
-        ),
-        {
-            "apiVersion": "v1",
-            "kind": "Service",
-            "metadata": meta(f"{prefix}-router", "router"),
-            "spec": {"selector": router_sel, "ports": [{"name": "zenoh", "port": ROUTER_PORT, "targetPort": ROUTER_PORT}]},
-        },
-        {
-            # the bus: only this run's pods reach the router's port
-            "apiVersion": "networking.k8s.io/v1",
-            "kind": "NetworkPolicy",
-            "metadata": meta(f"{prefix}-router", "router"),
-            "spec": {
-                "podSelector": {"matchLabels": router_sel},
-                "policyTypes": ["Ingress"],
-                "ingress": [
-                    {
-                        "from": [{"podSelector": {"matchLabels": instance}}],
-                        "ports": [{"protocol": "TCP", "port": ROUTER_PORT}],
-                    }
-                ],
-            },
-        },
-    ]
-    world = job(
-        "world",
-        "world",
-        {
-            "name": "world",
-            "image": image(image_prefix, "world", tag),
-            "imagePullPolicy": pull,
-            "args": ["--scenario", SCENARIO_IN_CONTAINER, "--out", f"{RUNS_IN_CONTAINER}/{run}"],
-            "env": env,
-            "readinessProbe": heartbeat_probe(10),
-            "livenessProbe": heartbeat_probe(120),
-            "volumeMounts": [{"name": "scenario", "mountPath": "/etc/zswarm", "readOnly": True}, runs_mount],
-            "resources": RESOURCES["world"],
-        },
-        volumes=[{"name": "scenario", "configMap": {"name": f"{prefix}-scenario"}}, runs_volume],
-        backoffLimit=2,
-        # 2 a bad scenario, 3 agents missing at start, 5 its run already flew into the folder:
-        # a new pod would do the same
-        podFailurePolicy=failure_policy(("FailJob", "world", [2, 3, 5])),
-    )
-    agents = job(
-        "agent",
-        "agent",
-        {
-            "name": "agent",
-            "image": image(image_prefix, "agent", tag),
-            "imagePullPolicy": pull,
-            "env": env,  # the id: JOB_COMPLETION_INDEX, which Kubernetes sets in each pod
-            # the heartbeat starts with the process ("waiting for world", healthy for the
-            # agent's own wait + a connect, then it exits 3): the startupProbe passes within
-            # seconds; it allows longer than that wait all the same (STARTUP_FAILURES)
-            "startupProbe": heartbeat_probe(0, STARTUP_PERIOD_S, STARTUP_FAILURES),
-            "livenessProbe": heartbeat_probe(0),
-            "resources": RESOURCES["agent"],
-        },
-        completionMode="Indexed",
-        completions=sc.agents,
-        parallelism=sc.agents,
-        backoffLimitPerIndex=AGENT_RETRIES,  # an index that failed by accident: retried, others unaffected
-        # 2 bad input (the same scenario for every index): no index can fly; 4 its world was gone
-        # for 10 s: a new pod would wait for a world that does not come back; 3 no world served
-        # the scenario within the wait (a slow world: an image pull, a Pending claim): not the
-        # agent's failure, a new pod asks again, activeDeadlineSeconds bounds it
-        podFailurePolicy=failure_policy(("FailJob", "agent", [2]), ("FailIndex", "agent", [4]), ("Ignore", "agent", [3])),
-    )
-    report_cmd = ["zswarm", "report", f"{RUNS_IN_CONTAINER}/{run}", "--wait", str(REPORT_WAIT_S)]
-    report = job(
-        "report",
-        "report",
-        {
-            "name": "report",
-            "image": image(image_prefix, "report", tag),
-            "imagePullPolicy": pull,
-            "command": report_cmd,
-            "env": env[:2],  # the run and the router: a lost world ends the wait (no heartbeat: no probe)
-            "volumeMounts": [runs_mount],
-            "resources": RESOURCES["report"],
-        },
-        volumes=[runs_volume],
-        backoffLimit=1,
-        # 1 nothing within --wait, 2 a folder it cannot read, 4 the run ended without a summary
-        podFailurePolicy=failure_policy(("FailJob", "report", [1, 2, 4])),
-    )
-    results = {
-        # applied after the report (kubectl apply -f results-pod.yaml): kubectl cp reads the claim through it
-        "apiVersion": "v1",
-        "kind": "Pod",
-        "metadata": meta(f"{prefix}-results", "results"),
-        "spec": {
-            "restartPolicy": "Never",
-            "serviceAccountName": account,
-            "automountServiceAccountToken": False,
-            "securityContext": pod_security,
-            "activeDeadlineSeconds": 3600,  # gone within an hour, copied or not
-            "containers": [
-                {
-                    "name": "results",
-                    "image": image(image_prefix, "report", tag),
-                    "imagePullPolicy": pull,
-                    "command": ["sleep", "3600"],
-                    "securityContext": RESTRICTED_CONTAINER,
-                    "volumeMounts": [{**runs_mount, "readOnly": True}],
-                    "resources": {"requests": {"cpu": "10m", "memory": "16Mi"}, "limits": {"memory": "128Mi"}},
-                }
-            ],
-            "volumes": [runs_volume],
-        },
-    }
+    k = _Kube(sc, image_prefix, host_path, tag, storage_class)
     files: dict[str, list[dict[str, Any]]] = {
-        "00-scenario.yaml": [config, service_account, *storage],
-        "10-router.yaml": router,
-        "20-world.yaml": [world],
-        "30-agents.yaml": [agents],
-        "40-report.yaml": [report],
+        "00-scenario.yaml": k.scenario(),
+        "10-router.yaml": k.router(),
+        "20-world.yaml": [k.world()],
+        "30-agents.yaml": [k.agents()],
+        "40-report.yaml": [k.report()],
     }
-    kustomization = {
-        "apiVersion": "kustomize.config.k8s.io/v1beta1",
-        "kind": "Kustomization",
-        "namespace": namespace,
-        "resources": list(files),
-        # the operator's place to name other images (kustomize edit set image …): the manifests stay as written
-        "images": [
-            {
-                "name": image(image_prefix, t, tag).rsplit(":", 1)[0],
-                "newName": image(image_prefix, t, tag).rsplit(":", 1)[0],
-                "newTag": tag,
-            }
-            for t in ("agent", "world", "report")
-        ],
-    }
-    return {**files, "kustomization.yaml": [kustomization], "results-pod.yaml": [results]}
+    return {**files, "kustomization.yaml": [k.kustomization(namespace, list(files))], "results-pod.yaml": [k.results()]}
 
 
 def to_json_text(sc: Scenario) -> str:
