@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar
+from typing import Annotated, ClassVar, get_args
 
 from msgspec import Meta
 
@@ -133,10 +133,11 @@ class Gust(_FaultBase, frozen=True, kw_only=True, tag="gust"):
     duration: _DUR = 5.0
 
 
-FAULT_TYPES = (Kill, Freeze, Respawn, RouterKill, RouterRestart, Partition, Heal, Degrade, GnssOutage, GnssJump, CameraFail, Gust)
+#: every fault kind, listed here once: the tagged union a scenario's [[faults]] decode into
 Fault = (
     Kill | Freeze | Respawn | RouterKill | RouterRestart | Partition | Heal | Degrade | GnssOutage | GnssJump | CameraFail | Gust
 )
+FAULT_TYPES: tuple[type[_FaultBase], ...] = get_args(Fault)  # the same kinds as a tuple, in the union's order
 FAULTS_BY_ACTION: dict[str, type] = {c.__struct_config__.tag: c for c in FAULT_TYPES}  # type: ignore[misc]
 LAUNCHER_ACTIONS = tuple(a for a, c in FAULTS_BY_ACTION.items() if c.by == "launcher")
 WORLD_ACTIONS = tuple(a for a, c in FAULTS_BY_ACTION.items() if c.by == "world")

@@ -335,6 +335,21 @@ def test_every_fault_kind_is_carried_out_by_exactly_the_side_it_names():
     assert world_faults.HANDLED | process_faults.HANDLED == {c.__struct_config__.tag for c in FAULT_TYPES}
 
 
+def test_the_fault_kinds_are_listed_once():
+    """config/faults.py names each kind once outside its class (the tagged union); the
+    tuple and the action table follow it, and every kind defined there is in it."""
+    import ast
+    import inspect
+
+    from zswarm.config import FAULT_TYPES, FAULTS_BY_ACTION, faults
+
+    tree = ast.parse(inspect.getsource(faults))
+    kinds = [n.name for n in tree.body if isinstance(n, ast.ClassDef) and n.name != "_FaultBase"]
+    uses = [n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in kinds]
+    assert sorted(uses) == sorted(kinds), "a fault kind is listed twice (or not at all) in config/faults.py"
+    assert [c.__name__ for c in FAULT_TYPES] == kinds and list(FAULTS_BY_ACTION.values()) == list(FAULT_TYPES)
+
+
 def test_a_fault_given_to_the_side_that_does_not_carry_it_out_is_a_scenario_error():
     from zswarm.config import Gust, Kill, ScenarioError
     from zswarm.launch import process_faults
