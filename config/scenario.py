@@ -323,12 +323,24 @@ def _load_json(path: Path | str) -> dict:
     return release_derived(tree)
 
 
+def extends_path(path: Path | str, base: str) -> Path:
+    """The file that ``extends = base`` in the scenario file ``path`` names: a bare name
+    (``desert-gnss``, no folder, no suffix) is ``desert-gnss.toml`` beside ``path``; anything
+    else a path relative to ``path``'s folder."""
+    folder = Path(path).parent
+    if "/" not in base and "\\" not in base and not Path(base).suffix:
+        return folder / f"{base}.toml"
+    return folder / base
+
+
 def load_file(path: Path | str, _seen: tuple[str, ...] = ()) -> dict:
     """Read a scenario file as plain tables: TOML, or (``.json``) a scenario.json that zswarm
     wrote (:func:`_load_json`); any failure is a one-line ScenarioError naming the file.
 
-    ``extends = "other.toml"`` (a path relative to this file) starts from that file's
-    tables and merges this file's over them: a preset states only what it changes."""
+    ``extends = "desert-gnss"`` (a scenario of this file's folder, by name) or ``extends =
+    "path/other.toml"`` (relative to this file) starts from that file's tables, loaded the
+    same way, and merges this file's over them: a preset states only what it changes. A base
+    that is missing, or that extends the file back, is a one-line ScenarioError."""
     try:
         if str(path).lower().endswith(".json"):
             return _load_json(path)
@@ -340,7 +352,9 @@ def load_file(path: Path | str, _seen: tuple[str, ...] = ()) -> dict:
         if base is not None:
             if not isinstance(base, str):
                 raise ScenarioError(f"{path}: extends: a file name, got {base!r}")
-            base_path = Path(path).parent / base
+            base_path = extends_path(path, base)
+            if not base_path.is_file():
+                raise ScenarioError(f"{path}: extends {base!r}: there is no scenario file {base_path}")
             if str(base_path.resolve()) in _seen + (str(Path(path).resolve()),):
                 raise ScenarioError(f"{path}: extends {base}, which extends it back")
             tables = merge(load_file(base_path, _seen + (str(Path(path).resolve()),)), tables)

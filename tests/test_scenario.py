@@ -189,6 +189,85 @@ def test_presets_extend_their_experiment_and_state_their_sources(tmp_path):
         load_file(tmp_path / "a.toml")
 
 
+def _leaves(tables: dict, prefix: str = ""):
+    for k, v in tables.items():
+        if isinstance(v, dict):
+            yield from _leaves(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def _at(tree, dotted: str):
+    for k in dotted.split("."):
+        tree = tree.get(k) if isinstance(tree, dict) else None
+    return tree
+
+
+@pytest.mark.parametrize("preset", sorted(p.name for p in SCENARIOS.glob("*.toml")))
+def test_a_preset_is_its_base_with_only_its_changes_over_it(preset):
+    """A preset that extends another resolves to the base's tables with its own merged over
+    them, and states only what it changes: no value of its own equals what the base already
+    gives (a copied line would be the same fact written twice)."""
+    import tomllib
+
+    from zswarm.config import apply_aliases, merge
+    from zswarm.config.scenario import extends_path
+
+    path = SCENARIOS / preset
+    own = tomllib.loads(path.read_text())
+    base = own.pop("extends", None)
+    if base is None:
+        assert preset in ("desert-gnss.toml",), f"{preset}: extends no preset (only desert-gnss is a root)"
+        return
+    base_path = extends_path(path, base)
+    assert base_path.parent == SCENARIOS and base_path.is_file()
+    assert resolve(load_file(path)) == resolve(merge(load_file(base_path), own))
+    inherited = msgspec.to_builtins(resolve(load_file(base_path)))
+    restated = [k for k, v in _leaves(apply_aliases(own)) if _at(inherited, k) == v]
+    assert not restated, f"{preset} restates its base's {restated}"
+
+
+def test_no_preset_writes_the_default_safety_area():
+    """The flown desert safety area is written once (config/sections.py): desert-gnss and what
+    extends it take it from the tree; desert-uvdar has its own (the extended area)."""
+    import tomllib
+
+    from zswarm.config import ArenaParams
+    from zswarm.config.sections import DESERT_SAFETY_AREA_M
+
+    assert ArenaParams().polygon_m == DESERT_SAFETY_AREA_M
+    for path in SCENARIOS.glob("*.toml"):
+        own = tomllib.loads(path.read_text()).get("arena", {}).get("polygon_m")
+        assert own is None or [tuple(c) for c in own] != list(DESERT_SAFETY_AREA_M), path.name
+        assert "-86.9" not in path.read_text(), path.name
+    assert resolve(load_file(SCENARIOS / "desert-gnss.toml")).arena.polygon_m == DESERT_SAFETY_AREA_M
+    assert resolve(load_file(SCENARIOS / "desert-uvdar.toml")).arena.polygon_m != DESERT_SAFETY_AREA_M
+
+
+def test_extends_by_name_or_path_and_a_missing_or_circular_base_is_one_line(tmp_path, capsys):
+    (tmp_path / "base.toml").write_text("agents = 4\nseed = 7\n[wifi]\nloss = 0.1\n")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "by-path.toml").write_text('extends = "../base.toml"\nseed = 3\n[wifi]\ndelay_ms = 5.0\n')
+    (tmp_path / "by-name.toml").write_text('extends = "base"\nagents = 5\n')
+    by_path = resolve(load_file(tmp_path / "sub" / "by-path.toml"))
+    assert (by_path.agents, by_path.seed, by_path.wifi.loss, by_path.wifi.delay_ms) == (4, 3, 0.1, 5.0)
+    by_name = resolve(load_file(tmp_path / "by-name.toml"))
+    assert (by_name.agents, by_name.seed) == (5, 7)
+    (tmp_path / "missing.toml").write_text('extends = "nowhere"\n')
+    (tmp_path / "self.toml").write_text('extends = "self"\n')
+    for name, words in (("missing.toml", "no scenario file"), ("self.toml", "extends it back"), ("a.toml", "extends it back")):
+        if name == "a.toml":
+            (tmp_path / "a.toml").write_text('extends = "b"\n')
+            (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+        with pytest.raises(ScenarioError, match=words):
+            load_file(tmp_path / name)
+        code, err = _scenario_cli(capsys, tmp_path / name)
+        assert code == 2 and words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    (tmp_path / "bad.toml").write_text("extends = 3\n")
+    with pytest.raises(ScenarioError, match="extends: a file name"):
+        load_file(tmp_path / "bad.toml")
+
+
 def _scenario_cli(capsys, *args) -> tuple[int, str]:
     """``zswarm scenario ARGS`` through the real entry point, in this process (nothing is
     flown): its exit code and what it printed on stderr."""
