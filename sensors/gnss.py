@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import GnssParams
 
 __all__ = ["GnssParams", "Gnss", "ou_step"]
@@ -38,7 +39,7 @@ class Gnss:
 
     def __init__(self, n: int, params: GnssParams, seed: int):
         self.p = params
-        self.rng = np.random.default_rng([seed, 0x6E55])
+        self.rng = np.random.default_rng([seed, seeds.GNSS])
         scale = np.array([1.0, 1.0, params.vertical_ratio])
         self._scale = scale
         # start from the stationary distribution, as a receiver that has been on a while

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import Burst, WifiParams
 
 __all__ = ["Burst", "WifiParams", "Medium"]
@@ -38,7 +39,7 @@ class Medium:
     def __init__(self, n: int, params: WifiParams | None = None, seed: int = 0):
         self.n = n
         self.p = params or WifiParams()
-        self.rng = np.random.default_rng([seed, 0x3ED1])
+        self.rng = np.random.default_rng([seed, seeds.MEDIUM])
         # in flight, one entry per transmission: (arrival times [s], receivers, delays [s], sequence numbers, payload)
         self._flight: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]] = []
         self._in_flight = 0

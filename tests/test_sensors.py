@@ -178,6 +178,34 @@ def test_medium_is_seeded():
     assert a == b
 
 
+def test_the_seed_stream_tags_are_one_table_of_unique_values():
+    """Every seeded stream of the package is default_rng([seed, TAG]) with a TAG from
+    zswarm.seeds: the tags are unique, and no module writes a tag of its own (a literal in
+    a default_rng list), so no two components can draw from one stream unnoticed."""
+    import ast
+
+    from zswarm import seeds
+
+    from conftest import ROOT_DIR
+
+    assert len(set(seeds.TAGS.values())) == len(seeds.TAGS) >= 11
+    assert seeds.TAGS["GNSS"] == 0x6E55 and seeds.TAGS["START"] == 1  # contracts: the flights are drawn from them
+    used, own = set(), []
+    for folder in ("base", "world", "sensors", "agent", "env", "launch", "config", "wire", "results"):
+        for path in (ROOT_DIR / folder).glob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "default_rng" and node.args:
+                    arg = node.args[0]
+                    if isinstance(arg, ast.List) and len(arg.elts) == 2:
+                        tag = arg.elts[1]
+                        if isinstance(tag, ast.Attribute) and isinstance(tag.value, ast.Name) and tag.value.id == "seeds":
+                            used.add(tag.attr)
+                        else:
+                            own.append(f"{path.relative_to(ROOT_DIR)}:{node.lineno}")
+    assert not own, f"a seed-stream tag written outside zswarm.seeds: {own}"
+    assert used == set(seeds.TAGS), f"tags nobody uses: {set(seeds.TAGS) - used}; unknown: {used - set(seeds.TAGS)}"
+
+
 # --- UVDAR ---------------------------------------------------------------------------------
 
 P = uvdar.UvdarParams()

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import TrackerParams
 from zswarm.world.flightstack import CASCADE_DAMPING, _clip_norm
 
@@ -110,7 +111,7 @@ class Avoidance:
     def __init__(self, n: int, lim: TrackerParams, range_m: float, loss: float, seed: int):
         self.n, self.lim = n, lim
         self.range_m, self.loss = range_m, loss
-        self.rng = np.random.default_rng([seed, 0xA5015])  # its own stream: the radio's draws stay as they were
+        self.rng = np.random.default_rng([seed, seeds.AVOIDANCE])  # its own stream: the radio's draws stay as they were
         # the last few publications of every UAV (enough to outlast the timeout), and which
         # one each receiver holds: rx_slot[i, j] of j's, received at rx_t[i, j]
         self.slots = int(lim.avoidance_timeout_s * lim.avoidance_rate_hz) + 2

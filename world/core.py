@@ -38,6 +38,7 @@ from typing import Protocol
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import Scenario
 from zswarm.geometry import start_grid, wrap_angle
 from zswarm.records import EventRecord, Summary
@@ -136,7 +137,7 @@ class TickView:
 def start_layout(n: int, spacing: float, jitter: float, heading: float | None, spread_deg: float, seed: int):
     """Seeded start: a near-square grid of ``spacing`` [m] with ±``jitter`` [m], centred on
     the origin, and headings within ±``spread_deg`` of a common direction [rad]."""
-    rng = np.random.default_rng([seed, 1])
+    rng = np.random.default_rng([seed, seeds.START])
     xy = start_grid(n, spacing) + rng.uniform(-jitter, jitter, size=(n, 2))
     common = rng.uniform(-np.pi, np.pi) if heading is None else heading
     headings = common + np.radians(rng.uniform(-spread_deg, spread_deg, size=n))

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from zswarm import seeds
+
 
 class ControlSchedule:
     def __init__(self, n: int, substeps: int, radio_every: int, seed: int, aligned: bool = False):
-        rng = np.random.default_rng([seed, 0x5CED])
+        rng = np.random.default_rng([seed, seeds.SCHEDULE])
         self.substeps = substeps
         self.radio_every = max(1, radio_every)
         self.control_step = np.zeros(n, dtype=int) if aligned else rng.integers(0, substeps, size=n)

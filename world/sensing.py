@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import GnssParams, RangefinderParams, UvdarParams
 from zswarm.geometry import atan2, matmul, matvec, world_to_heading, wrap_angle, yaw_matrix
 from zswarm.sensors import rangefinder, uvdar
@@ -30,7 +31,7 @@ class OwnSensors:
         self.n = n
         self.gnss = Gnss(n, gnss, seed)
         self.rf = rf
-        self._rf_rng = np.random.default_rng([seed, 0x4A6E])
+        self._rf_rng = np.random.default_rng([seed, seeds.RANGEFINDER])
         self.error = self.gnss.error  # (n, 3) [m]: fix = truth + error
         self.outage = np.zeros(n, dtype=bool)  # fault: no valid fix
         self.jump = np.zeros((n, 3))  # fault: fix offset [m]
@@ -80,12 +81,12 @@ class UvdarSensing:
         self.n = n
         self.p = params
         self.tracker = uvdar.UvdarTracker(n, params)  # blink-ID decoding, and the last measurement per pair
-        self._rng = np.random.default_rng([seed, 0x0FDA])
-        self._swap_rng = np.random.default_rng([seed, 0x5AA9])
-        self._phantom_rng = np.random.default_rng([seed, 0xFA15])
+        self._rng = np.random.default_rng([seed, seeds.UVDAR])
+        self._swap_rng = np.random.default_rng([seed, seeds.UVDAR_ID_SWAP])
+        self._phantom_rng = np.random.default_rng([seed, seeds.UVDAR_PHANTOM])
         # persistent errors: one draw per (observer, neighbour, visible LED pair) of
         # (relative range, azimuth, elevation), scaled by their σ
-        bias_rng = np.random.default_rng([seed, 0xB1A5])
+        bias_rng = np.random.default_rng([seed, seeds.UVDAR_BIAS])
         scale = np.array([params.bias_range_rel, *[np.radians(params.bias_bearing_deg)] * 2])
         self.bias = bias_rng.standard_normal((n, n, len(uvdar.LED_FACINGS), 3)) * scale
         self.phantoms = 0  # phantom detections handed on

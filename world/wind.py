@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from zswarm import seeds
 from zswarm.config import WindParams
 
 __all__ = ["WindParams", "Wind"]
@@ -21,7 +22,7 @@ __all__ = ["WindParams", "Wind"]
 class Wind:
     def __init__(self, params: WindParams, seed: int):
         self.p = params
-        self.rng = np.random.default_rng([seed, 0x817D])
+        self.rng = np.random.default_rng([seed, seeds.WIND])
         d = math.radians(params.direction_deg) if params.direction_deg is not None else float(self.rng.uniform(-np.pi, np.pi))
         self.mean = params.speed * np.array([math.cos(d), math.sin(d), 0.0])  # math: the same bits on any CPU
         self.sigma = params.speed * params.gust_intensity * np.array([1.0, 1.0, 0.5])
