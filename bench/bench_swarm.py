@@ -8,7 +8,6 @@ Prints a markdown table; copy it into bench/RESULTS.md with the machine it ran o
 
 from __future__ import annotations
 
-import json
 import platform
 import subprocess
 import sys
@@ -17,6 +16,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from zswarm.results.reader import read_summary_dict
 
 
 def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
@@ -60,7 +61,7 @@ def runs(ns=(9,)) -> None:
             if res.returncode != 0:
                 print(f"| {n} | run failed: {res.stderr.strip()[-200:]} |")
                 continue
-            s = json.loads((out / "summary.json").read_text())
+            s = read_summary_dict(out / "summary.json")
             rss = list((s.get("agent_max_rss_mb") or {}).values())  # from each agent's exit record
             print(
                 f"| {n} | {s['sim_time_s']:.0f} | {s['wall_time_s']:.1f} | {wall:.1f} | {s['real_time_factor']:.1f} | "

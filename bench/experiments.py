@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from zswarm.results.reader import read_summary_dict
+
 ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "scenarios"
 PAPER = {"gnss": 0.9952, "uvdar": 0.8619}
@@ -65,7 +67,7 @@ def _zswarm(*args: str) -> subprocess.CompletedProcess:
 
 
 def _summaries(folder: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(folder.glob("seed-*/summary.json"), key=lambda p: int(p.parent.name[5:]))]
+    return [read_summary_dict(p) for p in sorted(folder.glob("seed-*/summary.json"), key=lambda p: int(p.parent.name[5:]))]
 
 
 def _stat(vals) -> str:
@@ -132,7 +134,7 @@ def run_realtime(seeds: int, out: Path) -> list[dict]:
         if res.returncode != 0:
             print(res.stderr[-1000:], file=sys.stderr)
             return None
-        return json.loads((folder / "summary.json").read_text())
+        return read_summary_dict(folder / "summary.json")
 
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         got = list(ex.map(one, range(1, seeds + 1)))

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import json
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from zswarm.results.reader import read_summary_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
@@ -43,7 +44,7 @@ def fly(pace: str, seed: int, out: Path) -> dict:
     )  # fmt: skip
     if r.returncode != 0:
         raise SystemExit(f"{pace} seed {seed}: exit {r.returncode}: {r.stderr[-500:]}")
-    return json.loads((folder / "summary.json").read_text())
+    return read_summary_dict(folder / "summary.json")
 
 
 def main() -> None:

@@ -49,6 +49,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from zswarm.results.reader import read_summary_dict
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
@@ -110,7 +112,7 @@ def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path, extra: 
     whole = time.monotonic() - t0
     if not (out / "summary.json").exists():
         return {"failed": (res.stderr or res.stdout).strip().splitlines()[-1:] or ["no summary"], "whole_s": whole}
-    s = json.loads((out / "summary.json").read_text())
+    s = read_summary_dict(out / "summary.json")
     s["whole_s"] = whole
     s["rc"] = res.returncode
     return s

@@ -112,13 +112,14 @@ def default_layout(rrd: Path) -> Path | None:
     says how many UAVs). The file lives in a temporary folder removed when this process ends."""
     from rerun.chunk import RrdReader
 
-    from zswarm.config import ScenarioError, from_json
+    from zswarm.config import ScenarioError
+    from zswarm.results.reader import read_scenario
     from zswarm.world.recording import APP_ID, blueprint
 
     try:
         if RrdReader(rrd).blueprints():
             return None
-        n = from_json((rrd.parent / "scenario.json").read_bytes()).agents
+        n = read_scenario(rrd.parent).agents
     except (OSError, ValueError, ScenarioError):
         return None
     folder = tempfile.mkdtemp(prefix="zswarm-layout-")

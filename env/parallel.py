@@ -53,7 +53,6 @@ episode watches, and every agent stops waiting once the env's liveliness token i
 from __future__ import annotations
 
 import atexit
-import json
 import os
 import queue
 import signal
@@ -76,6 +75,7 @@ from zswarm.config import Kill, Respawn, Scenario
 from zswarm.env import spaces
 from zswarm.env.remote import ENV_ROLE
 from zswarm.env.rewards import RewardState, flocking_reward
+from zswarm.results.reader import read_scenario
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     Detections,
@@ -405,9 +405,9 @@ class _Processes:
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the episode's processes did not start: {self._log_tail()}")
             time.sleep(0.05)
-        launched = json.loads(run_json.read_text())
-        self.run = launched["run_id"]
-        self.session = open_client([launched["endpoint"]])
+        launched = read_scenario(run_json)
+        self.run = launched.run_id
+        self.session = open_client([launched.endpoint])
         self.token = self.session.liveliness().declare_token(keys.alive(self.run, ENV_ROLE, 0))
         self.pubs = [self.session.declare_publisher(keys.env_action(self.run, i)) for i in range(self.n)]
         self.subs = [

@@ -35,12 +35,13 @@ from typing import Any
 import msgspec
 
 from zswarm import records
-from zswarm.config import Scenario, ScenarioError, from_json, to_json
+from zswarm.config import Scenario, ScenarioError, to_json
 from zswarm.launch.console import echo
 from zswarm.launch.process_faults import Processes, ProcessFaults
 from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_port, signal_group
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
+from zswarm.results.reader import read_new_rows, read_scenario
 from zswarm.world.metrics import METRIC_COLUMNS
 from zswarm.world.verdict import (
     controller_health,
@@ -711,20 +712,10 @@ class _Progress:
 
     def _new_rows(self) -> list[dict]:
         """The complete rows appended to metrics.csv since the last call (each a dict by column)."""
-        try:
-            with open(self.path, "rb") as f:
-                f.seek(self._offset)
-                chunk = f.read()
-        except OSError:
-            return []
-        end = chunk.rfind(b"\n") + 1  # a row being written is left for the next call
-        self._offset += end
+        new, self._offset = read_new_rows(self.path, self._offset, METRIC_COLUMNS)  # a row being written waits
         rows = []
-        for line in chunk[:end].decode(errors="replace").splitlines():
-            vals = line.split(",")
-            if line.startswith("t,") or len(vals) < len(METRIC_COLUMNS) - 1:
-                continue
-            row: dict[str, Any] = dict(zip(METRIC_COLUMNS, vals))
+        for text in new:
+            row: dict[str, Any] = dict(text)
             try:
                 row["t"], row["order"] = float(row["t"]), float(row["order"])
                 row["order_moving"] = float(row.get("order_moving") or "nan")
@@ -1132,7 +1123,7 @@ def rebuild_summary(run_dir: Path, world_gone: bool = False) -> records.Summary:
         raise RebuildError(f"{run_dir}: the run is still going (zswarm run, pid {pid}): no summary yet")
     try:
         world = records.read_summary(run_dir / "logs" / "world.record.json")
-        sc = from_json((run_dir / "scenario.json").read_bytes())
+        sc = read_scenario(run_dir)
     except OSError as e:
         raise RebuildError(f"{run_dir}: nothing to rebuild summary.json from ({e.strerror}: {e.filename})") from None
     except (msgspec.DecodeError, ScenarioError) as e:

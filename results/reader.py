@@ -1,9 +1,10 @@
 """The one reader of a run folder: summary.json typed by :class:`zswarm.records.Summary`,
-the CSV files as numpy columns.
+scenario.json as the :class:`~zswarm.config.Scenario` it was written from, the CSV files
+as numpy columns, and metrics.csv's rows as they are appended.
 
-The report, the seeds table and the Python API's :class:`~zswarm.launch.api.Result` all
-read through here, so a key the summary gains or a column metrics.csv gains is read the
-same way everywhere.
+The report, the seeds table, the Python API's :class:`~zswarm.launch.api.Result`, the
+launcher's progress, the env and the benches all read through here, so a key the summary
+gains or a column metrics.csv gains is read the same way everywhere.
 """
 
 from __future__ import annotations
@@ -16,8 +17,18 @@ import msgspec
 import numpy as np
 
 from zswarm import records
+from zswarm.config import Scenario, from_json
 
-__all__ = ["TEXT_COLUMNS", "read_columns", "read_metrics", "read_summary", "summary_dict"]
+__all__ = [
+    "TEXT_COLUMNS",
+    "read_columns",
+    "read_metrics",
+    "read_new_rows",
+    "read_scenario",
+    "read_summary",
+    "read_summary_dict",
+    "summary_dict",
+]
 
 #: run-folder CSV columns that hold text, not numbers (metrics.csv: the phase and the
 #: tick's events; trajectory.csv: who flies each UAV)
@@ -71,3 +82,37 @@ def summary_dict(summary: records.Summary) -> dict[str, Any]:
     """The summary as the plain dict summary.json holds (fields left at their default
     omitted, as written)."""
     return msgspec.to_builtins(summary)
+
+
+def read_summary_dict(path: Path | str) -> dict[str, Any]:
+    """A summary.json as the plain dict it holds, checked as :func:`read_summary` checks it
+    (an unknown key or a wrong type raises ``msgspec.ValidationError``)."""
+    return summary_dict(read_summary(path))
+
+
+def read_scenario(path: Path | str) -> Scenario:
+    """A run folder's scenario.json (or its folder) as the resolved :class:`~zswarm.config.Scenario`
+    the run flew, read strictly (its ``provenance`` record skipped): ScenarioError on a file
+    zswarm did not write, ``OSError`` if it is missing."""
+    path = Path(path)
+    return from_json((path / "scenario.json" if path.is_dir() else path).read_bytes())
+
+
+def read_new_rows(path: Path | str, offset: int, columns: tuple[str, ...] | list[str]) -> tuple[list[dict[str, str]], int]:
+    """The complete rows appended to a CSV file that is being written (metrics.csv as a run
+    goes) since byte ``offset``: (each row a dict of its text by column name, the offset
+    to read on from). A row being written (no newline yet) is left for the next call; the
+    header and rows with fewer than ``len(columns) - 1`` fields are skipped (a column may
+    be given to a row's end only); an unreadable file gives no rows."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(offset)
+            chunk = f.read()
+    except OSError:
+        return [], offset
+    end = chunk.rfind(b"\n") + 1
+    lines = chunk[:end].decode(errors="replace").splitlines()
+    rows = [
+        dict(zip(columns, vals)) for vals in csv.reader(lines) if vals and vals[0] != columns[0] and len(vals) >= len(columns) - 1
+    ]
+    return rows, offset + end

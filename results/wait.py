@@ -19,7 +19,6 @@ it starts, so a summary older than it is a previous flight's).
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -27,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from zswarm import records
+from zswarm.results.reader import read_scenario
 
 log = logging.getLogger("zswarm.report")
 
@@ -62,8 +62,8 @@ def _mtime(path: Path) -> float | None:
 
 def _run_id(run_dir: Path) -> str | None:
     try:
-        run = json.loads((run_dir / "scenario.json").read_text()).get("run_id")
-    except (OSError, ValueError, AttributeError):
+        run = read_scenario(run_dir).run_id
+    except (OSError, ValueError):  # ScenarioError too: not (yet) a scenario zswarm wrote
         return None
     return run if isinstance(run, str) and run else None
 

@@ -431,3 +431,81 @@ def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_
     assert (run / "report.md").exists() and out.strip().endswith("report.md")
     r = zswarm("report", tmp_path / "nothing-yet", "--wait", "1.5")
     assert r.returncode == 1 and r.stderr.strip().count("\n") == 0 and "did not finish within 1.5 s" in r.stderr
+
+
+# --- the one run-folder reader ----------------------------------------------------------------
+
+#: the files a run folder holds, which only results/reader.py reads
+RUN_FILES = ("summary.json", "scenario.json", "metrics.csv", "trajectory.csv", "seeds.csv")
+#: readers left beside it, each with its reason: the report keeps scenario.json's raw bytes
+#: for their provenance record (its read_run is being split on another branch)
+OTHER_READERS = {"results/report.py"}
+
+
+def _reads(node) -> bool:
+    import ast
+
+    for n in ast.walk(node):
+        if isinstance(n, ast.Call):
+            f = n.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+            if name in ("read_text", "read_bytes", "loads", "load"):
+                return True
+            modes = [a.value for a in n.args[1:] if isinstance(a, ast.Constant) and isinstance(a.value, str)]
+            if name == "open" and not any("w" in m or "a" in m for m in modes):
+                return True
+    return False
+
+
+def test_every_run_folder_file_is_read_through_the_reader():
+    """No statement outside results/reader.py both names a run-folder file and reads one
+    (``json.loads((out / "summary.json").read_text())``, a CSV opened by hand): the
+    launcher, the env, the viewer, the wait and the benches read through the reader."""
+    import ast
+
+    from conftest import ROOT_DIR
+
+    folders = ("base", "wire", "config", "sensors", "world", "agent", "results", "launch", "env", "compose", "cli")
+    compound = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.If, ast.For, ast.While, ast.With, ast.Try)
+    hits = []
+    for folder in (*folders, "ros2", "bench", "examples"):
+        for path in sorted((ROOT_DIR / folder).rglob("*.py")):
+            rel = str(path.relative_to(ROOT_DIR))
+            if rel == "results/reader.py" or rel in OTHER_READERS:
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not isinstance(node, ast.stmt) or isinstance(node, compound):
+                    continue
+                names_file = any(
+                    isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.endswith(RUN_FILES)
+                    for c in ast.walk(node)
+                )
+                if names_file and _reads(node):
+                    hits.append(f"{rel}:{node.lineno}")
+    assert not hits, f"run-folder files read beside results/reader.py: {hits}"
+
+
+def test_the_reader_reads_rows_as_they_are_appended_and_the_scenario_and_summary_strictly(tmp_path):
+    from zswarm.config import ScenarioError
+    from zswarm.results.reader import read_new_rows, read_scenario, read_summary_dict
+
+    cols = ("t", "order", "phase", "events")
+    path = tmp_path / "metrics.csv"
+    path.write_text('t,order,phase,events\n0.2,0.99,takeoff,\n0.4,0.98,flocking,"kill agent=3, respawn"\n0.6,0.9')
+    rows, offset = read_new_rows(path, 0, cols)
+    assert [r["t"] for r in rows] == ["0.2", "0.4"] and rows[1]["events"] == "kill agent=3, respawn"  # quoted: one field
+    assert offset == len(path.read_bytes()) - len("0.6,0.9")  # the row being written waits
+    with open(path, "a") as f:
+        f.write("7,flocking,\n")
+    rows, offset = read_new_rows(path, offset, cols)
+    assert rows == [{"t": "0.6", "order": "0.97", "phase": "flocking", "events": ""}] and offset == len(path.read_bytes())
+    assert read_new_rows(tmp_path / "none.csv", 5, cols) == ([], 5)
+    sc = resolve({"agents": 3, "run_id": "r1"})
+    (tmp_path / "scenario.json").write_bytes(to_json(sc, provenance()))
+    assert read_scenario(tmp_path) == sc == read_scenario(tmp_path / "scenario.json")
+    (tmp_path / "scenario.json").write_text('{"agents": "three"}')
+    with pytest.raises(ScenarioError):
+        read_scenario(tmp_path)
+    (tmp_path / "summary.json").write_text('{"complete": true, "no_such_key": 1}')
+    with pytest.raises(msgspec.ValidationError):
+        read_summary_dict(tmp_path / "summary.json")
