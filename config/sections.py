@@ -189,7 +189,18 @@ class WifiParams(_Section, frozen=True, kw_only=True):
 
 
 class UvdarParams(_Section, frozen=True, kw_only=True):
-    """UVDAR cameras and tracker (sensors/uvdar.py), from ctu-mrs/uvdar_core's geometry."""
+    """UVDAR cameras and tracker (sensors/uvdar.py), from ctu-mrs/uvdar_core's geometry.
+
+    The defaults are the UVDAR flights' (scenarios/desert-uvdar.toml takes them as they are,
+    docs/fidelity.md has each source): two cameras at ±70° (the UVDAR tmux's
+    test_rw_two_sided.launch, uvdar_core acff1f6 l.99-109: left, right; ~40° blind behind);
+    the range error of the UVDAR authors' emulator, ``uvdar_sim`` (ctu-mrs/uvdar_multirobot_simulator
+    b5526f1, src/uvdar_sim.cpp: σ ≈ 0.036·d with three markers, 0.072·d with two, bearing
+    only beyond 12 m); the image latency assumed; ID swaps, phantoms and persistent biases
+    off (unknown, not modelled: no publication gives a rate or a size; the fidelity bench's
+    sensitivity rows fly the earlier assumed 1 %, 0.05 /s and 5 %); the identified Kalman
+    filter onboard (uvdar_core src/filter.cpp).
+    """
 
     cameras_deg: Annotated[
         tuple[float, ...], Meta(min_length=1, max_length=16, description="camera yaw offsets from the heading [deg]")
@@ -212,7 +223,7 @@ class UvdarParams(_Section, frozen=True, kw_only=True):
         Meta(
             description="visible_leds: range from the visible adjacent-arm LED pair, foreshortened, noise on both blobs; diagonal: the fixed led_baseline; uvdar_sim: the UVDAR authors' emulator (σ ≈ 0.036·d with three markers in view, 0.072·d with two, bearing only beyond 12 m)"
         ),
-    ] = "visible_leds"
+    ] = "uvdar_sim"
     led_pair_m: Annotated[
         float, Meta(gt=0, description="adjacent-arm LED separation [m] (uvdar_core config/models/quadrotor.txt: 2 × 0.173 m)")
     ] = 0.346

@@ -244,6 +244,31 @@ def test_no_preset_writes_the_default_safety_area():
     assert resolve(load_file(SCENARIOS / "desert-uvdar.toml")).arena.polygon_m != DESERT_SAFETY_AREA_M
 
 
+def test_the_tree_defaults_are_the_default_presets():
+    """The tree's defaults are desert-gnss (``zswarm run`` with no file flies it) but for its
+    name; desert-uvdar changes exactly what its file writes (and the cut-off its λ derives),
+    never a [uvdar] setting: the tree's UVDAR sections are the flown ones (docs/fidelity.md's
+    rule: the UVDAR authors' emulator's range error, two cameras at ±70°)."""
+    import tomllib
+
+    from zswarm.config import UvdarParams
+
+    tree = msgspec.to_builtins(Scenario.load(None))
+    gnss = msgspec.to_builtins(Scenario.load(SCENARIOS / "desert-gnss.toml"))
+    uv = msgspec.to_builtins(Scenario.load(SCENARIOS / "desert-uvdar.toml"))
+
+    def differ(a: dict, b: dict) -> set[str]:
+        return {k for k, v in _leaves(a) if _at(b, k) != v}
+
+    assert differ(tree, gnss) == {"name", "description"}
+    own = tomllib.loads((SCENARIOS / "desert-uvdar.toml").read_text())
+    documented = {k for k, _ in _leaves(own)} - {"extends"} | {"flocking.d_lim"}  # d_lim = λ·d_des, derived
+    assert differ(tree, uv) == documented
+    assert not any(k.startswith("uvdar.") for k in documented)
+    assert Scenario.load(SCENARIOS / "desert-uvdar.toml").uvdar == UvdarParams() == Scenario.load(None).uvdar
+    assert (UvdarParams().cameras_deg, UvdarParams().range_model) == ((70.0, -70.0), "uvdar_sim")
+
+
 def test_extends_by_name_or_path_and_a_missing_or_circular_base_is_one_line(tmp_path, capsys):
     (tmp_path / "base.toml").write_text("agents = 4\nseed = 7\n[wifi]\nloss = 0.1\n")
     (tmp_path / "sub").mkdir()

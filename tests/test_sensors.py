@@ -208,7 +208,7 @@ def test_the_seed_stream_tags_are_one_table_of_unique_values():
 
 # --- UVDAR ---------------------------------------------------------------------------------
 
-P = uvdar.UvdarParams()
+P = uvdar.UvdarParams(range_model="visible_leds")  # the LED-geometry model these tests check (the default is uvdar_sim)
 
 
 def _see(positions, headings, los=None, params=P):
@@ -265,7 +265,7 @@ def test_uvdar_noise_grows_with_range_and_matches_the_geometry():
         assert np.sqrt(cov[0, 1, 1]) == pytest.approx(uvdar.range_sigma(P, d), rel=0.1)
     assert errs[10.0] > 5 * errs[3.0]  # ∝ d²
     # LEDs too close together in the image: bearing only, long covariance along the bearing
-    blur = uvdar.UvdarParams(min_separation_px=20.0)  # 240·0.49/20 ≈ 5.9 m
+    blur = uvdar.UvdarParams(min_separation_px=20.0, range_model="visible_leds")  # 240·0.49/20 ≈ 5.9 m
     meas, cov, bo = uvdar.measure(np.array([[0.0, 10.0, 0.0]]), blur, rng)
     assert bo[0] and np.linalg.norm(meas[0]) == pytest.approx(blur.d_guess)
     assert cov[0, 1, 1] > 100 * cov[0, 0, 0]
@@ -292,14 +292,14 @@ def test_uvdar_decode_delay_and_track_timeout():
 
 
 def test_uvdar_visible_led_pair_is_foreshortened():
-    p = uvdar.UvdarParams()
+    p = P
     sep = uvdar.led_separation(np.radians([0.0, 45.0, 60.0, 180.0, -90.0]), p)
     assert sep == pytest.approx([0.346, 0.346 * np.cos(np.radians(45)), 0.346 * np.cos(np.radians(30)), 0.346, 0.346])
 
 
 @pytest.mark.parametrize("d, view_deg", [(3.0, 0.0), (6.0, 45.0), (10.0, 20.0)])
 def test_uvdar_range_error_matches_the_visible_led_geometry(d, view_deg):
-    p = uvdar.UvdarParams()
+    p = P
     rng = np.random.default_rng(3)
     b = uvdar.led_separation(np.radians(view_deg), p)
     rel = np.tile([[0.0, d, 0.0]], (4000, 1))
@@ -318,7 +318,7 @@ def test_uvdar_sim_range_error_is_the_authors_emulator_model(d, view_deg, k, k_r
     off a facing) half the error of 2; it reports 0.1·d / 0.2·d; bearing only from 12 m."""
     from msgspec.structs import replace
 
-    p = replace(uvdar.UvdarParams(), range_model="uvdar_sim")
+    p = replace(P, range_model="uvdar_sim")
     rng = np.random.default_rng(5)
     b = uvdar.led_separation(np.radians(view_deg), p)
     rel = np.tile([[0.0, d, 0.0]], (4000, 1))
