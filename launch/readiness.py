@@ -32,11 +32,13 @@ def watch(connect: list[str], run: str) -> int:
     out_lock = threading.Lock()
 
     def on_sample(sample: zenoh.Sample) -> None:
-        parts = str(sample.key_expr).split("/")
+        token = keys.alive_of(sample.key_expr)
+        if token is None:
+            return
         sign = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
         with out_lock:
             try:
-                print(f"{sign} {parts[-2]} {parts[-1]}", flush=True)
+                print(f"{sign} {token[0]} {token[1]}", flush=True)
             except (BrokenPipeError, ValueError):
                 stop.set()
 

@@ -37,7 +37,8 @@ class _RunTokens:
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.alive.add(key)
-                self.world_seen = self.world_seen or "/alive/world/" in key
+                token = keys.alive_of(key)
+                self.world_seen = self.world_seen or (token is not None and token[0] == "world")
             else:
                 self.alive.discard(key)
             self.empty_since = time.monotonic() if not self.alive else None

@@ -127,6 +127,10 @@ def test_keys_are_scoped_and_ids_parse():
     ):
         assert keys.agent_id_of(k) == 12
     assert keys.agent_id_of("zswarm/r/agent/x/reference") is None
+    # a liveliness token read back: its role and id (the launcher's watch, the router's run-over)
+    assert keys.alive_of(keys.alive("r", "world", 0)) == ("world", "0")
+    assert keys.alive_of(keys.alive("r", "env", 0)) == ("env", "0")
+    assert keys.alive_of(keys.sensors("r", 1)) is None and keys.alive_of("zswarm/r/alive/agent") is None
     with pytest.raises(ValueError):
         keys.check_run_id("a/b")
     assert keys.check_run_id("r0123abc") == "r0123abc"

@@ -6,12 +6,17 @@
 ``zswarm/<run>/agent/<i>/reference``  agent i -> world: position + heading reference
 ``zswarm/<run>/radio/tx/<i>``         agent i -> medium (in the world): its GNSS state
 ``zswarm/<run>/radio/direct/<i>``     agent i -> every other agent (direct radio): its GNSS state
-``zswarm/<run>/alive/<role>/<i>``     liveliness tokens (role: world, agent)
+``zswarm/<run>/alive/<role>/<i>``     liveliness tokens: ``world/0``, ``agent/<i>``, ``bridge/0`` (the ROS 2 bridge),
+                                      ``env/0`` (the learning env, zswarm.env: its agents wait for actions while it is there)
 ``zswarm/<run>/scenario``             queryable (world): the resolved scenario, for agents started without it
 ``zswarm/<run>/truth``                world -> observers (the ROS 2 bridge): every UAV's true state, each tick
 ``zswarm/<run>/command/<i>``          outside (the ROS 2 bridge) -> world: a reference for UAV i (``external_control``)
 ``zswarm/<run>/env/obs/<i>``          agent i's policy controller -> the learning env: its observation
 ``zswarm/<run>/env/action/<i>``       the learning env -> agent i's policy controller: the action for it
+
+Every key is built here and every key that arrives is read here (:func:`agent_id_of`,
+:func:`alive_of`): no other module spells a piece of the layout or splits a key on ``/``
+(tests/test_architecture.py checks that).
 """
 
 from __future__ import annotations
@@ -103,3 +108,12 @@ def agent_id_of(key) -> int | None:
     else:
         chunk = parts[-1]
     return int(chunk) if chunk.isdigit() and len(chunk) < 7 else None
+
+
+def alive_of(key) -> tuple[str, str] | None:
+    """The (role, id) of a liveliness token ``zswarm/<run>/alive/<role>/<i>`` (``("world", "0")``);
+    None for any other key."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[0] != "zswarm" or parts[2] != "alive":
+        return None
+    return parts[3], parts[4]
