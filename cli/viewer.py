@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import atexit
 import base64
+import contextlib
 import json
 import os
 import shutil
@@ -26,6 +27,7 @@ import tempfile
 import time
 import urllib.parse
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 from zswarm.launch.processes import die_with_parent
@@ -245,13 +247,11 @@ def chromium_path() -> str:
     raise ViewerError("--screenshot needs Chromium (Debian: apt-get install chromium)")
 
 
-def screenshot(
-    url: str, out: Path, timeout: float = SHOT_TIMEOUT_S, size: tuple[int, int] = SHOT_SIZE, chromium: str | None = None
-) -> bool:
-    """Save a PNG of the page at ``url`` (the web viewer) to ``out`` from headless Chromium,
-    once it has drawn: its canvas shown, then two frames :data:`SHOT_SETTLE_S` apart alike.
-    True if it settled; False if ``timeout`` s passed first (the last frame is saved: a
-    live view never stands still). ViewerError when Chromium is missing or fails."""
+@contextlib.contextmanager
+def devtools_page(size: tuple[int, int] = SHOT_SIZE, chromium: str | None = None) -> Iterator[_DevTools]:
+    """A blank page of ``size`` [px] in headless Chromium (a fresh profile, removed after),
+    driven over the DevTools protocol: ``call(method, **params)``. ViewerError when
+    Chromium is missing or fails."""
     chromium = chromium or chromium_path()
     profile = tempfile.mkdtemp(prefix="zswarm-chromium-")
     cdp = _DevTools(chromium, profile, size)
@@ -259,6 +259,20 @@ def screenshot(
         target = cdp.call("Target.createTarget", url="about:blank")["targetId"]
         cdp.session = cdp.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
         cdp.call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
+        yield cdp
+    finally:
+        cdp.close()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def screenshot(
+    url: str, out: Path, timeout: float = SHOT_TIMEOUT_S, size: tuple[int, int] = SHOT_SIZE, chromium: str | None = None
+) -> bool:
+    """Save a PNG of the page at ``url`` (the web viewer) to ``out`` from headless Chromium,
+    once it has drawn: its canvas shown, then two frames :data:`SHOT_SETTLE_S` apart alike.
+    True if it settled; False if ``timeout`` s passed first (the last frame is saved: a
+    live view never stands still). ViewerError when Chromium is missing or fails."""
+    with devtools_page(size, chromium) as cdp:
         cdp.call("Page.navigate", url=url)
         deadline = time.monotonic() + timeout
         while not cdp.call("Runtime.evaluate", expression=_DRAWN_JS, returnByValue=True).get("result", {}).get("value"):
@@ -277,6 +291,3 @@ def screenshot(
                 break
         Path(out).write_bytes(base64.b64decode(frame))
         return settled
-    finally:
-        cdp.close()
-        shutil.rmtree(profile, ignore_errors=True)
