@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import struct
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -236,8 +236,87 @@ def test_external_control_ids_are_checked():
 # -- the process graph ---------------------------------------------------------------------
 
 
+class RmwNode:
+    """A ROS 2 node as rmw_zenoh spells one, from a plain Zenoh session on the run's router:
+    a subscription to ``/uav0/odom`` (each Odometry decoded, with the wall time it came and its
+    rmw_zenoh attachment) and a publisher on ``/uav0/cmd_reference`` (its liveliness token,
+    GID = XXH3(token), sequence numbers from 1)."""
+
+    def __init__(self, endpoint: str):
+        from zswarm.wire.session import open_client
+
+        self.ts = msgs.typestore()
+        self.odoms: list[tuple[float, Any, tuple[int, int, bytes]]] = []  # (wall time received, Odometry, attachment)
+        self.session: Any = open_client([endpoint])
+        self.zid = str(self.session.zid())
+        odom_key = rmw.topic_key(0, "/uav0/odom", msgs.ODOMETRY, msgs.type_hash(msgs.ODOMETRY))
+        self.cmd_key = rmw.topic_key(0, TOPIC, msgs.POSE_STAMPED, msgs.type_hash(msgs.POSE_STAMPED))
+        self._sub = self.session.declare_subscriber(odom_key, self._on_odom)
+        token = _pub_token(zid=self.zid)
+        self._live = self.session.liveliness().declare_token(token)
+        self.pub = self.session.declare_publisher(self.cmd_key)
+        self.gid = rmw.entity_gid(token)
+        self.seq = 0  # the last sequence number sent
+
+    def _on_odom(self, sample) -> None:
+        att = sample.attachment
+        m = self.ts.deserialize_cdr(sample.payload.to_bytes(), msgs.ODOMETRY)
+        self.odoms.append((time.monotonic(), m, rmw.parse_attachment(att.to_bytes())))
+
+    def command(self, t_sim: float, target) -> None:
+        """A PoseStamped to ``target`` (world frame, stamped ``t_sim``; 0: "now") with rmw_zenoh's
+        attachment and the next sequence number."""
+        self.seq += 1
+        attachment = rmw.attachment(self.seq, time.time_ns(), self.gid)
+        self.pub.put(msgs.pose_stamped(t_sim, target, 0.0, frame_id="world"), attachment=attachment)
+
+    def close(self) -> None:
+        if self.session is not None:
+            self._sub.undeclare()
+            self._live.undeclare()
+            self.session.close()
+            self.session = None
+
+
+@pytest.fixture
+def ros2_run(tmp_path: Path):
+    """``start(*extra, duration=12.0, node=True) -> (proc, scenario.json, RmwNode | None)``:
+    ``zswarm run --ros2 --ros2-control 0`` (2 UAVs, seed 2, real time, 1 s hover) with
+    ``extra`` flags into ``tmp_path/run``, and (``node``) a plain rmw_zenoh node on its router.
+    After the test the node is closed and a run still going is killed."""
+    procs: list[subprocess.Popen] = []
+    nodes: list[RmwNode] = []
+
+    def start(*extra: str, duration: float = 12.0, node: bool = True):
+        out = tmp_path / "run"
+        cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
+        cmd += ["--duration", str(duration), "--hover", "1", "--no-record", "-q", "--out", str(out)]
+        cmd += ["--ros2", "--ros2-control", "0", *extra]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(proc)
+        deadline = time.monotonic() + 60
+        while not (out / "scenario.json").exists():
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                raise AssertionError(f"the run did not start: {proc.communicate()[1][-3000:]}")
+            time.sleep(0.1)
+        time.sleep(0.2)  # written whole
+        sc = json.loads((out / "scenario.json").read_text())
+        if node:
+            nodes.append(RmwNode(sc["endpoint"]))
+        return proc, sc, nodes[-1] if node else None
+
+    yield start
+    for n in nodes:
+        n.close()
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 @pytest.mark.integration
-def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
+def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path, ros2_run):
     """``zswarm run --ros2 --ros2-control 0 --ros2-strict-publishers``: a plain Zenoh subscriber
     on rmw_zenoh's Odometry key decodes UAVs' odometry with rmw_zenoh's attachment; a plain
     publisher with a token and a valid attachment on ``/uav0/cmd_reference`` moves UAV 0; a
@@ -245,83 +324,58 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     stamps are restamped "now" and counted."""
     import zenoh
 
-    from zswarm.wire.session import open_client
-
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
-    cmd += ["--duration", "11", "--hover", "1", "--no-record", "-q", "--out", str(out), "--ros2", "--ros2-control", "0"]
-    cmd += ["--ros2-strict-publishers"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ})
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "scenario.json").exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        sc = json.loads((out / "scenario.json").read_text())
-        odom_key = rmw.topic_key(0, "/uav0/odom", msgs.ODOMETRY, msgs.type_hash(msgs.ODOMETRY))
-        cmd_key = rmw.topic_key(0, TOPIC, msgs.POSE_STAMPED, msgs.type_hash(msgs.POSE_STAMPED))
-        odoms: list[tuple[object, tuple[int, int, bytes]]] = []
-        ts = msgs.typestore()
-
-        def on_odom(sample: zenoh.Sample) -> None:
-            att = sample.attachment
-            odoms.append((ts.deserialize_cdr(sample.payload.to_bytes(), msgs.ODOMETRY), rmw.parse_attachment(att.to_bytes())))
-
-        with open_client([sc["endpoint"]]) as s:
-            sub = s.declare_subscriber(odom_key, on_odom)
-            zid = str(s.zid())
-            token = _pub_token(zid=zid)
-            live = s.liveliness().declare_token(token)
-            pub = s.declare_publisher(cmd_key)
-            gid = rmw.entity_gid(token)
-            target = None
-            nodes: list[str] = []
-            seq = 0
-            seq_while_flying, seen_odoms = 0, 0  # the samples sent by the last odometry received (the world's last tick)
-            t_end = time.monotonic() + 90
-            while proc.poll() is None and time.monotonic() < t_end:
-                time.sleep(0.3)
-                if len(odoms) > seen_odoms:
-                    seen_odoms, seq_while_flying = len(odoms), seq
-                if not odoms:
-                    continue
-                pose = odoms[-1][0].pose.pose.position
-                if target is None and pose.z > 1.5:  # airborne: a point 5 m to its left
-                    target = (pose.x, pose.y + 5.0, pose.z)
-                    start = (pose.x, pose.y, pose.z)
-                    # the ROS graph as rmw_zenoh's graph cache reads it: every token of domain 0
-                    nodes = [str(r.ok.key_expr) for r in s.liveliness().get(f"{rmw.ADMIN_SPACE}/0/**", timeout=2.0) if r.ok]
-                if target is None:
-                    continue
-                seq += 1
-                pub.put(
-                    msgs.pose_stamped(0.0, target, 0.0, frame_id="world"), attachment=rmw.attachment(seq, time.time_ns(), gid)
-                )
-                if seq == 3:
-                    pub.put(msgs.pose_stamped(0.0, target, 0.0, frame_id="world"), attachment=b"\x01\x02")
-                    pub.put(
-                        msgs.pose_stamped(0.0, target, 0.0, frame_id="world"),
-                        attachment=rmw.attachment(1, time.time_ns(), bytes(16)),  # nobody's GID
-                    )
-                    # 8 MiB: refused from its length, never decoded (its attachment is rmw_zenoh's)
-                    pub.put(bytes(8 << 20), attachment=rmw.attachment(seq, time.time_ns(), gid))
-            sub.undeclare()
-            live.undeclare()
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc, sc, node = ros2_run("--ros2-strict-publishers", duration=11)
+    assert node is not None
+    odoms = node.odoms
+    target = None
+    graph: list[str] = []  # the ROS graph's liveliness tokens
+    seq_while_flying, seen_odoms = 0, 0  # the samples sent by the last odometry received (the world's last tick)
+    t_end = time.monotonic() + 90
+    while proc.poll() is None and time.monotonic() < t_end:
+        time.sleep(0.3)
+        if len(odoms) > seen_odoms:
+            seen_odoms, seq_while_flying = len(odoms), node.seq
+        if not odoms:
+            continue
+        pose = odoms[-1][1].pose.pose.position
+        if target is None and pose.z > 1.5:  # airborne: a point 5 m to its left
+            target = (pose.x, pose.y + 5.0, pose.z)
+            start = (pose.x, pose.y, pose.z)
+            # the ROS graph as rmw_zenoh's graph cache reads it: every token of domain 0
+            graph = [str(r.ok.key_expr) for r in node.session.liveliness().get(f"{rmw.ADMIN_SPACE}/0/**", timeout=2.0) if r.ok]
+        if target is None:
+            continue
+        node.command(0.0, target)
+        if node.seq == 3:
+            node.pub.put(msgs.pose_stamped(0.0, target, 0.0, frame_id="world"), attachment=b"\x01\x02")
+            node.pub.put(
+                msgs.pose_stamped(0.0, target, 0.0, frame_id="world"),
+                attachment=rmw.attachment(1, time.time_ns(), bytes(16)),  # nobody's GID
+            )
+            # 8 MiB: refused from its length, never decoded (its attachment is rmw_zenoh's); sent
+            # blocking, so that Zenoh does not drop it on the way when the machine is busy
+            node.session.put(
+                node.cmd_key,
+                bytes(8 << 20),
+                attachment=rmw.attachment(node.seq, time.time_ns(), node.gid),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
+    node.close()
+    seq, zid = node.seq, node.zid
+    stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 0, stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     # the odometry: rmw_zenoh's attachment, numbered from 1, the bridge's GID; frames as documented
     assert len(odoms) > 20
-    seqs = [a[0] for _, a in odoms]
+    seqs = [a[0] for _, _, a in odoms]
     assert seqs[0] == 1 and seqs == sorted(seqs)
-    assert len({a[2] for _, a in odoms}) == 1
-    first = odoms[0][0]
+    assert len({a[2] for _, _, a in odoms}) == 1
+    first = odoms[0][1]
     assert first.header.frame_id == "world" and first.child_frame_id == "uav0"
     # UAV 0 flew to where ROS asked
     assert target is not None
-    end = odoms[-1][0].pose.pose.position
+    end = odoms[-1][1].pose.pose.position
     assert math.dist(start, target) == pytest.approx(5.0)
     assert math.dist((end.x, end.y, end.z), target) < 1.5
     assert summary["commands_applied"] >= 5 and summary["external_control"] == [0]
@@ -336,7 +390,7 @@ def test_a_run_seen_and_flown_over_rmw_zenoh(tmp_path: Path):
     assert summary["commands_applied"] <= bridge["commands_forwarded"]
     assert bridge["published"]["odom"] > 0 and bridge["published"]["tf"] > 0 and bridge["published"]["clock"] > 0
     # the ROS graph: the bridge's node, its publishers and its cmd_reference subscription
-    tokens = [rmw.parse_token(k) for k in nodes if k.split("/")[2] != zid]
+    tokens = [rmw.parse_token(k) for k in graph if k.split("/")[2] != zid]
     kinds = {(t.kind, t.topic) for t in tokens if t.node == "zswarm_bridge"}
     assert (rmw.NODE, None) in kinds and (rmw.PUBLISHER, "/uav0/odom") in kinds and (rmw.PUBLISHER, "/tf") in kinds
     assert (
@@ -383,23 +437,8 @@ def _ros2_sdk():
     return zenoh_ros2_sdk
 
 
-def _start_run(out: Path, *extra: str, duration: float = 12.0) -> tuple[subprocess.Popen, dict]:
-    cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
-    cmd += ["--duration", str(duration), "--hover", "1", "--no-record", "-q", "--out", str(out)]
-    cmd += ["--ros2", "--ros2-control", "0", *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not (out / "scenario.json").exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise AssertionError(f"the run did not start: {proc.communicate()[1][-3000:]}")
-        time.sleep(0.1)
-    time.sleep(0.2)  # written whole
-    return proc, json.loads((out / "scenario.json").read_text())
-
-
 @pytest.mark.integration
-def test_a_uav_flown_from_zenoh_ros2_sdk(tmp_path: Path):
+def test_a_uav_flown_from_zenoh_ros2_sdk(tmp_path: Path, ros2_run):
     """zenoh-ros2-sdk, a pure-Python ROS 2 client (uuid4 GIDs, sequence numbers from 0, wall-clock
     stamps: a node not on sim time), lists the bridge's topics as ``ros2 topic list`` would,
     subscribes to UAV 0's odometry and reference, and streams PoseStampeds at 50 Hz to
@@ -416,7 +455,7 @@ def test_a_uav_flown_from_zenoh_ros2_sdk(tmp_path: Path):
     sdk.get_registry(str(msg_dir))
 
     out = tmp_path / "run"
-    proc, sc = _start_run(out)
+    proc, sc, _ = ros2_run(node=False)  # zenoh-ros2-sdk is the ROS side here
     host, port = sc["endpoint"].removeprefix("tcp/").rsplit(":", 1)
     where = {"router_ip": host, "router_port": int(port)}
     odoms: list = []
@@ -495,85 +534,64 @@ STEP_HOLD_S = 4.0  # how long the stream holds each target [s, wall]: the UAV is
 ONSET_M = 0.03  # a UAV has answered a step once it has moved this far towards the new target [m]
 
 
-def _step_onsets(out: Path, steps: int = 6) -> dict:
+def _pose(odometry) -> tuple[float, np.ndarray]:
+    """An Odometry's sim-time stamp [s] and position."""
+    p, stamp = odometry.pose.pose.position, odometry.header.stamp
+    return stamp.sec + stamp.nanosec * 1e-9, np.array([p.x, p.y, p.z])
+
+
+def _step_onsets(ros2_run, out: Path, steps: int = 6) -> dict:
     """Fly UAV 0 of a real-time run (``zswarm run --ros2 --ros2-control 0``) with a 50 Hz
-    PoseStamped stream from a plain Zenoh session as rmw_zenoh spells it (token, GID =
-    XXH3(token), sequence numbers from 1, sim-time stamps from the odometry: what every version
-    of the bridge takes) that holds UAV 0 where it is, then steps ``STEP_M`` back and forth, each
-    target held ``STEP_HOLD_S`` plus a share of a control period that differs from step to step
-    (so that the steps fall at every phase of the world's ticks). Returns, for each step, the
-    wall time from its first command to the first odometry (as received) that shows UAV 0
-    ``ONSET_M`` closer to the new target, and the run's summary. No wind: the UAV holds its
-    position within millimetres between steps."""
-    import zenoh
-
-    from zswarm.wire.session import open_client
-
+    PoseStamped stream from a plain Zenoh session as rmw_zenoh spells it (:class:`RmwNode`:
+    token, GID = XXH3(token), sequence numbers from 1, sim-time stamps from the odometry: what
+    every version of the bridge takes) that holds UAV 0 where it is, then steps ``STEP_M`` back
+    and forth, each target held ``STEP_HOLD_S`` plus a share of a control period that differs
+    from step to step (so that the steps fall at every phase of the world's ticks). Returns, for
+    each step, the wall time from its first command to the first odometry (as received) that
+    shows UAV 0 ``ONSET_M`` closer to the new target, and the run's summary. No wind: the UAV
+    holds its position within millimetres between steps."""
     holds = [STEP_HOLD_S + 0.2 * k / steps for k in range(steps + 1)]  # 0.2 s: the control period
-    proc, sc = _start_run(out, "--set", "wind.speed=0", "--set", "wind.gust_intensity=0", duration=8.0 + sum(holds))
-    odom_key = rmw.topic_key(0, "/uav0/odom", msgs.ODOMETRY, msgs.type_hash(msgs.ODOMETRY))
-    cmd_key = rmw.topic_key(0, TOPIC, msgs.POSE_STAMPED, msgs.type_hash(msgs.POSE_STAMPED))
-    odoms: list[tuple[float, float, np.ndarray]] = []  # (wall time received, sim time, position)
-    ts = msgs.typestore()
-
-    def on_odom(sample: zenoh.Sample) -> None:
-        m = ts.deserialize_cdr(sample.payload.to_bytes(), msgs.ODOMETRY)
-        p = m.pose.pose.position
-        odoms.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, np.array([p.x, p.y, p.z])))
-
+    proc, sc, node = ros2_run("--set", "wind.speed=0", "--set", "wind.gust_intensity=0", duration=8.0 + sum(holds))
+    assert node is not None
     lags: list[float] = []
-    try:
-        with open_client([sc["endpoint"]]) as s:
-            sub = s.declare_subscriber(odom_key, on_odom)
-            token = _pub_token(zid=str(s.zid()))
-            live = s.liveliness().declare_token(token)
-            pub = s.declare_publisher(cmd_key)
-            gid, seq = rmw.entity_gid(token), 0
-            home = None
-            targets: list[tuple[float, np.ndarray, np.ndarray]] = []  # (wall time of its first command, target, position then)
-            t_end = time.monotonic() + 120
-            while proc.poll() is None and time.monotonic() < t_end and len(targets) <= steps:
-                time.sleep(0.02)  # 50 Hz
-                if not odoms:
-                    continue
-                now, t_sim, p = odoms[-1]
-                if home is None:
-                    if p[2] > 1.5 and t_sim > 4.0:  # airborne and flocking: the stream starts, holding it there
-                        home = p.copy()
-                        targets.append((time.monotonic(), home, p.copy()))
-                    continue
-                if time.monotonic() - targets[-1][0] >= holds[len(targets) - 1]:
-                    goal = home + np.array([0.0, STEP_M if len(targets) % 2 == 1 else 0.0, 0.0])
-                    targets.append((time.monotonic(), goal, p.copy()))
-                goal = targets[-1][1]
-                seq += 1
-                pub.put(
-                    msgs.pose_stamped(t_sim, goal, 0.0, frame_id="world"), attachment=rmw.attachment(seq, time.time_ns(), gid)
-                )
-            sub.undeclare()
-            live.undeclare()
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    home = None
+    targets: list[tuple[float, np.ndarray, np.ndarray]] = []  # (wall time of its first command, target, position then)
+    t_end = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < t_end and len(targets) <= steps:
+        time.sleep(0.02)  # 50 Hz
+        if not node.odoms:
+            continue
+        t_sim, p = _pose(node.odoms[-1][1])
+        if home is None:
+            if p[2] > 1.5 and t_sim > 4.0:  # airborne and flocking: the stream starts, holding it there
+                home = p.copy()
+                targets.append((time.monotonic(), home, p.copy()))
+            continue
+        if time.monotonic() - targets[-1][0] >= holds[len(targets) - 1]:
+            goal = home + np.array([0.0, STEP_M if len(targets) % 2 == 1 else 0.0, 0.0])
+            targets.append((time.monotonic(), goal, p.copy()))
+        node.command(t_sim, targets[-1][1])
+    node.close()
+    stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 0, stderr[-3000:]
+    track = [(w, _pose(m)[1]) for w, m, _ in node.odoms]  # (wall time received, position)
     for (t0, goal, p0), _next in zip(targets[1:], [*targets[2:], None]):
         if _next is None:
             break
         direction = (goal - p0) / np.linalg.norm(goal - p0)
-        answered = [w for w, _, p in odoms if t0 < w < _next[0] and float(np.dot(p - p0, direction)) >= ONSET_M]
+        answered = [w for w, p in track if t0 < w < _next[0] and float(np.dot(p - p0, direction)) >= ONSET_M]
         if answered:
             lags.append(answered[0] - t0)
-    return {"lags": lags, "sent": seq, "summary": json.loads((out / "summary.json").read_text())}
+    return {"lags": lags, "sent": node.seq, "summary": json.loads((out / "summary.json").read_text())}
 
 
 @pytest.mark.integration
-def test_a_50hz_stream_is_flown_with_its_latest_command(tmp_path: Path):
+def test_a_50hz_stream_is_flown_with_its_latest_command(tmp_path: Path, ros2_run):
     """A 50 Hz stream (ten commands per control period): the world takes the latest of each
     period, so a step is answered within the flight stack's own response plus at most one
     period; when the oldest won (before issue 34) a step waited one period more (the mean
     below was 0.82 s then, docs/ros2.md)."""
-    r = _step_onsets(tmp_path / "run")
+    r = _step_onsets(ros2_run, tmp_path / "run")
     lags, s = r["lags"], r["summary"]
     mean = sum(lags) / len(lags)
     print(f"\n[50 Hz stream] step onsets {[round(x, 3) for x in lags]} s, mean {mean:.3f} s; sent {r['sent']}, "
