@@ -173,11 +173,11 @@ def _literal(node: ast.AST | None):
 
 def _dynamic_names(nodes: tuple[ast.AST, ...]) -> set[str]:
     """The names a file calls to import by name: ``__import__``, ``import_module`` and
-    ``spec_from_file_location`` (and what it binds them to: ``from importlib import import_module as im``),
-    ``exec`` and ``eval``."""
-    names = {"__import__", "import_module", "spec_from_file_location", "exec", "eval"}
+    ``spec_from_file_location``, ``pkgutil.resolve_name`` (and what it binds them to: ``from
+    importlib import import_module as im``), ``exec`` and ``eval``."""
+    names = {"__import__", "import_module", "spec_from_file_location", "resolve_name", "exec", "eval"}
     for node in nodes:
-        if isinstance(node, ast.ImportFrom) and node.module in ("importlib", "importlib.util", "builtins"):
+        if isinstance(node, ast.ImportFrom) and node.module in ("importlib", "importlib.util", "builtins", "pkgutil"):
             names |= {a.asname or a.name for a in node.names if a.name in names}
     return names
 
@@ -217,11 +217,16 @@ def imports_of(
         elif isinstance(node, ast.Call):
             f = node.func
             called = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
+            text = ast.unparse(node)
+            if called == "getattr" and len(node.args) > 1 and _literal(node.args[1]) in dynamic:
+                wrong.append(f"{rel}:{node.lineno}: {text}: an import function reached by getattr")
+                continue
             if called not in dynamic:
                 continue
-            text = ast.unparse(node)
             first = node.args[0] if node.args else None
             name = _literal(first)
+            if called == "resolve_name" and isinstance(name, str):  # pkgutil.resolve_name("pkg.mod:attr")
+                name = name.partition(":")[0]
             if called in ("exec", "eval", "spec_from_file_location") or not isinstance(name, str):
                 if (rel, text) not in DYNAMIC_IMPORTS:
                     wrong.append(f"{rel}:{node.lineno}: {text}: a dynamic import that this test cannot read")
@@ -433,6 +438,8 @@ INJECTED = {
     "__import__": ("agent/brain.py", "_w = __import__('zswarm.world.core')\n"),
     "__import__ with a name built at run time": ("results/reader.py", "_n = 'zswarm.' + 'launch'\n_m = __import__(_n)\n"),
     "exec": ("agent/brain.py", "exec('import zswarm.world')\n"),
+    "pkgutil.resolve_name": ("agent/brain.py", "import pkgutil\n_c = pkgutil.resolve_name('zswarm.world.core:WorldCore')\n"),
+    "import_module by getattr": ("agent/brain.py", "import importlib\n_f = getattr(importlib, 'import_module')\n"),
     "the façade from inside": ("world/core.py", "def _later():\n    import zswarm\n"),
     "anything importing cli": ("launch/api.py", "def _later():\n    from zswarm.cli import main\n"),
     "a key built with '/'.join": (
