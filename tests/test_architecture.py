@@ -217,12 +217,12 @@ def imports_of(
         elif isinstance(node, ast.Call):
             f = node.func
             called = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
-            text = ast.unparse(node)
             if called == "getattr" and len(node.args) > 1 and _literal(node.args[1]) in dynamic:
-                wrong.append(f"{rel}:{node.lineno}: {text}: an import function reached by getattr")
+                wrong.append(f"{rel}:{node.lineno}: {ast.unparse(node)}: an import function reached by getattr")
                 continue
             if called not in dynamic:
                 continue
+            text = ast.unparse(node)
             first = node.args[0] if node.args else None
             name = _literal(first)
             if called == "resolve_name" and isinstance(name, str):  # pkgutil.resolve_name("pkg.mod:attr")
@@ -241,8 +241,10 @@ def imports_of(
                     add(node.lineno, name, text)
                     continue
                 anchor = node.args[1] if len(node.args) > 1 else kw.get("package")
-                if isinstance(anchor, ast.Name) and anchor.id in ("__package__", "__name__"):
+                if isinstance(anchor, ast.Name) and anchor.id == "__package__":
                     start = base
+                elif isinstance(anchor, ast.Name) and anchor.id == "__name__":  # the module's own name, taken as a package
+                    start = base if path.name == "__init__.py" else f"{base}.{path.stem}"
                 elif isinstance(_literal(anchor), str):
                     start = _literal(anchor)
                 else:
