@@ -16,6 +16,7 @@ import msgspec
 from zswarm.cli.flags import Sources, _csv_floats, _groups, tree_options
 from zswarm.config import ScenarioError
 from zswarm.launch.console import echo
+from zswarm.launch.options import Ros2Options, RunOptions
 from zswarm.launch.processes import free_port, signal_group
 
 
@@ -183,66 +184,73 @@ def run(
     """
     from zswarm.launch import api  # import late: --help stays fast
 
-    bridge_args = _ros2_args(ros2, ros2_domain, ros2_control, ros2_belief, ros2_connect, auth, tls, ros2_strict_publishers)
-    control = _id_list(ros2_control, "--ros2-control") if ros2_control else ()
+    bridge = _ros2_options(ros2, ros2_domain, ros2_control, ros2_belief, ros2_connect, ros2_strict_publishers)
     try:
-        src = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree)
-
-        def resolved(**changes):
-            sc = src.resolve(**changes)
-            return api.prepare(sc.replace(external_control=control) if control else sc)
-
-        sc = resolved()
-        runs = [sc] if seeds is None else [resolved(seed=sc.seed + k) for k in range(seeds)]
-        # what the flags need, before anything is made or flown
-        api.require_extras(*(part for part, on in (("report", make_report), ("view", view), ("ros2", ros2)) if on))
-        out_dir = api.run_folder(out, sc, overwrite)
+        sc = _sources(scenario_file, wifi_burst, wifi_partition, uvdar_cameras, sets, no_record, faults, tree).resolve()
+        if bridge is not None and bridge.control:
+            sc = sc.replace(external_control=bridge.control)
+        options = RunOptions(
+            sc, seeds=None if seeds is None else tuple(range(sc.seed, sc.seed + seeds)), out=out, overwrite=overwrite,
+            quiet=quiet, report=make_report, view=view, auth=auth, tls=tls, agents_start=agents_start, ros2=bridge,
+        )  # fmt: skip
+        options = api.ready(options)  # what the flags need, before anything is made or flown
     except ScenarioError as e:
         raise click.UsageError(str(e)) from None
     except OSError as e:  # --out under /proc, on a read-only disk, in a folder of another user
         raise click.UsageError(f"--out {out}: cannot make the run folder: {e.strerror or e}") from None
+    sys.exit(_fly(options))
 
-    warning = api.recording_warning(sc)
+
+def _fly(options: RunOptions) -> int:
+    """Fly ``options`` (ready: :func:`zswarm.launch.api.ready`) as ``zswarm run`` does: the
+    live viewer (``--view``), SIGTERM taken as an interrupt, one run or one per seed and their
+    table; the exit code."""
+    from zswarm.launch import api
+
+    warning = api.recording_warning(options.scenario)
     if warning is not None:
         echo(warning, err=True)
-    viewer = _start_live_viewer() if view else None
-    view_url = viewer[1] if viewer else None
+    viewer = _start_live_viewer() if options.view else None
+    if viewer is not None:
+        options = options.replace(view_url=viewer[1])
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     rc, done = 0, []
     try:
-        if seeds is None:
-            rc = api.run_in(
-                sc,
-                out_dir,
-                quiet=quiet,
-                report=make_report,
-                view_url=view_url,
-                auth=auth,
-                tls=tls,
-                agents_start=agents_start,
-                ros2=bridge_args,
-            )
+        if options.seeds is None:
+            rc = api.fly_one(options)
         else:
-            for _, rc_one, folder in api.fly_seeds(
-                runs, out_dir, quiet, make_report, view_url, auth, tls, agents_start=agents_start, ros2=bridge_args
-            ):
+            for _, rc_one, folder in api.fly_each(options):
                 rc = rc or rc_one
                 if (folder / "summary.json").exists():
                     done.append(folder)
     except KeyboardInterrupt as e:
-        if not getattr(e, "reported", False):  # (the launcher says it itself when it stops a run)
-            echo("\ninterrupted: stopping every process", err=True)
-            if seeds is None:  # before the launcher took the signals: the folder still says how the run ended
-                from zswarm.launch.launcher import summary_if_none
-
-                summary_if_none(out_dir, sc, "SIGTERM" if e.args == ("SIGTERM",) else "SIGINT")
-        rc = 130
+        rc = _interrupted(e, options)
     finally:
         if viewer is None or rc == 130:
             signal.signal(signal.SIGTERM, previous)
+    _after_runs(options, done, viewer, rc, previous)
+    return rc
+
+
+def _interrupted(e: KeyboardInterrupt, options: RunOptions) -> int:
+    """A Ctrl-C or SIGTERM stopped the runs: say so (unless the launcher did), leave a summary
+    for a run stopped before its launcher took the signals; exit code 130."""
+    if not getattr(e, "reported", False):  # (the launcher says it itself when it stops a run)
+        echo("\ninterrupted: stopping every process", err=True)
+        if options.seeds is None:  # before the launcher took the signals: the folder still says how the run ended
+            from zswarm.launch.launcher import summary_if_none
+
+            summary_if_none(options.folder, options.scenario, "SIGTERM" if e.args == ("SIGTERM",) else "SIGINT")
+    return 130
+
+
+def _after_runs(options: RunOptions, done: list[Path], viewer, rc: int, previous) -> None:
+    """The seeds' table and report (``--seeds``), then, with ``--view``, the viewer until it is closed."""
+    from zswarm.launch import api
+
     try:
-        if seeds is not None and done:
-            table, report_path = api.tabulate_seeds(done, out_dir, make_report)
+        if options.seeds is not None and done:
+            table, report_path = api.tabulate_seeds(done, options.folder, options.report)
             echo(table)
             if report_path is not None:
                 echo(f"report: {report_path}")
@@ -255,7 +263,6 @@ def run(
         if viewer is not None:
             _stop_group(viewer[0])
             signal.signal(signal.SIGTERM, previous)
-    sys.exit(rc)
 
 
 def _id_list(text: str, flag: str) -> tuple[int, ...]:
@@ -268,7 +275,7 @@ def _id_list(text: str, flag: str) -> tuple[int, ...]:
     return ids
 
 
-def _ros2_args(ros2, domain, control, belief, connect, auth, tls, strict_publishers=False) -> list[str] | None:
+def _ros2_options(ros2, domain, control, belief, connect, strict_publishers=False) -> Ros2Options | None:
     """``zswarm run``'s --ros2* flags as the bridge's options; None without --ros2."""
     if not ros2:
         if control or belief or connect or domain or strict_publishers:
@@ -276,18 +283,13 @@ def _ros2_args(ros2, domain, control, belief, connect, auth, tls, strict_publish
                 "--ros2-domain, --ros2-control, --ros2-belief, --ros2-connect and --ros2-strict-publishers need --ros2"
             )
         return None
-    if auth or tls:
-        raise click.UsageError("--ros2 does not work with --auth or --tls yet (the bridge has no credentials)")
-    args = ["--domain", str(domain)]
-    if control:
-        args += ["--control", ",".join(str(i) for i in _id_list(control, "--ros2-control"))]
-    if belief:
-        args.append("--belief")
-    if strict_publishers:
-        args.append("--strict-publishers")
-    for e in connect:
-        args += ["--ros2-connect", e]
-    return args
+    return Ros2Options(
+        domain=domain,
+        control=_id_list(control, "--ros2-control") if control else (),
+        belief=belief,
+        connect=tuple(connect),
+        strict_publishers=strict_publishers,
+    )
 
 
 @cli.command()

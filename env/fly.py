@@ -2,7 +2,8 @@
 
 The learning env (``SwarmParallelEnv(in_process=False)``) starts this as a process of its
 own: ``zswarm run``'s launcher (router, world, one agent process per UAV) on the env's
-scenario, into the empty RUN_DIR, quiet. Its exit code is the launcher's.
+scenario, into the empty RUN_DIR, with the run options in ``options.json`` beside SCENARIO.json
+(:class:`~zswarm.launch.options.RunOptions`; quiet without it). Its exit code is the launcher's.
 
 It never outlives the env: it stops (SIGTERM to itself: the launcher stops the world and the
 agents, each with a parent-death signal of its own) when its stdin reaches EOF (the env holds
@@ -100,10 +101,16 @@ def main(argv: list[str]) -> int:
     _watch_stdin()
     from zswarm.config import from_json
     from zswarm.launch import api
+    from zswarm.launch.options import RunOptions
 
     try:
         sc = api.prepare(from_json(scenario.read_bytes()))
-        return api.run_in(sc, folder, quiet=True, show_summary=False)
+        written = scenario.with_name("options.json")
+        if written.exists():
+            options = RunOptions.from_json(written.read_bytes(), sc)
+        else:
+            options = RunOptions(sc, quiet=True, show_summary=False)
+        return api.fly_one(options, folder)
     except KeyboardInterrupt:  # the launcher's Interrupted: a SIGTERM stopped the run, every process stopped
         return 1
     finally:

@@ -76,6 +76,7 @@ from zswarm.config import Kill, Respawn, Scenario
 from zswarm.env import spaces
 from zswarm.env.remote import ENV_ROLE
 from zswarm.env.rewards import RewardState, flocking_reward
+from zswarm.launch.options import RunOptions
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     Detections,
@@ -351,7 +352,7 @@ class _Processes:
     :class:`~zswarm.env.remote.RemotePolicy`; the env hears their observations, the world's
     sensor frames and truth, and the agents' liveliness over Zenoh, and answers with actions."""
 
-    def __init__(self, sc: Scenario, limits: np.ndarray, k: int):
+    def __init__(self, sc: Scenario, limits: np.ndarray, k: int, agents_start: str = "fork"):
         import subprocess
         import sys
         import tempfile
@@ -371,6 +372,9 @@ class _Processes:
         self.proc: subprocess.Popen | None = None
         self.dir = Path(tempfile.mkdtemp(prefix="zswarm-env-"))
         (self.dir / "scenario.json").write_bytes(to_json(sc))
+        # how fly.py runs it: quiet, the env's agents_start (RunOptions, launch/options.py)
+        episode = RunOptions(sc, quiet=True, show_summary=False, announce=False, agents_start=agents_start)
+        (self.dir / "options.json").write_bytes(episode.to_json())
         self.log = open(self.dir / "episode.log", "wb")
         # the episode watches its stdin (EOF: this process is gone) and, when this is the main
         # thread (a parent-death signal follows the thread that started the child), gets
@@ -645,11 +649,18 @@ except Exception:
 atexit.register(_close_open_envs)
 
 
+#: the RunOptions fields the env carries out (it prints nothing; over the process graph each
+#: episode's agents start as ``agents_start`` says); it refuses the others (launch/options.py)
+ENV_OPTIONS = ("quiet", "show_summary", "announce", "agents_start")
+
+
 class SwarmParallelEnv(ParallelEnv):
     """A PettingZoo ParallelEnv over zswarm (see the module docstring).
 
     ``scenario``: a :class:`zswarm.Scenario` (its pace, control phases and recording are set
-    for the env: lockstep, aligned, no recording); ``in_process``: brains in this process, or
+    for the env: lockstep, aligned, no recording), or a :class:`~zswarm.launch.options.RunOptions`
+    holding it (``agents_start`` reaches each episode's launcher; a field the env cannot carry
+    out, :data:`ENV_OPTIONS`, is a ScenarioError naming its flag); ``in_process``: brains in this process, or
     (False) one agent process per UAV; ``neighbours``: K, how many neighbours an observation
     carries (padded, with a mask); ``reward``: ``reward(RewardState) -> (n,)``, default
     :func:`~zswarm.env.rewards.flocking_reward`; ``max_steps``: truncate after this many steps
@@ -666,7 +677,7 @@ class SwarmParallelEnv(ParallelEnv):
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: Scenario | RunOptions,
         in_process: bool = False,
         neighbours: int = 8,
         reward: Reward | None = None,
@@ -679,7 +690,11 @@ class SwarmParallelEnv(ParallelEnv):
                 f"render_mode {render_mode!r}: the env renders nothing (render_modes {self.metadata['render_modes']})"
             )
         self.render_mode = render_mode
-        self.scenario = scenario.replace(pace="lockstep", control_phases="aligned", record=False)
+        if not isinstance(scenario, RunOptions):
+            scenario = RunOptions(scenario)
+        scenario.refuse(*(ENV_OPTIONS if not in_process else ENV_OPTIONS[:-1]), runner="the env" + " in process" * in_process)
+        self.options = scenario  # the run options it was given (agents_start reaches each episode's launcher)
+        self.scenario = scenario.scenario.replace(pace="lockstep", control_phases="aligned", record=False)
         self.in_process = in_process
         self.k = int(neighbours)
         self.reward_fn: Reward = reward or flocking_reward
@@ -731,8 +746,10 @@ class SwarmParallelEnv(ParallelEnv):
         else:
             episode_seed = int(self._seeds.integers(0, 2**31 - 1))
         self.scenario = self.scenario.replace(seed=episode_seed)
-        backend = _InProcess if self.in_process else _Processes
-        self._run = backend(self.scenario, self.limits, self.k)
+        if self.in_process:
+            self._run = _InProcess(self.scenario, self.limits, self.k)
+        else:
+            self._run = _Processes(self.scenario, self.limits, self.k, self.options.agents_start)
         _OPEN.add(self)
         self._steps = 0
         self._ended = {}

@@ -39,15 +39,20 @@ import numpy as np
 
 from zswarm.config import Scenario, ScenarioError
 from zswarm.launch.console import echo
+from zswarm.launch.options import Ros2Options, RunOptions
 from zswarm.results.reader import read_metrics, read_summary, summary_dict
 
 __all__ = [
     "Result",
     "RunError",
+    "RunOptions",
     "SeedsResult",
+    "fly_each",
+    "fly_one",
     "is_run_folder",
     "new_run_dir",
     "prepare",
+    "ready",
     "read_metrics",
     "require_extras",
     "run",
@@ -225,6 +230,64 @@ def _must_be_empty(folder: Path) -> None:
         raise ScenarioError(f"run folder {folder} exists and is not empty (run_folder(out, sc, overwrite=True) empties a run's)")
 
 
+def ready(options: RunOptions) -> RunOptions:
+    """``options`` ready to fly, before anything starts: the scenario prepared (:func:`prepare`),
+    the extras they need checked (:func:`require_extras`), the run folder made (:func:`run_folder`:
+    ``out``, new or empty, or emptied with ``overwrite``) and in ``out``. ScenarioError on bad
+    input; OSError when the folder cannot be made."""
+    sc = prepare(options.scenario)
+    require_extras(*options.extras())
+    return options.replace(scenario=sc, out=run_folder(options.out, sc, options.overwrite))
+
+
+def fly_one(options: RunOptions, folder: Path | None = None) -> int:
+    """Fly the one run of ``options`` (its scenario prepared; no ``seeds``) into ``folder``
+    (default ``options.out``), new or empty; the exit code, as ``zswarm run``. The launcher gets
+    the options whole, with a run id, the viewer's url and the folder."""
+    from zswarm.launch.launcher import Launcher
+
+    if options.seeds is not None:
+        raise ScenarioError("fly_one flies one run: fly_each flies one per seed")
+    folder = Path(folder) if folder is not None else options.folder
+    _must_be_empty(folder)
+    sc = msgspec.structs.replace(options.scenario, run_id=f"r{secrets.token_hex(4)}", view_url=options.view_url)
+    launcher = Launcher(options.replace(scenario=sc, out=folder))
+    try:
+        rc = launcher.run()
+    finally:
+        launcher.stop_all()
+    if options.report and (folder / "metrics.csv").exists():  # a run that did not finish too: report.md says so
+        from zswarm.results.report import write_report
+
+        path = write_report(folder)
+        if options.show_summary:
+            echo(f"report: {path}")
+    return rc
+
+
+def fly_each(options: RunOptions, folder: Path | None = None) -> Iterator[tuple[int, int, Path]]:
+    """Fly each run of ``options`` (:meth:`RunOptions.runs`: one per seed) into
+    ``folder/seed-N`` (default ``options.out``), yielding (seed, exit code, its folder) after
+    each, as :func:`fly_seeds`; each seed's launcher gets these options whole (:meth:`RunOptions.for_seed`)."""
+    folder = Path(folder) if folder is not None else options.folder
+    return _fly_runs(options, options.runs(), folder)
+
+
+def _fly_runs(options: RunOptions, runs: list[Scenario], folder: Path) -> Iterator[tuple[int, int, Path]]:
+    for one in runs:
+        _must_be_empty(folder / f"seed-{one.seed}")
+    for k, one in enumerate(runs):
+        sub = folder / f"seed-{one.seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        if options.announce:
+            echo(f"== seed {one.seed} ({k + 1} of {len(runs)}) -> {sub}")
+        yield one.seed, fly_one(options.for_seed(one), sub), sub
+
+
+def _bridge(ros2: list[str] | None) -> Ros2Options | None:
+    return None if ros2 is None else Ros2Options.from_argv(ros2)
+
+
 def run_in(
     sc: Scenario,
     folder: Path,
@@ -240,25 +303,13 @@ def run_in(
     """Fly ``sc`` (prepared) into ``folder``, new or empty (ScenarioError otherwise: :func:`run_folder`
     makes one, or empties one with ``overwrite``); the exit code, as ``zswarm run``.
     ``agents_start``: "fork" (from a fork server, seconds for hundreds) or "exec" (each its own interpreter).
-    ``ros2``: start the ROS 2 bridge beside the world, with these ``zswarm ros2`` options."""
-    from zswarm.launch.launcher import Launcher
-
-    _must_be_empty(folder)
-    one = msgspec.structs.replace(sc, run_id=f"r{secrets.token_hex(4)}", view_url=view_url)
-    launcher = Launcher(
-        one, folder, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary, agents_start=agents_start, ros2=ros2
-    )
-    try:
-        rc = launcher.run()
-    finally:
-        launcher.stop_all()
-    if report and (folder / "metrics.csv").exists():  # a run that did not finish too: report.md says so
-        from zswarm.results.report import write_report
-
-        path = write_report(folder)
-        if show_summary:
-            echo(f"report: {path}")
-    return rc
+    ``ros2``: start the ROS 2 bridge beside the world, with these ``zswarm ros2`` options.
+    (:func:`fly_one` with these as :class:`RunOptions`.)"""
+    options = RunOptions(
+        sc, out=Path(folder), quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls,
+        show_summary=show_summary, agents_start=agents_start, ros2=_bridge(ros2),
+    )  # fmt: skip
+    return fly_one(options, folder)
 
 
 def run(
@@ -281,13 +332,20 @@ def run(
     "exec" as ``--agents-start``. Returns the :class:`Result`; raises :class:`RunError` if
     the run did not complete (unless ``check=False``) and ScenarioError on bad input (a
     missing extra too: ``report`` needs matplotlib), before anything starts."""
-    sc = prepare(sc)
-    require_extras(*(["report"] if report else []))
-    folder = run_folder(out, sc, overwrite)
-    warning = recording_warning(sc)
-    if warning is not None and not quiet:
+    options = RunOptions(
+        sc, out=None if out is None else Path(out), overwrite=overwrite, quiet=quiet, show_summary=not quiet,
+        announce=not quiet, report=report, auth=auth, tls=tls, agents_start=agents_start,
+    )  # fmt: skip
+    return _run(options, check)
+
+
+def _run(options: RunOptions, check: bool) -> Result:
+    options = ready(options)
+    folder = options.folder
+    warning = recording_warning(options.scenario)
+    if warning is not None and not options.quiet:
         echo(warning, err=True)
-    rc = run_in(sc, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, agents_start=agents_start)
+    rc = fly_one(options, folder)
     if not (folder / "summary.json").exists():
         raise RunError(f"the run in {folder} failed (exit code {rc}) and left no summary; see {folder / 'logs'}", rc)
     res = Result.read(folder, rc)
@@ -314,19 +372,14 @@ def fly_seeds(
     (seed, exit code, its folder) after each: the caller keeps what finished if it is
     interrupted. ``announce``: say which seed starts; ``ros2``: a ROS 2 bridge beside each
     seed's world, as in :func:`run_in`. Each ``seed-N`` must be new or empty (ScenarioError
-    before the first flies)."""
-    for one in runs:
-        _must_be_empty(folder / f"seed-{one.seed}")
-    for k, one in enumerate(runs):
-        sub = folder / f"seed-{one.seed}"
-        sub.mkdir(parents=True, exist_ok=True)
-        if announce:
-            echo(f"== seed {one.seed} ({k + 1} of {len(runs)}) -> {sub}")
-        rc = run_in(
-            one, sub, quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls, show_summary=show_summary,
-            agents_start=agents_start, ros2=ros2,
-        )  # fmt: skip
-        yield one.seed, rc, sub
+    before the first flies). (:func:`fly_each` with these as :class:`RunOptions`.)"""
+    if not runs:
+        return iter(())
+    options = RunOptions(
+        runs[0], out=Path(folder), quiet=quiet, report=report, view_url=view_url, auth=auth, tls=tls,
+        show_summary=show_summary, announce=announce, agents_start=agents_start, ros2=_bridge(ros2),
+    )  # fmt: skip
+    return _fly_runs(options, runs, Path(folder))
 
 
 def tabulate_seeds(done: list[Path], folder: Path, report: bool = False) -> tuple[str, Path | None]:
@@ -363,20 +416,23 @@ def run_seeds(
         raise ScenarioError("run_seeds: no seeds given")
     if len(set(seeds)) != len(seeds):
         raise ScenarioError(f"run_seeds: a seed is given twice ({seeds})")
-    sc = prepare(sc)
-    runs = [sc.replace(seed=seed) for seed in seeds]
-    require_extras(*(["report"] if report else []))
-    folder = run_folder(out, sc, overwrite)
+    options = RunOptions(
+        sc, seeds=tuple(seeds), out=None if out is None else Path(out), overwrite=overwrite, quiet=quiet,
+        show_summary=not quiet, announce=not quiet, report=report, auth=auth, tls=tls, agents_start=agents_start,
+    )  # fmt: skip
+    return _run_seeds(options)
+
+
+def _run_seeds(options: RunOptions) -> SeedsResult:
+    options = ready(options)
+    folder = options.folder
     results = []
     codes: dict[int, int] = {}
-    for seed, rc, sub in fly_seeds(
-        runs, folder, quiet=quiet, report=report, auth=auth, tls=tls, show_summary=not quiet, announce=not quiet,
-        agents_start=agents_start,
-    ):  # fmt: skip
+    for seed, rc, sub in fly_each(options, folder):
         codes[seed] = rc
         if (sub / "summary.json").exists():
             results.append(Result.read(sub, rc))
     if not results:
         raise RunError(f"no run in {folder} left a summary; see the logs under it")
-    table, _ = tabulate_seeds([r.out for r in results], folder, report)
+    table, _ = tabulate_seeds([r.out for r in results], folder, options.report)
     return SeedsResult(folder, results, table, codes)

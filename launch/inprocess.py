@@ -17,6 +17,7 @@ import numpy as np
 
 from zswarm.agent.brain import Brain
 from zswarm.config import Scenario
+from zswarm.launch.options import RunOptions
 from zswarm.records import Summary
 from zswarm.wire.messages import Detections, RadioDelivery, RadioPacket, Reference, SensorFrame
 from zswarm.world.core import WorldCore
@@ -62,13 +63,25 @@ class InProcessLink:
         pass
 
 
+#: the RunOptions fields the in-process runner carries out: the scenario, the folder, and
+#: printing nothing (it prints nothing); the others (seeds, processes, viewer, bridge, report) are refused
+INPROCESS_OPTIONS = ("out", "quiet", "show_summary", "announce")
+
+
 def run_inprocess(
-    sc: Scenario, out_dir: Path | None = None, until_s: float | None = None, on_tick=None
+    sc: Scenario | RunOptions, out_dir: Path | None = None, until_s: float | None = None, on_tick=None
 ) -> tuple[WorldCore, Summary]:
     """Fly ``sc`` (resolved, lockstep) in this process until done or sim time ``until_s``.
 
+    ``sc`` may be a :class:`~zswarm.launch.options.RunOptions`: its scenario flies, into its
+    ``out`` unless ``out_dir`` is given; a field this runner cannot carry out (seeds,
+    ``--auth``, ``--ros2``, …: :data:`INPROCESS_OPTIONS`) is a ScenarioError naming its flag.
     ``on_tick(core, link, row)`` runs after every tick (tests use it to silence agents).
     Returns the core (closed) and its summary."""
+    if isinstance(sc, RunOptions):
+        sc.refuse(*INPROCESS_OPTIONS, runner="the in-process runner")
+        out_dir = out_dir if out_dir is not None else sc.out
+        sc = sc.scenario
     core = WorldCore(sc, out_dir)
     link = InProcessLink(sc)
     t0 = time.monotonic()

@@ -37,6 +37,8 @@ import msgspec
 from zswarm import records
 from zswarm.config import Scenario, ScenarioError, from_json, to_json
 from zswarm.launch.console import echo
+from zswarm.launch.options import AGENTS_START as AGENTS_START  # (a public name of this module)
+from zswarm.launch.options import Ros2Options, RunOptions
 from zswarm.launch.process_faults import Processes, ProcessFaults
 from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_port, signal_group
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
@@ -53,8 +55,6 @@ STOP_GRACE_S = 5.0
 #: (a process died, records missing); it completed but its controller failed at more than
 #: CONTROLLER_FAILED_MAX_SHARE of the flocking instants (world/verdict.py)
 EXIT_INCOMPLETE, EXIT_CONTROLLER_FAILED = 1, 4
-#: how agents are started: forked from a fork server (launch/zygote.py) or each exec'd
-AGENTS_START = ("fork", "exec")
 #: How long the agents get to leave on their own once the world has exited [s]: a base, and
 #: more per agent (300 agents exiting at once on two cores took ≈ 6 s to write their records)
 #: a real-time world whose record has not changed for this long is noted as maybe stuck [s]
@@ -109,8 +109,8 @@ def _child_env() -> dict:
 class Launcher:
     def __init__(
         self,
-        scenario: Scenario,
-        out_dir: Path,
+        scenario: Scenario | RunOptions,
+        out_dir: Path | None = None,
         quiet: bool = False,
         auth: bool = False,
         tls: bool = False,
@@ -118,27 +118,41 @@ class Launcher:
         agents_start: str = "fork",
         ros2: list[str] | None = None,
     ):
-        """``ros2``: start the ROS 2 bridge (``zswarm ros2``) beside the world with these
+        """One run: ``scenario`` a :class:`~zswarm.launch.options.RunOptions` (no seeds; its
+        ``out`` the run folder, unless ``out_dir`` is given), which the launcher holds whole
+        (``options``), or a Scenario with the other arguments, which it builds them from.
+        ``ros2``: start the ROS 2 bridge (``zswarm ros2``) beside the world with these
         extra options (``--domain 3 --ros2-connect tcp/…``); the run's own router is its ROS
         side unless they name another."""
-        if agents_start not in AGENTS_START:
-            raise ValueError(f"agents_start must be one of {AGENTS_START}, got {agents_start!r}")
-        self.sc = scenario
-        self.agents_start = agents_start
+        if isinstance(scenario, RunOptions):
+            options = scenario
+        else:
+            bridge = None if ros2 is None else Ros2Options.from_argv(ros2)
+            options = RunOptions(
+                scenario, out=out_dir, quiet=quiet, auth=auth, tls=tls, show_summary=show_summary,
+                agents_start=agents_start, ros2=bridge,
+            )  # fmt: skip
+        if out_dir is not None and options.out != Path(out_dir):
+            options = options.replace(out=Path(out_dir))
+        if options.out is None or options.seeds is not None:
+            raise ValueError("a Launcher flies one run into a folder: RunOptions with out and no seeds")
+        self.options = options
+        self.sc = options.scenario
+        self.agents_start = options.agents_start
         self.forks: ForkServer | None = None  # the fork server, once the first agent is forked
-        self.show_summary = show_summary
-        self.auth = auth
-        self.tls = tls
+        self.show_summary = options.show_summary
+        self.auth = options.auth
+        self.tls = options.tls
         self.tls_env: dict[str, str] = {}  # with --tls: the CA for every child, the certificate for the router
         self.credentials: dict[str, dict[str, str]] = {}  # with --auth: each child's user and password
-        self.out = out_dir
-        self.quiet = quiet
+        self.out = out_dir = options.out
+        self.quiet = options.quiet
         self.children: list[Child] = []
         self.logs = out_dir / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
         self.scenario_path = out_dir / "scenario.json"
         self._stopping = False
-        self.ros2 = ros2
+        self.ros2 = options.ros2
         self.bridge: Child | None = None
 
     # -- processes ------------------------------------------------------------------
@@ -270,13 +284,46 @@ class Launcher:
     # -- the run --------------------------------------------------------------------
 
     def _run(self) -> int:
-        self.t0 = t0 = time.monotonic()
+        self.t0 = time.monotonic()
         self.ended: str | None = None  # how the launcher ended the run early (records.ENDINGS), None: the world ended it
         self.ended_detail: str | None = None
         self.agents: dict[int, Child] = {}
         self.startup_s: float | None = None
         port = free_port()
         endpoint = f"tls/localhost:{port}" if self.tls else f"tcp/127.0.0.1:{port}"
+        if not self._write_run_folder(endpoint):
+            return 1
+        world: Child | None = None
+        progress: _Progress | None = None
+        self.faults = ProcessFaults(
+            self.sc.launcher_faults(),
+            Processes(
+                agent=lambda i: self.agents[i],
+                respawn_agent=self._respawn_agent,
+                router=lambda: self.router,
+                restart_router=lambda: self._restart_router(endpoint),
+            ),
+            quiet=self.quiet,
+        )
+        try:
+            self._check()
+            if not self._start_router(endpoint, port):
+                return self._finish(None, None)
+            world = self._start_world_and_agents(endpoint)
+            progress = _Progress(self.out / "metrics.csv", self.sc, self.quiet, record=self.logs / "world.record.json")
+            self._follow(world, progress)
+        except _Stop:
+            name = "SIGINT" if self.signal_received == signal.SIGINT else "SIGTERM"
+            if progress is not None:
+                progress.clear()
+            echo(f"\n{'interrupted' if name == 'SIGINT' else 'terminated'} ({name}): stopping every process", err=True)
+            self._end("interrupted" if name == "SIGINT" else "terminated", f"{name} to zswarm run (pid {os.getpid()})")
+        return self._finish(world, progress)
+
+    def _write_run_folder(self, endpoint: str) -> bool:
+        """What the run's processes read from its folder: launcher.pid, the TLS files
+        (``--tls``), scenario.json (with ``endpoint``), the credentials (``--auth``). False
+        (said in one line) when the folder cannot be written: nothing can be flown."""
         try:
             (self.logs / "launcher.pid").write_text(f"{os.getpid()}\n")  # zswarm report: is this run's launcher alive?
             if self.tls:
@@ -297,81 +344,73 @@ class Launcher:
                 self.credentials = auth.make(self.out / "auth", sc.run_id, sc.agents)
         except OSError as e:  # a full disk, a folder taken away: nothing can be flown, nothing written
             echo(f"error: cannot write the run folder {self.out}: {e.strerror or e}", err=True)
-            return 1
-        world: Child | None = None
-        progress: _Progress | None = None
-        self.faults = ProcessFaults(
-            sc.launcher_faults(),
-            Processes(
-                agent=lambda i: self.agents[i],
-                respawn_agent=self._respawn_agent,
-                router=lambda: self.router,
-                restart_router=lambda: self._restart_router(endpoint),
-            ),
-            quiet=self.quiet,
+            return False
+        return True
+
+    def _start_router(self, endpoint: str, port: int) -> bool:
+        """The Zenoh router, listening; False (the run ended, said why) if it did not start."""
+        self.router = self.spawn("router", *self._router_argv(endpoint))
+        if self._wait_port(port, 15.0, self.router):
+            return True
+        self._check()
+        echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
+        self._end("router_died", f"the Zenoh router did not start (exit code {self.router.proc.poll()})")
+        return False
+
+    def _start_world_and_agents(self, endpoint: str) -> Child:
+        """The token watcher, the world, once it is up the ROS 2 bridge (``--ros2``) and the
+        agents; the world's process."""
+        sc = self.sc
+        self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
+        world = self.spawn(
+            "world",
+            "world",
+            "--scenario",
+            str(self.scenario_path),
+            "--connect",
+            endpoint,
+            "--out",
+            str(self.out),
+            "--record",
+            str(self.logs / "world.record.json"),
         )
-        try:
-            self._check()
-            self.router = self.spawn("router", *self._router_argv(endpoint))
-            if not self._wait_port(port, 15.0, self.router):
-                self._check()
-                echo(f"error: the Zenoh router did not start; see {self.router.log_path}", err=True)
-                self._end("router_died", f"the Zenoh router did not start (exit code {self.router.proc.poll()})")
-                return self._finish(None, None)
-            self.ready = Readiness(self.spawn("watch", "watch", "--connect", endpoint, "--run", sc.run_id, pipe=True).proc)
-            world = self.spawn(
-                "world",
-                "world",
-                "--scenario",
-                str(self.scenario_path),
-                "--connect",
-                endpoint,
-                "--out",
-                str(self.out),
-                "--record",
-                str(self.logs / "world.record.json"),
+        if self._await_world(world):
+            if self.ros2 is not None:
+                self._start_bridge(endpoint)
+            self._start_agents(world, self.t0)
+        agents = list(self.agents.values())
+        if agents:
+            self._say(
+                f"run {sc.run_id}: router + world + {len(agents)} agents started "
+                f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
             )
-            if self._await_world(world):
-                if self.ros2 is not None:
-                    self._start_bridge(endpoint)
-                self._start_agents(world, t0)
-            agents = list(self.agents.values())
-            if agents:
-                self._say(
-                    f"run {sc.run_id}: router + world + {len(agents)} agents started "
-                    f"(pids {world.pid}, {agents[0].pid}..{agents[-1].pid}); logs in {self.logs}"
-                )
-            progress = _Progress(self.out / "metrics.csv", sc, self.quiet, record=self.logs / "world.record.json")
-            while world.proc.poll() is None:
-                self._check()
-                if self.startup_s is None and len(self.ready.up("agent")) >= sc.agents:
-                    self.startup_s = time.monotonic() - t0
-                if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
-                    self.router.exit_reported = True
-                    if progress is not None:
-                        progress.clear()
-                    echo(
-                        f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}",
-                        err=True,
-                    )
-                    self._end("router_died", f"the Zenoh router died (exit code {self.router.proc.returncode})")
-                    break
-                for a in self.agents.values():
-                    if a.proc.poll() not in (None, 0) and not a.exit_reported:
-                        a.exit_reported = True
-                        if a.pid not in self.faults.killed:
-                            progress.note(f"{a.name} exited with code {a.proc.returncode}; see {a.log_path}")
-                t_sim = progress.update()
-                if t_sim is not None:
-                    self.faults.step(t_sim)
-                time.sleep(0.05 if self.faults.pending else 0.25)
-        except _Stop:
-            name = "SIGINT" if self.signal_received == signal.SIGINT else "SIGTERM"
-            if progress is not None:
+        return world
+
+    def _follow(self, world: Child, progress: _Progress) -> None:
+        """Until the world exits: progress, start-up time, the router's and agents' exits, the
+        scripted process faults at their sim times."""
+        while world.proc.poll() is None:
+            self._check()
+            if self.startup_s is None and len(self.ready.up("agent")) >= self.sc.agents:
+                self.startup_s = time.monotonic() - self.t0
+            if self.router.proc.poll() is not None and not self.router.exit_reported and not self.faults.router_down:
+                self.router.exit_reported = True
                 progress.clear()
-            echo(f"\n{'interrupted' if name == 'SIGINT' else 'terminated'} ({name}): stopping every process", err=True)
-            self._end("interrupted" if name == "SIGINT" else "terminated", f"{name} to zswarm run (pid {os.getpid()})")
-        return self._finish(world, progress)
+                echo(
+                    f"\nerror: the router died (exit code {self.router.proc.returncode}); see {self.router.log_path}",
+                    err=True,
+                )
+                self._end("router_died", f"the Zenoh router died (exit code {self.router.proc.returncode})")
+                return
+            for a in self.agents.values():
+                if a.proc.poll() not in (None, 0) and not a.exit_reported:
+                    a.exit_reported = True
+                    if a.pid not in self.faults.killed:
+                        progress.note(f"{a.name} exited with code {a.proc.returncode}; see {a.log_path}")
+            t_sim = progress.update()
+            if t_sim is not None:
+                self.faults.step(t_sim)
+            time.sleep(0.05 if self.faults.pending else 0.25)
 
     def _end(self, ended_by: str, detail: str) -> None:
         """The launcher ends the run: ``ended_by`` one of records.ENDINGS, ``detail`` in words."""
@@ -547,7 +586,7 @@ class Launcher:
     def _start_bridge(self, endpoint: str) -> None:
         """The ROS 2 bridge, up (its token seen) before the agents so that it sees the whole
         flight; a bridge that fails is reported and the run goes on without it."""
-        extra = list(self.ros2 or [])
+        extra = self.ros2.argv() if self.ros2 is not None else []
         if "--ros2-connect" not in extra:
             extra += ["--ros2-connect", endpoint]
         self.bridge = self.spawn(
