@@ -649,9 +649,10 @@ except Exception:
 atexit.register(_close_open_envs)
 
 
-#: the RunOptions fields the env carries out (it prints nothing; over the process graph each
-#: episode's agents start as ``agents_start`` says); it refuses the others (launch/options.py)
-ENV_OPTIONS = ("quiet", "show_summary", "announce", "agents_start")
+#: the RunOptions fields the env carries out in process (it prints nothing) and over the process
+#: graph (there each episode's agents also start as ``agents_start`` says); it refuses the others
+ENV_IN_PROCESS_OPTIONS = ("quiet", "show_summary", "announce")
+ENV_OPTIONS = (*ENV_IN_PROCESS_OPTIONS, "agents_start")
 
 
 class SwarmParallelEnv(ParallelEnv):
@@ -660,8 +661,9 @@ class SwarmParallelEnv(ParallelEnv):
     ``scenario``: a :class:`zswarm.Scenario` (its pace, control phases and recording are set
     for the env: lockstep, aligned, no recording), or a :class:`~zswarm.launch.options.RunOptions`
     holding it (``agents_start`` reaches each episode's launcher; a field the env cannot carry
-    out, :data:`ENV_OPTIONS`, is a ScenarioError naming its flag); ``in_process``: brains in this process, or
-    (False) one agent process per UAV; ``neighbours``: K, how many neighbours an observation
+    out, one not in :data:`ENV_OPTIONS` or in process :data:`ENV_IN_PROCESS_OPTIONS`, is a
+    ScenarioError naming its flag); ``in_process``: brains in this process, or (False) one
+    agent process per UAV; ``neighbours``: K, how many neighbours an observation
     carries (padded, with a mask); ``reward``: ``reward(RewardState) -> (n,)``, default
     :func:`~zswarm.env.rewards.flocking_reward`; ``max_steps``: truncate after this many steps
     (default: when the run ends); ``render_mode``: None (there is nothing to render: ``zswarm
@@ -692,7 +694,10 @@ class SwarmParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         if not isinstance(scenario, RunOptions):
             scenario = RunOptions(scenario)
-        scenario.refuse(*(ENV_OPTIONS if not in_process else ENV_OPTIONS[:-1]), runner="the env" + " in process" * in_process)
+        if in_process:
+            scenario.refuse(*ENV_IN_PROCESS_OPTIONS, runner="the env in process")
+        else:
+            scenario.refuse(*ENV_OPTIONS, runner="the env")
         self.options = scenario  # the run options it was given (agents_start reaches each episode's launcher)
         self.scenario = scenario.scenario.replace(pace="lockstep", control_phases="aligned", record=False)
         self.in_process = in_process

@@ -216,10 +216,10 @@ def test_the_in_process_runner_carries_out_or_refuses_each_field(flags, tmp_path
 @pytest.mark.parametrize("in_process", [False, True])
 def test_the_env_carries_out_or_refuses_each_field(flags, in_process, tmp_path, monkeypatch):
     pytest.importorskip("pettingzoo")
-    from zswarm.env.parallel import ENV_OPTIONS, SwarmParallelEnv
+    from zswarm.env.parallel import ENV_IN_PROCESS_OPTIONS, ENV_OPTIONS, SwarmParallelEnv
 
     options = cli_options(flags, tmp_path, monkeypatch)
-    carried = ENV_OPTIONS if not in_process else ENV_OPTIONS[:-1]
+    carried = ENV_IN_PROCESS_OPTIONS if in_process else ENV_OPTIONS
     for name, alone in _each_field_alone(options):
         if name in carried:
             env = SwarmParallelEnv(alone, in_process=in_process)
