@@ -94,8 +94,8 @@ class RunOptions:
     ``report``: report.md and figures; ``view``: start the live viewer (the CLI does, and
     sets ``view_url``, its gRPC url, which the world streams to); ``auth``/``tls``: per-process
     credentials, TLS links; ``agents_start``: "fork" or "exec"; ``ros2``: the ROS 2 bridge
-    beside each world (None: none). No field has a unit beyond these (times are the scenario's,
-    in seconds)."""
+    beside each world (None: none). No field here carries a unit: every quantity (duration [s],
+    tick timeout [s], wifi delay [ms], …) is the scenario's, with its unit in config/."""
 
     scenario: Scenario
     seeds: tuple[int, ...] | None = field(default=None, metadata=_flag("--seeds"))
