@@ -233,7 +233,7 @@ def write(path: Path, record: Struct) -> None:
     try:
         tmp.write_bytes(encode(record))
         tmp.replace(path)
-    except BaseException:
+    except BaseException:  # broad: whatever cut the write short (a full disk, Ctrl-C) is re-raised below
         # a full disk leaves an empty or cut .tmp: nobody must mistake it for a record
         try:
             tmp.unlink(missing_ok=True)

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import atexit
 import json
+import logging
 import os
 import queue
 import signal
@@ -93,6 +94,8 @@ from zswarm.wire.messages import (
 from zswarm.world.core import WorldCore
 
 Reward = Callable[[RewardState], np.ndarray]
+
+log = logging.getLogger("zswarm.env")
 
 #: process graph: how long the world waits for an agent each tick [s] (the policy thinks in it)
 PROCESS_TICK_TIMEOUT_S = 600.0
@@ -388,9 +391,10 @@ class _Processes:
         self.world_gone = False
         self.tick: int | None = None  # the tick of the instant the env was last handed
         self.asked: set[int] = set()  # who asked at that instant (each is answered)
+        self.dropped = 0  # messages a callback could not take (undecodable): counted, the first logged
         try:
             self._connect()
-        except BaseException:
+        except BaseException:  # broad: Ctrl-C or any failure while connecting closes the episode, then re-raised
             self.close()
             raise
 
@@ -434,8 +438,9 @@ class _Processes:
             with self.cond:
                 fn()
                 self.cond.notify_all()
-        except Exception:
-            pass
+        except Exception as e:  # broad: never raise into a zenoh callback (a DecodeError, mostly): count and log it
+            self.dropped += 1
+            (log.warning if self.dropped == 1 else log.debug)("the env dropped a message it could not take: %r", e)
 
     def _on_obs(self, sample) -> None:
         def put():
@@ -631,8 +636,8 @@ def _close_open_envs() -> None:
     for env in list(_OPEN):
         try:
             env.close()
-        except Exception:
-            pass
+        except Exception as e:  # broad: at exit, one env that fails to close must not keep the others open
+            log.warning("could not close a zswarm env at exit: %r", e)
 
 
 # at interpreter exit, before the threads that are not daemons are joined (zenoh's callback
@@ -640,7 +645,7 @@ def _close_open_envs() -> None:
 # atexit (after that join) as well, should the first hook not exist
 try:
     threading._register_atexit(_close_open_envs)  # type: ignore[attr-defined]
-except Exception:
+except (AttributeError, RuntimeError):  # a Python without this private hook (the atexit hook below still closes them)
     pass
 atexit.register(_close_open_envs)
 
@@ -738,7 +743,7 @@ class SwarmParallelEnv(ParallelEnv):
         self._ended = {}
         try:
             inst = self._run.next()
-        except BaseException:
+        except BaseException:  # broad: whatever stops the first instant (Ctrl-C too) closes the episode, then re-raised
             self._close_run()
             raise
         if inst.done is not None or not inst.obs:

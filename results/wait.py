@@ -26,6 +26,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import msgspec
+
 from zswarm import records
 
 log = logging.getLogger("zswarm.report")
@@ -90,7 +92,7 @@ def summary_of_this_run(run_dir: Path, since: float) -> bool:
         return False  # a previous flight's: this one rewrote scenario.json when it began
     try:
         return bool(records.read_summary(run_dir / "summary.json").complete)
-    except Exception:  # a summary this version cannot read is reported (and refused) by the report itself
+    except (OSError, msgspec.DecodeError):  # a summary this version cannot read is reported (and refused) by the report itself
         return True
 
 
@@ -140,7 +142,8 @@ class WorldWatch:
             s = self._session
         try:
             return s is not None and bool(s.info.routers_zid())
-        except Exception:  # a session closing under us
+        except Exception as e:  # broad: zenoh.ZError or whatever a session closing under us raises; not linked
+            log.debug("router link unknown (the session is closing): %r", e)
             return False
 
     def lost_for(self) -> float | None:
@@ -156,8 +159,8 @@ class WorldWatch:
         if s is not None:
             try:
                 s.close()
-            except Exception:  # already closed by zenoh at exit
-                pass
+            except Exception as e:  # broad: already closed by zenoh at exit; there is nothing left to close
+                log.debug("the world watch's session was already closed: %r", e)
 
 
 def wait_for_end(run_dir: Path, wait_s: float, connect: list[str], run: str | None, since: float | None = None) -> Ended:
