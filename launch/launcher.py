@@ -42,6 +42,7 @@ from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_por
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
 from zswarm.world.metrics import METRIC_COLUMNS
+from zswarm.world.summary import build_summary
 from zswarm.world.verdict import (
     controller_health,
     controller_warnings,
@@ -1066,20 +1067,9 @@ def _agents_part(world: records.Summary, agent_records: dict[str, records.AgentR
 
 def empty_summary(sc: Scenario) -> records.Summary:
     """The summary of a run that flew nothing (no world record): the scenario's settings, zero
-    ticks, nothing measured; not complete, ended_by ``stopped`` until the caller says how."""
-    return records.Summary(
-        agents=sc.agents, sensing=sc.sensing, mode=sc.resolved_mode, pace=sc.pace, duration_s=sc.duration_s, seed=sc.seed,
-        order_steady_state=None, order_window_s=0.0, ended_by="stopped", arena_exit_agents=[], order_final=None,
-        groups_final=0, min_pair_distance_m=None, collisions=0, crashed_agents=[], min_terrain_clearance_m=None,
-        wall_time_s=0.0, real_time_factor=None, sim_time_s=0.0, flight_time_s=0.0, takeoff_time_s=None, ticks=0,
-        landed_agents=[], references_clamped=0, control_final={}, silent_agent_ticks=0, radio_sent=0, radio_delivered=0,
-        radio_in_flight=0, radio_loss_measured=None, radio_delay_p50_ms=None, radio_delay_p99_ms=None,
-        neighbour_age_mean_s=None, neighbour_age_p50_s=None, neighbour_age_p90_s=None, uvdar_detections=0,
-        uvdar_id_swaps=0, uvdar_reported=0, uvdar_phantoms=0, uvdar_detections_by_agent=[0] * sc.agents, events=[],
-        rejected_messages=0, rejected_by_kind={}, wall_breakdown_s={}, world_max_rss_mb=0.0, complete=False,
-        controller=sc.controller.name, order_valid=False, order_invalid_reason="the run flew no tick",
-        flocked=False, flocking_verdict="did not flock: the run flew no tick",
-    )  # fmt: skip
+    ticks, nothing measured; not complete, ended_by ``stopped`` until the caller says how
+    (the world's own builder, :func:`zswarm.world.summary.build_summary`, with no flight)."""
+    return build_summary(sc, None)
 
 
 def summary_if_none(out: Path, sc: Scenario, signal_name: str) -> None:

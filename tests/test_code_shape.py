@@ -28,7 +28,6 @@ LONG_ALLOWED = {
     # split in this branch (i32-rooms), in the commits that follow
     "results/report.py:write_report",
     "world/core.py:WorldCore.__init__",
-    "world/core.py:WorldCore.summary",
     "world/node.py:run_world",
     "world/runlog.py:RunLog.record",
 }

@@ -60,24 +60,15 @@ from zswarm.world.avoidance import Avoidance
 from zswarm.world.events import Event, EventKind
 from zswarm.world.failsafe import Control, Supervisor
 from zswarm.world.faults import FaultSchedule, FaultTargets
-from zswarm.world.metrics import group_gap
 from zswarm.world.phases import FlightPhases
 from zswarm.world.references import ReferenceGate
-from zswarm.world.runlog import STEADY_WINDOW_S, AgeHistogram, RunLog, rounded
+from zswarm.world.runlog import AgeHistogram, RunLog
 from zswarm.world.schedule import ControlSchedule
 from zswarm.world.sensing import OwnSensors, UvdarSensing
+from zswarm.world.summary import Flight, build_summary, ids_where
 from zswarm.world.swarm import Swarm
 from zswarm.world.terrain import Terrain, generate_dunes, height_at
-from zswarm.world.verdict import heading_held, judge
 from zswarm.world.wind import Wind
-
-
-def _heading_law(sc) -> str | None:
-    """The built-in law's heading law as the agents fly it (a ``[controller.params]`` key
-    overrides ``[flocking]``); None for any other controller."""
-    if sc.controller.name != "zswarm.agent.flocking:ProximalFlocking":
-        return None
-    return str(sc.controller.params.get("heading_law", sc.flocking.heading_law))
 
 
 class AgentLink(Protocol):
@@ -539,98 +530,55 @@ class WorldCore:
         wall_breakdown: bool = True,
         max_rss_mb: float = 0.0,
     ) -> Summary:
-        """The world's summary of the run so far (``rejected_by_kind``: the node's decode rejects)."""
-        acc = self.log.acc
-        sc = self.sc
-        last = acc.last or {}
-        sim_time = self.t
-        rejected = {
-            **(rejected_by_kind or {}),
-            "reference_out_of_bounds": self.gate.rejected,
-            "reference_below_terrain": self.gate.below_terrain,
-        }
-        valid, why = acc.order_validity(self.t)
-        c0, c1 = acc.centre_start, acc.centre_last
-        moved = None if c0 is None or c1 is None else math.hypot(c1[0] - c0[0], c1[1] - c0[1])
-        moving = acc.steady_state_order(self.t, acc.order_moving) if valid else None
-        groups_final = int(last.get("groups", 0))
-        turned = None if acc.heading_start is None else math.degrees(acc.heading_change_max)
-        turn_rms = None if acc.heading_start is None else math.degrees(acc.heading_turn_rms)
-        verdict = judge(moving, groups_final, moved, sc.flocking.d_des)
-        gap = None if acc.last_positions is None else group_gap(acc.last_positions, self.d_lim)
-        return Summary(
-            order_steady_state_moving=rounded(moving),
-            order_final_moving=rounded(last.get("order_moving", float("nan"))),
-            order_start=rounded(acc.order_start),
-            heading_change_max_deg=rounded(turned, 3),
-            heading_turn_rms_deg=rounded(turn_rms, 3),
-            heading_held=None if turn_rms is None else heading_held(turn_rms),
-            flocked=verdict.flocked if acc.heading_start is not None else False,
-            flocking_verdict=verdict.text if acc.heading_start is not None else "did not flock: the swarm never flocked",
-            first_split_t_s=rounded(acc.first_split_t, 3),
-            group_gap_m=rounded(gap, 3),
-            group_link_m=rounded(self.d_lim, 3),
-            agent_flock_instants=self.flock_instants.tolist(),
-            agent_missed_instants=self.missed_instants.tolist(),
-            agent_refused_references=self.refused_references.tolist(),
-            order_steady_state_motion=rounded(acc.steady_state_order(self.t, acc.order_motion)) if valid else None,
-            order_steady_state_velocity=rounded(acc.steady_state_order(self.t, acc.order_velocity)) if valid else None,
-            order_final_motion=rounded(last.get("order_motion", float("nan"))),
-            order_valid=valid,
-            order_invalid_reason=why,
-            flying_final=int(last.get("flying", 0)),
-            centre_displacement_m=None if moved is None else rounded(moved, 3),
-            centre_speed_mps=rounded(acc.window_mean(acc.centre_speed, self.t), 4),
-            mean_nn_distance_m=rounded(acc.window_mean(acc.nn, self.t), 3),
-            arena_exit_t_s=self.arena_exit_t,
-            arena_exit_edge=self.arena_exit_edge,
-            heading_law=_heading_law(sc),
-            external_control=list(sc.external_control) or None,
-            commands_applied=self.commands_applied if sc.external_control else None,
-            commands_rejected=dict(self.commands_rejected) if sc.external_control else None,
-            avoidance_climbs=None if self.swarm.avoidance is None else self.swarm.avoidance.climbs,
-            agents=self.n,
-            sensing=sc.sensing,
-            mode=sc.resolved_mode,
-            pace=sc.pace,
-            duration_s=sc.duration_s,
-            seed=self.seed,
-            order_steady_state=rounded(acc.steady_state_order(self.t)) if valid else None,
-            order_window_s=round(min(STEADY_WINDOW_S, self.phases.flight_time(self.t)), 3),
-            ended_by=self.phases.ended[0] if self.phases.ended else ("duration" if self.done else "stopped"),
-            arena_exit_agents=self.arena_exit,
-            order_final=rounded(last.get("order", float("nan"))),
-            groups_final=groups_final,
-            min_pair_distance_m=rounded(acc.min_pair),
-            collisions=len(self.swarm.crashes),
-            crashed_agents=[int(i) for i in np.nonzero(self.swarm.crashed)[0]],
-            min_terrain_clearance_m=rounded(acc.min_clearance),
-            wall_time_s=round(wall_time_s, 3),
-            real_time_factor=round(sim_time / wall_time_s, 3) if wall_time_s > 0 else None,
-            sim_time_s=round(sim_time, 3),
-            flight_time_s=round(self.phases.flight_time(self.t), 3),
-            takeoff_time_s=None if self.phases.t_takeoff_end is None else round(self.phases.t_takeoff_end, 3),
+        """The world's summary of the run so far (``rejected_by_kind``: the node's decode rejects;
+        built by :func:`zswarm.world.summary.build_summary`)."""
+        return build_summary(
+            self.sc,
+            self.flight(),
+            wall_time_s=wall_time_s,
+            rejected_by_kind=rejected_by_kind,
+            wall_breakdown=wall_breakdown,
+            max_rss_mb=max_rss_mb,
+        )
+
+    def flight(self) -> Flight:
+        """What the world measured so far, for the summary."""
+        sw, uv = self.swarm, self.uvdar
+        return Flight(
+            t=self.t,
             ticks=self.tick_count,
-            landed_agents=[int(i) for i in np.nonzero(self.swarm.landed)[0]],
-            references_clamped=self.gate.clamped,
+            done=self.done,
+            ended=self.phases.ended,
+            flight_time_s=self.phases.flight_time(self.t),
+            takeoff_end_t=self.phases.t_takeoff_end,
+            acc=self.log.acc,
+            d_lim=self.d_lim,
+            flock_instants=self.flock_instants.tolist(),
+            missed_instants=self.missed_instants.tolist(),
+            refused_references=self.refused_references.tolist(),
+            gate={"rejected": self.gate.rejected, "below_terrain": self.gate.below_terrain, "clamped": self.gate.clamped},
+            arena_exit_agents=self.arena_exit,
+            arena_exit_t=self.arena_exit_t,
+            arena_exit_edge=self.arena_exit_edge,
+            commands_applied=self.commands_applied,
+            commands_rejected=dict(self.commands_rejected),
+            avoidance_climbs=None if sw.avoidance is None else sw.avoidance.climbs,
+            collisions=len(sw.crashes),
+            crashed=ids_where(sw.crashed),
+            landed=ids_where(sw.landed),
             control_final={str(i): str(c) for i, c in enumerate(self.failsafe.control)},
-            silent_agent_ticks=self.silent_ticks,
-            **self.medium.stats(),
-            neighbour_age_mean_s=self.ages.mean(),
-            neighbour_age_p50_s=self.ages.percentile(50),
-            neighbour_age_p90_s=self.ages.percentile(90),
-            uvdar_detections=self.uvdar.seen,
-            uvdar_id_swaps=self.uvdar.swapped,
-            uvdar_reported=self.uvdar.reported,
-            uvdar_phantoms=self.uvdar.phantoms,
-            uvdar_detections_by_agent=[int(k) for k in self.uvdar.seen_by],
+            silent_ticks=self.silent_ticks,
+            radio=self.medium.stats(),
+            ages=(self.ages.mean(), self.ages.percentile(50), self.ages.percentile(90)),
+            uvdar={
+                "detections": uv.seen,
+                "id_swaps": uv.swapped,
+                "reported": uv.reported,
+                "phantoms": uv.phantoms,
+                "detections_by_agent": [int(k) for k in uv.seen_by],
+            },
             events=[EventRecord(**e.as_dict()) for e in self.events],
-            rejected_messages=sum(rejected.values()),
-            rejected_by_kind=rejected,
-            wall_breakdown_s={k: round(v, 3) for k, v in self.wall.items()} if wall_breakdown else {},
-            world_max_rss_mb=max_rss_mb,
-            complete=self.done,
-            controller=sc.controller.name,
+            wall=dict(self.wall),
         )
 
     def close(self) -> None:
