@@ -27,7 +27,6 @@ LONG_ALLOWED = {
     "launch/launcher.py:Launcher._run",  # split in branch i32-options
     # split in this branch (i32-rooms), in the commits that follow
     "results/report.py:write_report",
-    "world/core.py:WorldCore.__init__",
     "world/node.py:run_world",
     "world/runlog.py:RunLog.record",
 }

@@ -14,12 +14,17 @@ it emulates::
             → (realtime) references that arrived, held until their latency has passed
       → arena border → metrics log
 
-Its parts each own their state and their step: :class:`~zswarm.world.phases.FlightPhases`,
-:class:`~zswarm.world.faults.FaultSchedule`, :class:`~zswarm.world.failsafe.Supervisor`,
-:class:`~zswarm.world.sensing.OwnSensors` and :class:`~zswarm.world.sensing.UvdarSensing`,
-the :class:`~zswarm.sensors.medium.Medium`, the
-:class:`~zswarm.world.references.ReferenceGate`, the :class:`~zswarm.world.swarm.Swarm`
-(bodies and flight stack) with the wind, and the :class:`~zswarm.world.runlog.RunLog`.
+The core is a thin orchestrator; each stage of the tick is a part that owns its state and
+its step: :class:`~zswarm.world.phases.FlightPhases`, :class:`~zswarm.world.faults.FaultSchedule`,
+:class:`~zswarm.world.failsafe.Supervisor`, :class:`~zswarm.world.sensing.OwnSensors` and
+:class:`~zswarm.world.sensing.UvdarSensing`, the :class:`~zswarm.world.exchange.Exchange`
+(control instants out, answers in after their latency) with the
+:class:`~zswarm.sensors.medium.Medium`, the :class:`~zswarm.world.intake.Intake` (admission of
+references and outside commands through the :class:`~zswarm.world.references.ReferenceGate`),
+the :class:`~zswarm.world.swarm.Swarm` (bodies and flight stack) with the wind, the arena's
+:class:`~zswarm.world.arena.Border`, the :class:`~zswarm.world.runlog.RunLog` (metrics and
+records), :mod:`zswarm.world.outputs` (the recorder's view, the truth, the last frames) and
+:func:`zswarm.world.summary.build_summary`.
 
 The agents are reached through an :class:`AgentLink`, which the world node implements
 over Zenoh (lockstep or realtime) and ``zswarm.launch.inprocess`` with agents' brains in
@@ -28,11 +33,9 @@ the same process. The core never touches the network.
 
 from __future__ import annotations
 
-import math
 import time
-from collections import defaultdict, deque
+from collections import defaultdict
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -43,7 +46,6 @@ from zswarm.geometry import start_grid, wrap_angle
 from zswarm.records import EventRecord, Summary
 from zswarm.sensors.medium import Medium
 from zswarm.wire.messages import (
-    TRUTH_DTYPE,
     Detections,
     Phase,
     RadioDelivery,
@@ -51,24 +53,28 @@ from zswarm.wire.messages import (
     Reference,
     SensorFrame,
     Truth,
-    rx_records,
-    rx_row,
 )
+from zswarm.world import outputs
 from zswarm.world.airframe import Airframe
-from zswarm.world.arena import Arena
+from zswarm.world.arena import Arena, Border
 from zswarm.world.avoidance import Avoidance
 from zswarm.world.events import Event, EventKind
+from zswarm.world.exchange import Exchange
 from zswarm.world.failsafe import Control, Supervisor
 from zswarm.world.faults import FaultSchedule, FaultTargets
+from zswarm.world.intake import Intake
+from zswarm.world.outputs import TickView
 from zswarm.world.phases import FlightPhases
 from zswarm.world.references import ReferenceGate
-from zswarm.world.runlog import AgeHistogram, RunLog
+from zswarm.world.runlog import RunLog
 from zswarm.world.schedule import ControlSchedule
 from zswarm.world.sensing import OwnSensors, UvdarSensing
 from zswarm.world.summary import Flight, build_summary, ids_where
 from zswarm.world.swarm import Swarm
 from zswarm.world.terrain import Terrain, generate_dunes, height_at
 from zswarm.world.wind import Wind
+
+__all__ = ["AgentLink", "TickView", "WorldCore", "start_layout"]
 
 
 class AgentLink(Protocol):
@@ -105,25 +111,6 @@ class AgentLink(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class TickView:
-    """What one control tick looked like, for the recorder (arrays are the core's own: read
-    them before the next tick). Positions [m] world frame, times [s] sim time."""
-
-    t: float  # the end of the tick, when ``position`` holds
-    position: np.ndarray  # (n, 3) true
-    heading: np.ndarray  # (n,) true [rad]
-    flying: np.ndarray  # (n,) bool: neither crashed nor landed
-    control: list[str]  # (n,) who flies each UAV (Control values, or "crashed")
-    believed: np.ndarray  # (n, 3) the GNSS fix each agent was sent this tick; NaN: none (outage)
-    reference: np.ndarray  # (n, 3) the last reference each agent sent; NaN: none yet
-    links: np.ndarray  # (m, 2) int (receiver, sender): whose packets each radio received this tick
-    rays: np.ndarray | None  # UVDAR: (m, 2, 3) observer → where it believes the neighbour is
-    ray_observers: np.ndarray | None  # (m,) int: the observer of each ray
-    metrics: dict  # the tick's metrics row (zswarm.world.metrics.METRIC_COLUMNS)
-    events: list[Event]  # what happened during the tick, each at its own sim time
-
-
 def start_layout(n: int, spacing: float, jitter: float, heading: float | None, spread_deg: float, seed: int):
     """Seeded start: a near-square grid of ``spacing`` [m] with ±``jitter`` [m], centred on
     the origin, and headings within ±``spread_deg`` of a common direction [rad]."""
@@ -134,38 +121,72 @@ def start_layout(n: int, spacing: float, jitter: float, heading: float | None, s
     return xy, wrap_angle(headings)
 
 
+def _starts(sc: Scenario, terrain: Terrain, af: Airframe):
+    """Where each UAV rests before take-off (on the highest terrain under its footprint) and
+    its heading: (n, 3) [m], (n,) [rad], and the ground under each (n,) [m]."""
+    st = sc.start
+    assert st.spacing_m is not None, "resolve() the scenario first"
+    xy, headings = start_layout(sc.agents, st.spacing_m, st.jitter_m, st.heading_rad, st.heading_spread_deg, sc.seed)
+    foot = np.array([[0, 0], [1, 1], [1, -1], [-1, 1], [-1, -1]]) * af.half_extents[0]
+    ground = np.array([height_at(terrain, xy[i] + foot).max() for i in range(sc.agents)])
+    return np.column_stack([xy, ground + af.half_extents[2] + 0.005]), headings, ground
+
+
 class WorldCore:
-    """The world of one resolved :class:`Scenario`; writes metrics.csv and trajectory.csv to ``out_dir``."""
+    """The world of one resolved :class:`Scenario`; writes metrics.csv and trajectory.csv to
+    ``out_dir``. A thin orchestrator: each stage of :meth:`tick` is a part of its own (the
+    module's docstring)."""
 
     def __init__(self, sc: Scenario, out_dir: Path | None = None):
         self.sc = sc
         self.n = n = sc.agents
         self.seed = sc.seed
-        ter, st = sc.terrain, sc.start
-        seed_t, spacing, d_lim = ter.seed, st.spacing_m, sc.flocking.d_lim
-        assert seed_t is not None and spacing is not None and d_lim is not None, "resolve() the scenario first"
-        self.terrain: Terrain = generate_dunes(seed_t, ter.extent_m, ter.resolution_m, ter.dune_height_m)
-        xy, headings = start_layout(n, spacing, st.jitter_m, st.heading_rad, st.heading_spread_deg, self.seed)
-        self.control_dt = 1.0 / sc.control_hz
-        self.substeps = max(1, int(round(self.control_dt / (1.0 / sc.physics_hz))))
+        ter, d_lim = sc.terrain, sc.flocking.d_lim
+        assert ter.seed is not None and d_lim is not None, "resolve() the scenario first"
+        self.terrain: Terrain = generate_dunes(ter.seed, ter.extent_m, ter.resolution_m, ter.dune_height_m)
+        self.control_dt = 1.0 / sc.control_hz  # [s]
+        self.substeps = max(1, int(round(self.control_dt / (1.0 / sc.physics_hz))))  # physics steps per tick
         af = Airframe()
-        # rest each UAV on the highest terrain under its footprint
-        foot = np.array([[0, 0], [1, 1], [1, -1], [-1, 1], [-1, -1]]) * af.half_extents[0]
-        ground = np.array([height_at(self.terrain, xy[i] + foot).max() for i in range(n)])
-        starts = np.column_stack([xy, ground + af.half_extents[2] + 0.005])
-        self.swarm = Swarm(
-            self.terrain,
-            starts,
-            headings,
-            airframe=af,
-            limits=sc.tracker,
-            dt=self.control_dt / self.substeps,
-            avoidance=Avoidance(n, sc.tracker, sc.wifi.range_m, sc.wifi.loss, self.seed) if sc.tracker.avoidance else None,
+        starts, headings, ground = _starts(sc, self.terrain, af)
+        avoidance = Avoidance(n, sc.tracker, sc.wifi.range_m, sc.wifi.loss, self.seed) if sc.tracker.avoidance else None
+        dt = self.control_dt / self.substeps
+        self.swarm = Swarm(self.terrain, starts, headings, airframe=af, limits=sc.tracker, dt=dt, avoidance=avoidance)
+        self.takeoff_z = float(ground.max() + sc.takeoff_altitude_m)  # [m]
+        self.swarm.set_goals(slice(None), np.column_stack([starts[:, :2], np.full(n, self.takeoff_z)]), headings)
+        self.d_lim: float = d_lim  # [m]
+        self._parts(sc)
+        self.log = RunLog(out_dir)
+        self.tick_count = 0
+        self.events: list[Event] = []
+        self.last_events: list[Event] = []  # the events of the last tick
+        self._logged = 0  # events already written to metrics.csv
+        self.wall: dict[str, float] = defaultdict(float)  # wall time [s]: waiting_for_agents_s, physics_s
+        self.schedule = ControlSchedule(
+            n, self.substeps, int(round(sc.control_hz / sc.radio_hz)), self.seed, aligned=sc.control_phases == "aligned"
         )
-        self.takeoff_z = float(ground.max() + sc.takeoff_altitude_m)
-        self.swarm.set_goals(slice(None), np.column_stack([xy, np.full(n, self.takeoff_z)]), headings)
-        self.d_lim: float = d_lim
-        # the parts, in the order of a tick
+        # sensor sample → reference in effect, in physics steps (0: before the instant's own step)
+        self.latency_steps = int(round(sc.control_latency_s * self.substeps * sc.control_hz))
+        self.border = Border(Arena(sc.arena.polygon_m))
+        self.intake = Intake(
+            n, self.control_dt, sc.external_control, self.swarm, self.gate, self.failsafe, self.sensors, self.medium,
+            lambda: self.phase,
+        )  # fmt: skip
+        radio_slots = sc.sensing == "gnss"  # agents put their state on the radio, in their slots
+        self.uvdar_on = sc.sensing == "uvdar"
+        self.exchange = Exchange(
+            n,
+            self.substeps,
+            self.latency_steps,
+            self.schedule,
+            (radio_slots, radio_slots and sc.comms == "medium", self.uvdar_on),  # ... through the world's medium
+            (self.swarm, self.sensors, self.uvdar, self.medium, self.failsafe, self.intake),
+            lambda: self.phase,
+            (lambda ref: self.apply_reference(ref), lambda pkt: self.transmit(pkt)),
+        )
+
+    def _parts(self, sc: Scenario) -> None:
+        """The parts a tick runs, in its order (each seeded from the run's seed)."""
+        n = self.n
         self.phases = FlightPhases(self.takeoff_z, sc.hover_s, sc.takeoff_timeout_s, sc.duration_s)
         self.medium = Medium(n, sc.wifi, self.seed)
         self.sensors = OwnSensors(n, sc.gnss, sc.rangefinder, self.seed)
@@ -181,51 +202,6 @@ class WorldCore:
             self.takeoff_z + sc.failsafe.ceiling_above_takeoff_m,
             lambda xy: height_at(self.terrain, xy),
         )
-        self.log = RunLog(out_dir)
-        self.radio_slots = sc.sensing == "gnss"  # agents put their state on the radio, in their slots
-        self.radio_on = self.radio_slots and sc.comms == "medium"  # ... through the world's medium
-        self.uvdar_on = sc.sensing == "uvdar"
-        self.tick_count = 0
-        self.events: list[Event] = []
-        self.last_events: list[Event] = []  # the events of the last tick
-        self._logged = 0  # events already written to metrics.csv
-        self.silent_ticks = 0  # agent-ticks without a reference (lockstep)
-        self.wall: dict[str, float] = defaultdict(float)  # wall time [s]: waiting_for_agents_s, physics_s
-        self._waited = 0.0
-        self.schedule = ControlSchedule(
-            n, self.substeps, int(round(sc.control_hz / sc.radio_hz)), self.seed, aligned=sc.control_phases == "aligned"
-        )
-        # sensor sample → reference in effect, in physics steps (0: before the instant's own step)
-        self.latency_steps = int(round(sc.control_latency_s * self.substeps * sc.control_hz))
-        # lockstep: instants sent, not yet answered: (physics step their answers apply at, tick, agents, radio from)
-        self._pending: deque[tuple[int, int, list[int], set[int]]] = deque()
-        self._held: list[tuple[int, Reference | RadioPacket]] = []  # realtime: arrived, latency not yet passed
-        self._rx: list[list[bytes]] = [[] for _ in range(n)]  # delivered records (rx_row), not yet handed to the agent
-        self._heard = np.full((n, n), -np.inf)  # fix time of the newest packet i holds from j [s]
-        self.ages = AgeHistogram()  # the age of every neighbour's data at every control instant
-        self.arena = Arena(sc.arena.polygon_m)
-        self.arena_exit: list[int] = []
-        self.arena_exit_t: float | None = None  # when a UAV reached the border [s]
-        self.arena_exit_edge: int | None = None  # which edge (corner k → k+1) it reached
-        self.virtual = np.full(n, np.nan)  # the virtual heading each agent last moved along [rad]; NaN: none
-        # for the recorder: what the agents were told and asked, and who heard whom
-        self.believed = np.full((n, 3), np.nan)
-        self.reference = np.full((n, 3), np.nan)
-        self._links: list[tuple[int, int]] = []
-        # UAVs flown from outside (the ROS 2 bridge): their agents still run and answer, but
-        # the flight stack takes its reference from apply_command, at most once per control period
-        self.external = np.zeros(n, dtype=bool)
-        self.external[list(sc.external_control)] = True
-        self._commanded_t = np.full(n, -np.inf)  # sim time of each UAV's last command taken [s]
-        self.commands_applied = 0
-        self.commands_rejected: dict[str, int] = defaultdict(int)
-        # each agent's flocking instants, and those that failed: no reference taken by its next
-        # instant (silent, late), or the one taken refused by the gate (controller health)
-        self.flock_instants = np.zeros(n, dtype=np.int64)
-        self.missed_instants = np.zeros(n, dtype=np.int64)
-        self.refused_references = np.zeros(n, dtype=np.int64)
-        self._flock_tick = np.full(n, -1, dtype=np.int64)  # the tick of each agent's last flocking instant (-1: none)
-        self._heard_tick = np.full(n, -1, dtype=np.int64)  # the newest tick each agent's reference answered
 
     # -- time ---------------------------------------------------------------------------
 
@@ -242,18 +218,23 @@ class WorldCore:
     def done(self) -> bool:
         return self.phases.done(self.t)
 
+    @property
+    def reference(self) -> np.ndarray:
+        """(n, 3) the last reference each agent (or the outside) sent [m]; NaN: none yet."""
+        return self.intake.reference
+
     # -- one control tick -----------------------------------------------------------------
 
     def tick(self, link: AgentLink) -> dict:
         """One control tick through ``link``; returns the tick's metrics row."""
-        t, k, sw = self.t, self.tick_count, self.swarm
+        t, k, sw, ex = self.t, self.tick_count, self.swarm, self.exchange
         events = self.failsafe.observe_liveliness(t, link.alive())
         events += self.phases.advance(t, sw.state.position, sw.state.velocity, ~sw.crashed)
         events += self.faults.advance(t)
         events += self.failsafe.advance(t, self.phase, sw)
         self.events += events
         self.sensors.advance(k, self.control_dt)
-        self._links = []
+        ex.links = []
         t_tick = time.perf_counter()
         for step in range(self.substeps):
             g = k * self.substeps + step  # the physics step about to run, counted from t = 0
@@ -261,118 +242,33 @@ class WorldCore:
                 self.uvdar.frame(sw, self.sensors.error)  # a camera frame (10 Hz)
             due = self.schedule.due(step)
             if due:
-                self._control_instant(due, link, g)  # these agents sense and hear now, and start deciding
+                ex.instant(due, link, k, g)  # these agents sense and hear now, and start deciding
             if link.lockstep:
-                self._collect(link, g)  # what the agents decided control_latency_s ago takes effect
+                ex.collect(link, g)  # what the agents decided control_latency_s ago takes effect
             self._physics_step()
             if not link.lockstep:
-                self._take_arrivals(link, g + 1)
+                ex.take_arrivals(link, g + 1)
         self.tick_count += 1
         self._check_arena()
         if self.done:
-            self._collect(link, None)  # the last instants' answers: every frame sent is answered
+            ex.collect(link, None)  # the last instants' answers: every frame sent is answered
         row = self._record()
-        self.wall["physics_s"] += time.perf_counter() - t_tick - self._waited
-        self.wall["waiting_for_agents_s"] += self._waited
-        self._waited = 0.0
+        self.wall["physics_s"] += time.perf_counter() - t_tick - ex.waited
+        self.wall["waiting_for_agents_s"] += ex.waited
+        ex.waited = 0.0
         return row
 
     def _check_arena(self) -> None:
         """A flying UAV at or beyond the arena's border ends the run (while flocking)."""
-        if not self.arena.enabled or self.phase != Phase.FLOCK or self.phases.ended is not None:
+        if self.phase != Phase.FLOCK or self.phases.ended is not None:
             return
         sw = self.swarm
-        out = ~self.arena.inside(sw.state.position[:, :2]) & ~sw.crashed & ~sw.landed
-        if np.any(out):
-            who = [int(i) for i in np.nonzero(out)[0]]
-            self.arena_exit = who
-            self.arena_exit_t = round(self.t, 6)
-            self.arena_exit_edge = self.arena.nearest_edge(sw.state.position[who[0], :2])
+        who = self.border.check(self.t, sw.state.position, ~sw.crashed & ~sw.landed)
+        if who:
             self.phases.end("arena", self.t)
             self.events.append(
                 Event(self.t, EventKind.ARENA_BORDER, " and ".join(f"agent {i}" for i in who) + " reached the border")
             )
-
-    def _control_instant(self, due: list[int], link: AgentLink, g: int) -> None:
-        """The control instant of agents ``due``, before physics step ``g``: frames out; lockstep
-        collects their answers ``latency_steps`` later."""
-        k, sw = self.tick_count, self.swarm
-        t_now = sw.t
-        slots = [self.radio_slots and self.schedule.radio_slot(i, k) for i in due]
-        frames = self.sensors.read(
-            due, k, t_now, sw, [self.failsafe.phase_of(i, self.phase, bool(sw.crashed[i])) for i in due], slots
-        )
-        for f in frames:
-            self.believed[f.agent] = f.position if f.fix_valid else np.nan
-            self._count_instant(f)
-        radio = self._radio_for(due, t_now) if self.radio_on else None
-        link.send(frames, radio, self.uvdar.detections(due, k, t_now, sw) if self.uvdar_on else None)
-        if link.lockstep:
-            self._pending.append((g + self.latency_steps, k, due, {f.agent for f in frames if f.radio_slot and f.fix_valid}))
-
-    def _count_instant(self, f: SensorFrame) -> None:
-        """Count agent ``f.agent``'s flocking instant, and whether its last one went without a reference."""
-        i = f.agent
-        if self._flock_tick[i] >= 0 and self._heard_tick[i] < self._flock_tick[i]:
-            self.missed_instants[i] += 1
-        if f.phase == Phase.FLOCK and not self.external[i]:
-            self._flock_tick[i] = f.tick
-            self.flock_instants[i] += 1
-        else:
-            self._flock_tick[i] = -1
-
-    def _collect(self, link: AgentLink, g: int | None) -> None:
-        """lockstep: wait for the answers due before physics step ``g`` (``None``: all) and apply them."""
-        while self._pending and (g is None or self._pending[0][0] <= g):
-            _, k, due, radio_from = self._pending.popleft()
-            t0 = time.perf_counter()
-            refs, pkts, silent = link.replies(k, due, radio_from)
-            self._waited += time.perf_counter() - t0
-            self.silent_ticks += len(silent)
-            for pkt in sorted(pkts, key=lambda p: p.sender):
-                self.transmit(pkt)
-            for ref in sorted(refs, key=lambda r: r.sender):
-                self.apply_reference(ref)
-
-    def _radio_for(self, due: list[int], t_now: float) -> list[RadioDelivery]:
-        """What the radios of ``due`` received since their last instant (the medium delivers in sim time)."""
-        for receiver, recs in self.medium.deliver(t_now).items():
-            self._rx[receiver].extend(recs)
-        out = []
-        for i in due:
-            rx = rx_records(self._rx[i])
-            self._rx[i] = []
-            if len(rx):
-                np.maximum.at(self._heard[i], rx["sender"], rx["t"])
-                self._links += [(i, int(j)) for j in np.unique(rx["sender"])]
-            self.ages.add(t_now - np.delete(self._heard[i], i))
-            out.append(RadioDelivery(i, self.tick_count, t_now, rx))
-        return out
-
-    def _take_arrivals(self, link: AgentLink, g: int) -> None:
-        """realtime, after a physics step, before step ``g``: take what arrived whose latency has
-        passed (hold the rest), keep pace with the wall clock."""
-        refs, pkts = link.arrivals()
-        ready = [m for at, m in self._held if at <= g]
-        self._held = [(at, m) for at, m in self._held if at > g]
-        for msg in [*pkts, *refs]:
-            at = self._effect_step(msg)
-            if at <= g:
-                ready.append(msg)
-            else:
-                self._held.append((at, msg))
-        for msg in ready:
-            if isinstance(msg, Reference):
-                self.apply_reference(msg)
-            else:
-                self.transmit(msg)
-        link.pace(self.swarm.t)
-
-    def _effect_step(self, msg: Reference | RadioPacket) -> int:
-        """The physics step before which an agent's answer takes effect (its instant's step + the latency)."""
-        if not self.latency_steps or not 0 <= msg.sender < self.n:
-            return 0
-        return msg.tick * self.substeps + int(self.schedule.control_step[msg.sender]) + self.latency_steps
 
     def _physics_step(self) -> None:
         sw = self.swarm
@@ -384,71 +280,25 @@ class WorldCore:
             what = "each other" if crash.kind == "uav" else "the terrain"
             self.events.append(Event(crash.t, EventKind.CRASH, f"{who} hit {what}"))
 
-    # -- inputs -----------------------------------------------------------------------
+    # -- inputs (world/intake.py) ---------------------------------------------------------
 
     def apply_reference(self, ref: Reference) -> bool:
         """Take a flight-stack reference; True if the flight stack now flies to it."""
-        i = ref.sender
-        self.failsafe.heard_from(i, self.swarm.t)  # the agent is there, whatever it asks
-        self._heard_tick[i] = max(self._heard_tick[i], ref.tick)
-        if self.external[i]:  # flown from outside: the agent is heard, its reference neither taken nor shown
-            return False
-        self.reference[i] = ref.position  # what it asked for, taken or not (for the recorder)
-        self.virtual[i] = np.nan
-        if self.phase != Phase.FLOCK or self.swarm.crashed[i] or not self.failsafe.flown_by_agent(i) or self.sensors.outage[i]:
-            return False
-        target = self.gate.target(ref, self.sensors.error[i])
-        if target is None:
-            self.refused_references[i] += 1
-            return False
-        self.swarm.set_goals(i, target, ref.heading)
-        self.virtual[i] = ref.motion_heading
-        return True
+        return self.intake.apply_reference(ref)
 
     def apply_commands(self, refs: Iterable[Reference]) -> int:
-        """Take the commands from outside that arrived during one control period, in their
-        order of arrival: for each UAV the latest wins; each earlier one is dropped and counted
-        as ``superseded``. Returns how many were applied (:meth:`apply_command`)."""
-        latest: dict[int, Reference] = {}
-        for ref in refs:
-            if ref.sender in latest:
-                self.commands_rejected["superseded"] += 1
-            latest[ref.sender] = ref
-        return sum(self.apply_command(ref) for ref in latest.values())
+        """Take the commands from outside of one control period (:meth:`Intake.apply_commands`)."""
+        return self.intake.apply_commands(refs)
 
     def apply_command(self, ref: Reference) -> bool:
-        """Take a reference from outside the swarm (the ROS 2 bridge) for UAV ``ref.sender``,
-        world frame [m, rad]: only for ``external_control`` UAVs while they fly and flock,
-        at most one per control period, over the terrain; else dropped and counted by reason."""
-        i, sw = ref.sender, self.swarm
-        why = None
-        if not 0 <= i < self.n or not self.external[i]:
-            why = "not_external"
-        elif self.phase != Phase.FLOCK or sw.crashed[i] or sw.landed[i] or not self.failsafe.flown_by_agent(i):
-            why = "not_flown"
-        elif sw.t - self._commanded_t[i] < self.control_dt - 1e-9:
-            why = "rate"
-        else:
-            target = self.gate.target(ref, np.zeros(3))  # the truth's frame: no GNSS error to undo
-            if target is None:
-                why = "out_of_bounds"
-        if why is not None:
-            self.commands_rejected[why] += 1
-            return False
-        self._commanded_t[i] = sw.t
-        sw.set_goals(i, target, ref.heading)
-        self.reference[i] = ref.position
-        self.commands_applied += 1
-        return True
+        """Take a reference from outside the swarm for UAV ``ref.sender`` (:meth:`Intake.apply_command`)."""
+        return self.intake.apply_command(ref)
 
     def transmit(self, pkt: RadioPacket) -> None:
         """Put an agent's radio packet on the medium at the current sim time."""
-        self.medium.transmit(pkt.sender, rx_row(pkt), self.swarm.t, self.swarm.state.position)
+        self.intake.transmit(pkt)
 
-    # -- outputs ------------------------------------------------------------------------
-
-    def _control_labels(self) -> list[str]:
-        return ["crashed" if self.swarm.crashed[i] else str(c) for i, c in enumerate(self.failsafe.control)]
+    # -- outputs (world/outputs.py, world/summary.py) -------------------------------------
 
     def _record(self) -> dict:
         sw = self.swarm
@@ -461,7 +311,7 @@ class WorldCore:
         self.last_events = new
         # a virtual heading counts while the agent flies the UAV; otherwise the velocity's
         agent = np.array([c == Control.AGENT for c in self.failsafe.control])
-        virtual = np.where(agent, self.virtual, np.nan)
+        virtual = np.where(agent, self.intake.virtual, np.nan)
         return self.log.record(
             self.t,
             self.phase,
@@ -474,7 +324,7 @@ class WorldCore:
             int((~sw.crashed).sum()),
             self.d_lim,
             new,
-            self._control_labels(),
+            outputs.control_labels(sw, self.failsafe),
             virtual,
             self.control_dt,
         )
@@ -490,10 +340,10 @@ class WorldCore:
             position=st.position,
             heading=st.heading,
             flying=~sw.crashed & ~sw.landed,
-            control=self._control_labels(),
-            believed=self.believed,
-            reference=self.reference,
-            links=np.array(self._links, dtype=int).reshape(-1, 2),
+            control=outputs.control_labels(sw, self.failsafe),
+            believed=self.exchange.believed,
+            reference=self.intake.reference,
+            links=np.array(self.exchange.links, dtype=int).reshape(-1, 2),
             rays=rays,
             ray_observers=owners,
             metrics=metrics,
@@ -502,25 +352,11 @@ class WorldCore:
 
     def truth(self, metrics: dict) -> Truth:
         """Every UAV's true state after the tick just done (its metrics row ``metrics``)."""
-        sw = self.swarm
-        st = np.zeros(self.n, dtype=TRUTH_DTYPE)
-        st["position"] = sw.state.position
-        st["quaternion"] = sw.quaternion
-        st["velocity"] = sw.state.velocity
-        st["angular_velocity"] = sw.angular_velocity
-        st["flying"] = ~sw.crashed & ~sw.landed
-        order = float(metrics.get("order", math.nan))
-        return Truth(self.tick_count, self.t, order if math.isfinite(order) else math.nan, st)
+        return outputs.truth(self.swarm, self.tick_count, self.t, metrics)
 
     def final_frames(self) -> list[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""
-        st = self.swarm.state
-        return [
-            SensorFrame(
-                i, self.tick_count, self.t, Phase.DONE, tuple(st.position[i]), tuple(st.velocity[i]), float(st.heading[i]), 0.0
-            )
-            for i in range(self.n)
-        ]
+        return outputs.final_frames(self.swarm, self.tick_count, self.t)
 
     def summary(
         self,
@@ -543,7 +379,7 @@ class WorldCore:
 
     def flight(self) -> Flight:
         """What the world measured so far, for the summary."""
-        sw, uv = self.swarm, self.uvdar
+        sw, uv, ex = self.swarm, self.uvdar, self.exchange
         return Flight(
             t=self.t,
             ticks=self.tick_count,
@@ -553,23 +389,23 @@ class WorldCore:
             takeoff_end_t=self.phases.t_takeoff_end,
             acc=self.log.acc,
             d_lim=self.d_lim,
-            flock_instants=self.flock_instants.tolist(),
-            missed_instants=self.missed_instants.tolist(),
-            refused_references=self.refused_references.tolist(),
+            flock_instants=self.exchange.flock_instants.tolist(),
+            missed_instants=self.exchange.missed_instants.tolist(),
+            refused_references=self.intake.refused_references.tolist(),
             gate={"rejected": self.gate.rejected, "below_terrain": self.gate.below_terrain, "clamped": self.gate.clamped},
-            arena_exit_agents=self.arena_exit,
-            arena_exit_t=self.arena_exit_t,
-            arena_exit_edge=self.arena_exit_edge,
-            commands_applied=self.commands_applied,
-            commands_rejected=dict(self.commands_rejected),
+            arena_exit_agents=self.border.exit_agents,
+            arena_exit_t=self.border.exit_t,
+            arena_exit_edge=self.border.exit_edge,
+            commands_applied=self.intake.commands_applied,
+            commands_rejected=dict(self.intake.commands_rejected),
             avoidance_climbs=None if sw.avoidance is None else sw.avoidance.climbs,
             collisions=len(sw.crashes),
             crashed=ids_where(sw.crashed),
             landed=ids_where(sw.landed),
             control_final={str(i): str(c) for i, c in enumerate(self.failsafe.control)},
-            silent_ticks=self.silent_ticks,
+            silent_ticks=self.exchange.silent_ticks,
             radio=self.medium.stats(),
-            ages=(self.ages.mean(), self.ages.percentile(50), self.ages.percentile(90)),
+            ages=(ex.ages.mean(), ex.ages.percentile(50), ex.ages.percentile(90)),
             uvdar={
                 "detections": uv.seen,
                 "id_swaps": uv.swapped,
