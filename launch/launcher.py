@@ -41,12 +41,18 @@ from zswarm.launch.process_faults import Processes, ProcessFaults
 from zswarm.launch.processes import Child, ForkServer, die_with_parent, free_port, signal_group
 from zswarm.launch.readiness import STARTING_PER_CORE, Readiness
 from zswarm.provenance import provenance
+from zswarm.results import summary_text
+from zswarm.results.summary_text import climbs_text as climbs_text  # re-exported: the terminal's words
+from zswarm.results.summary_text import ended_line as ended_line
+from zswarm.results.summary_text import heading_law_text as heading_law_text
+from zswarm.results.summary_text import heading_order_line as heading_order_line
+from zswarm.results.summary_text import order_line as order_line
+from zswarm.results.summary_text import split_text as split_text
+from zswarm.results.summary_text import terminal_text
 from zswarm.world.metrics import METRIC_COLUMNS
 from zswarm.world.summary import build_summary
 from zswarm.world.verdict import (
     controller_health,
-    controller_warnings,
-    summary_warnings,
 )
 
 STOP_GRACE_S = 5.0
@@ -904,110 +910,19 @@ class _Progress:
 
 
 def format_summary(summary: records.Summary, out: Path) -> str:
-    s = msgspec.to_builtins(summary)
-
-    def f(v, nd=3):
-        return "n/a" if v is None else (f"{v:.{nd}f}" if isinstance(v, float) else str(v))
-
-    lines = [
-        "",
-        *controller_lines(s),
-        f"zswarm run summary  ({out})",
-        "-" * 60,
-        f"agents              {s['agents']}  ({s['sensing']}, {s['mode']}, {s['pace']}), seed {s['seed']}",
-        f"controller          {s.get('controller') or 'n/a'}{heading_law_text(s)}",
-        f"flight              {f(s.get('flight_time_s'), 1)} s flocking (at most {f(s['duration_s'], 1)}) after take-off and hover; {f(s.get('sim_time_s'), 1)} s simulated",
-        order_line(s),
-        f"verdict             {s.get('flocking_verdict') or 'n/a'}",
-        heading_order_line(s),
-        f"order (motion)      {f(s.get('order_steady_state_motion'), 4)}   over the headings the UAVs move along",
-        f"order (velocity)    {f(s.get('order_steady_state_velocity'), 4)}   over the directions of their velocities (heading below 5 cm/s)",
-        f"order (final)       {f(s.get('order_final_moving'), 4)}   psi of the velocities at the end",
-        f"subgroups (final)   {s['groups_final']}{split_text(s)}",
-        f"flock centre        moved {f(s.get('centre_displacement_m'), 1)} m, {f(s.get('centre_speed_mps'), 2)} m/s; {ended_line(s)}",
-        f"min pair distance   {f(s['min_pair_distance_m'], 2)} m",
-        f"min clearance       {f(s['min_terrain_clearance_m'], 2)} m above terrain",
-        f"collisions          {s['collisions']}   crashed agents: {s['crashed_agents'] or 'none'}{climbs_text(s)}",
-        f"radio               {s.get('radio_delivered', 0)} of {s.get('radio_sent', 0)} receptions delivered",
-        f"rejected messages   {s.get('rejected_messages', 0)}   silent agent-ticks: {s.get('silent_agent_ticks', 0)}",
-        f"wall time           {f(s['wall_time_s'], 1)} s   real-time factor {f(s['real_time_factor'], 2)}",
-        "-" * 60,
-        f"summary.json, metrics.csv, scenario.json and logs/ are in {out}",
-    ]
-    lines += warning_lines(s)
-    return "\n".join(lines)
-
-
-def split_text(s: dict) -> str:
-    """Whether the flock split, when it first did, and how far apart its groups ended against
-    the distance that links two UAVs into one group (absent when it never split)."""
-    t, gap, link = s.get("first_split_t_s"), s.get("group_gap_m"), s.get("group_link_m")
-    groups = s.get("groups_final") or 0
-    if t is None and gap is None:
-        return f"   (one group: each UAV within {link:.1f} m of another of it)" if groups == 1 and link else ""
-    text = f"   the flock split into {groups} groups" if groups > 1 else "   the flock split, and joined again"
-    text += "" if t is None else f", first at t={t:.1f} s"
-    if gap is not None:
-        text += f"; the nearest UAVs of two groups {gap:.1f} m apart"
-        text += "" if link is None else f" (one group: closer than {link:.1f} m)"
-    return text
-
-
-def climbs_text(s: dict) -> str:
-    """How often the MPC's collision avoidance lifted a UAV over another (absent when it was off)."""
-    n = s.get("avoidance_climbs")
-    return "" if n is None else f"; avoidance climbs: {n} (times the collision avoidance lifted a UAV over another)"
-
-
-def heading_law_text(s: dict) -> str:
-    """The heading law the controller flew, where it has one (flocking.heading_law)."""
-    law = s.get("heading_law")
-    return "" if not law else f"   heading law: {law}"
-
-
-def order_line(s: dict) -> str:
-    """The summary's headline line: ψ of the velocities (order_steady_state_moving), or why there is none."""
-    if s.get("order_valid") is False:
-        return f"order (flock)       n/a      {s.get('order_invalid_reason') or 'too few UAVs flying'}"
-    mu = s.get("order_steady_state_moving")
-    return (
-        f"order (flock)       {'n/a' if mu is None else f'{mu:.4f}'}   psi of the velocities, mean over the last "
-        f"{s.get('order_window_s', 100):g} s (a UAV under 5 cm/s counts as 0)"
-    )
-
-
-def heading_order_line(s: dict) -> str:
-    """ψ over the physical headings, labelled the start alignment when no heading turned
-    (decided from the flight: ``heading_held``, whatever the law is called)."""
-    mu = s.get("order_steady_state")
-    line = f"order (heading)     {'n/a' if mu is None else f'{mu:.4f}'}   over the physical headings"
-    if s.get("heading_held"):
-        start = s.get("order_start")
-        line += (
-            f": the start alignment (the headings ended {s.get('heading_turn_rms_deg', 0):.1f} deg RMS from their start"
-            + ("" if start is None else f"; {start:.4f} at the start")
-            + ")"
-        )
-    return line
-
-
-def ended_line(s: dict) -> str:
-    if s.get("ended_by") == "arena":
-        who = ", ".join(str(a) for a in s.get("arena_exit_agents") or [])
-        edge = s.get("arena_exit_edge")
-        return f"border reached at t={s.get('arena_exit_t_s')} s (agent {who}, edge {edge})"
-    return f"ended by {s.get('ended_by')}"
+    """The summary ``zswarm run`` prints (results/summary_text.py renders it, as report.md's)."""
+    return terminal_text(msgspec.to_builtins(summary), out)
 
 
 def warning_lines(s: dict) -> list[str]:
     """Lines that say what makes this run's numbers suspect (world/verdict.py's summary_warnings)."""
-    return summary_warnings(s)
+    return summary_text.warning_lines(s, controller=False)
 
 
 def controller_lines(s: dict) -> list[str]:
     """The summary's first line when the controller failed at any flocking instant
     (world/verdict.py's controller_warnings)."""
-    return controller_warnings(s)
+    return summary_text.warning_lines(s, run=False)
 
 
 def _term_then_kill(children: list[Child]) -> None:

@@ -27,9 +27,9 @@ import numpy as np
 from zswarm import records
 from zswarm.config import Scenario, ScenarioError, from_json
 from zswarm.palette import uav_colours_float
+from zswarm.results import summary_text
 from zswarm.results.reader import read_columns, read_summary, summary_dict
 from zswarm.world.runlog import rounded
-from zswarm.world.verdict import controller_warnings, summary_warnings
 
 #: The report's figures (PNG names; with ``--format svg|pdf`` only the extension changes).
 #: The first four are the original contract; add names, never rename them.
@@ -656,6 +656,29 @@ def _refusal_lines(run_dir: Path) -> list[str]:
     return [f"> {head} and was started again; {tail}." if r.crashed else f"> {head}; {tail}.", ""]
 
 
+def _state_lines(run: Run) -> list[str]:
+    """report.md's opening block quote when the run did not finish (no summary.json) or did
+    not complete; none when it did."""
+    m, sc = run.metrics, run.sc
+    if not run.finished:
+        reached = f"t = {m['t'][-1]:g} s of sim time, phase {m['phase'][-1]}" if m is not None else "no tick at all"
+        sources = [run.summary_source or "", "metrics.csv", "trajectory.csv" if run.traj is not None else "", "the logs"]
+        return [
+            f"> **This run did not finish**: there is no summary.json. This report comes from {', '.join(filter(None, sources))}."
+            f" The metrics end at {reached}; the run was to fly {sc.hover_s:g} s of hover and {sc.duration_s:g} s of"
+            " flocking. What the logs say is at the end.",
+            "",
+        ]
+    if run.summary is not None and run.summary.get("complete") is False:
+        detail = run.summary.get("ended_detail")
+        return [
+            f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`"
+            + (f" ({detail})." if detail else "."),
+            "",
+        ]
+    return []
+
+
 def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, ...] = ()) -> Path:
     """Write the figures (``fmt``: png, svg or pdf) and report.md into ``run_dir``; return report.md.
     ``notes``: lines (markdown) said at the top, under the run's state (``zswarm report --wait``: the world was lost)."""
@@ -664,7 +687,7 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
     if (run_dir / "seeds.csv").exists() and not (run_dir / "summary.json").exists():
         return _seeds_report(run_dir, fmt)
     run = read_run(run_dir)
-    m, tr, sc = run.metrics, run.traj, run.sc
+    m, sc = run.metrics, run.sc
     mu, window = _headline(run)
     plt = _plt()
     made: dict[str, str] = {}  # figure → its section title
@@ -676,27 +699,9 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
         if name not in made and (run_dir / name).exists():
             (run_dir / name).unlink()
 
-    lines = [f"# zswarm run {run_dir.name}", ""]
-    if not run.finished:
-        reached = f"t = {m['t'][-1]:g} s of sim time, phase {m['phase'][-1]}" if m is not None else "no tick at all"
-        sources = [run.summary_source or "", "metrics.csv", "trajectory.csv" if tr is not None else "", "the logs"]
-        lines += [
-            f"> **This run did not finish**: there is no summary.json. This report comes from {', '.join(filter(None, sources))}."
-            f" The metrics end at {reached}; the run was to fly {sc.hover_s:g} s of hover and {sc.duration_s:g} s of"
-            " flocking. What the logs say is at the end.",
-            "",
-        ]
-    elif run.summary is not None and run.summary.get("complete") is False:
-        detail = run.summary.get("ended_detail")
-        lines += [
-            f"> **This run did not complete**: it ended by `{run.summary.get('ended_by')}`"
-            + (f" ({detail})." if detail else "."),
-            "",
-        ]
-    lines += [line for note in notes for line in (f"> {note}", "")]
-    if run.summary is not None:  # what the terminal's summary warns of, said here too
-        said = controller_warnings(run.summary) + summary_warnings(run.summary)
-        lines += [line for w in said for line in (f"> **{w.split(':', 1)[0]}**:{w.split(':', 1)[1]}", "")]
+    lines = [f"# zswarm run {run_dir.name}", "", *_state_lines(run), *[line for note in notes for line in (f"> {note}", "")]]
+    if run.summary is not None:  # what the terminal's summary warns of, said here too (one renderer)
+        lines += summary_text.warning_lines(run.summary, "markdown")
     lines += _refusal_lines(run_dir)
     if sc.description.strip():
         lines += [sc.description.strip(), ""]
@@ -714,6 +719,8 @@ def write_report(run_dir: Path, fmt: str = "png", notes: list[str] | tuple[str, 
         "order_steady_state": f"order_steady_state (μ̄ over the physical headings{': the start alignment, no heading turned' if held else ''})",
     }
     lines += ["| metric | value |", "|---|---|", *[f"| {labels.get(k, k)} | {values.get(k)} |" for k in keys if k in values], ""]
+    if run.summary is not None:  # the terminal's summary, the same facts from the same renderer
+        lines += ["## Summary", "", *summary_text.summary_lines(run.summary, "markdown"), ""]
     link = "[{title}]({name})" if fmt == "pdf" else "![{title}]({name})"
     has_mu = mu is not None and np.isfinite(mu)
     captions = {

@@ -26,7 +26,6 @@ LONG_ALLOWED = {
     "compose/deploy.py:kube",  # split in branch i32-compose
     "launch/launcher.py:Launcher._run",  # split in branch i32-options
     # split in this branch (i32-rooms), in the commits that follow
-    "results/report.py:write_report",
     "world/node.py:run_world",
     "world/runlog.py:RunLog.record",
 }

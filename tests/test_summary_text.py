@@ -1,5 +1,7 @@
-"""The terminal summary's words (launch/launcher.py format_summary): what a split, the
+"""The terminal summary's words (results/summary_text.py, launch/launcher.py format_summary): what a split, the
 avoidance's climbs and the controller say, built from summary dicts (pure functions)."""
+
+from pathlib import Path
 
 from zswarm.launch.launcher import climbs_text, heading_law_text, split_text
 
@@ -22,3 +24,28 @@ def test_climbs_and_the_heading_law_are_explained_or_absent():
     assert climbs_text({"avoidance_climbs": None}) == ""
     assert "heading law: fixed" in heading_law_text({"heading_law": "fixed"})
     assert heading_law_text({"heading_law": None}) == ""
+
+
+def test_the_terminal_and_report_md_render_the_same_facts_from_one_renderer():
+    """results/summary_text.py: one row per fact, aligned text for the terminal, a markdown
+    table for report.md; the warnings the same in both."""
+    import msgspec
+
+    from zswarm.config import Scenario
+    from zswarm.launch.launcher import empty_summary, format_summary
+    from zswarm.results.summary_text import summary_lines, summary_rows, warning_lines
+
+    s = msgspec.to_builtins(empty_summary(Scenario().replace(agents=3)))
+    s |= {"pace": "realtime", "realtime_behind_s": 2.4, "real_time_factor": 0.93, "avoidance_climbs": 2}
+    rows = summary_rows(s)
+    text, md = summary_lines(s, "text"), summary_lines(s, "markdown")
+    assert len(text) == len(rows) == len(md) - 2 and md[:2] == ["| fact | value |", "|---|---|"]
+    for (label, value), t, m in zip(rows, text, md[2:], strict=True):
+        assert t.startswith(label) and t.endswith(value) and m == f"| {label} | {value} |"
+    assert "3  (gnss, 3d, realtime), seed 1" in dict(rows)["agents"]
+    assert "n/a      the run flew no tick" == dict(rows)["order (flock)"]
+    terminal = format_summary(msgspec.convert(s, type=type(empty_summary(Scenario()))), Path("runs/x"))
+    assert all(line in terminal.splitlines() for line in text)
+    said = warning_lines(s, "text")
+    assert said and said[-1] == terminal.splitlines()[-1]
+    assert warning_lines(s, "markdown")[0].startswith("> **warning**:") and warning_lines(s, "markdown")[1] == ""
