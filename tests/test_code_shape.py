@@ -25,9 +25,6 @@ LONG_ALLOWED = {
     "cli/main.py:run",  # split in branch i32-options
     "compose/deploy.py:kube",  # split in branch i32-compose
     "launch/launcher.py:Launcher._run",  # split in branch i32-options
-    # split in this branch (i32-rooms), in the commits that follow
-    "world/node.py:run_world",
-    "world/runlog.py:RunLog.record",
 }
 #: files whose broad excepts another branch owns (the merger empties this)
 BROAD_ALLOWED = {

@@ -358,152 +358,185 @@ def run_world(
 ) -> int:
     """Run the world of ``sc`` until done or ``stop``; write its record (the summary) to
     ``record_path`` (default: ``out_dir/summary.json``)."""
-    run = keys.check_run_id(sc.run_id)
-    n = sc.agents
-    lockstep = sc.pace == "lockstep"
+    keys.check_run_id(sc.run_id)
     sys.setswitchinterval(0.0005)  # let the zenoh callback threads in quickly (docs/design.md §7)
-    t_build = time.monotonic()
-    core = WorldCore(sc, out_dir)
-    log.info(
-        "world built in %.2f s: %d UAVs, terrain %d² at %.2f m",
-        time.monotonic() - t_build,
-        n,
-        core.terrain.size,
-        core.terrain.resolution,
-    )
-    inbox = _Inbox(n)
-    live = _Liveliness(n)
-    recorder = _recorder(sc, core, out_dir)
-    rc = EXIT_OK
-    wall = 0.0
-    t0: float | None = None  # when the flight started (every agent up)
-    ended_by: str | None = None  # set when the world ends the flight itself for a reason of its own (disk_full)
-    served = to_json(sc)
-    if record_path is None:
-        (out_dir / "logs").mkdir(parents=True, exist_ok=True)
-
-    def serve_scenario(query: zenoh.Query) -> None:
+    world = _World(sc, out_dir, stop, record_path)
+    with open_client(connect, listen) as session:
+        world.open(session)
         try:
-            query.reply(query.key_expr, served)
+            missing = world.fly()
+        finally:
+            world.finish()
+    if missing is not None:
+        return missing
+    log.info("done: %.1f s simulated in %.2f s wall", world.core.t, world.wall)
+    return world.rc
+
+
+class _World:
+    """One world process's flight (:func:`run_world`): the core, its Zenoh side, its records."""
+
+    def __init__(self, sc: Scenario, out_dir: Path, stop: threading.Event, record_path: Path | None):
+        self.sc, self.out_dir, self.stop, self.record_path = sc, out_dir, stop, record_path
+        self.run = sc.run_id
+        self.n = n = sc.agents
+        self.lockstep = sc.pace == "lockstep"
+        self.t_build = time.monotonic()
+        self.core = core = WorldCore(sc, out_dir)
+        log.info(
+            "world built in %.2f s: %d UAVs, terrain %d² at %.2f m",
+            time.monotonic() - self.t_build,
+            n,
+            core.terrain.size,
+            core.terrain.resolution,
+        )
+        self.inbox = _Inbox(n)
+        self.live = _Liveliness(n)
+        self.recorder = _recorder(sc, core, out_dir)
+        self.rc = EXIT_OK
+        self.wall = 0.0  # the flight's wall time [s]
+        self.t0: float | None = None  # when the flight started (every agent up)
+        self.ended_by: str | None = None  # set when the world ends the flight itself for a reason of its own (disk_full)
+        self.served = to_json(sc)
+        if record_path is None:
+            (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+
+    def _serve_scenario(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, self.served)
         except Exception as e:  # never raise into a zenoh callback
             log.warning("could not answer a scenario query: %r", e)
 
-    with open_client(connect, listen) as session:
+    def open(self, session: zenoh.Session) -> None:
+        """Declare the world's side on ``session``: the scenario, its token, the link, the inputs."""
+        sc, run = self.sc, self.run
         # agents started with only a run id and an endpoint ask for the scenario here
-        queryable = session.declare_queryable(keys.scenario(run), serve_scenario)
-        token = session.liveliness().declare_token(keys.alive(run, "world", 0))
-        beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
-        link = ZenohLink(
-            session, run, n, lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, inbox, live, stop, sc.terrain.extent_m
-        )
-
-        def summary_so_far(ending: str | None, wall_s: float | None = None) -> records.Summary:
-            """The world's record now; ``ending``: its ended_by (and then not complete), None: the core's."""
-            if wall_s is None:
-                wall_s = 0.0 if t0 is None else time.monotonic() - t0
-            summary = core.summary(
-                wall_s,
-                rejected_by_kind=dict(inbox.rejects.counts),
-                wall_breakdown=lockstep,
-                max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-            )
-            return msgspec.structs.replace(
-                summary,
-                **link.clock.stats(time.monotonic()),
-                realtime_behind_s=None if lockstep else round(link.max_behind_s, 3),
-                world_cpu_s=records.cpu_seconds(),
-                provenance=provenance(),
-                **({} if ending is None else {"ended_by": ending, "complete": False}),
-            )
-
+        self.queryable = session.declare_queryable(keys.scenario(run), self._serve_scenario)
+        self.token: zenoh.LivelinessToken | None = session.liveliness().declare_token(keys.alive(run, "world", 0))
+        self.beat = Heartbeat.from_env(lambda: bool(session.info.routers_zid())).__enter__()
+        self.link = ZenohLink(
+            session, run, self.n, self.lockstep, sc.lockstep.tick_timeout_s, sc.reference_deadline_s, self.inbox,
+            self.live, self.stop, sc.terrain.extent_m,
+        )  # fmt: skip
         # beside the launcher: its --record file; on its own, beside its log (summary.json is the final record)
-        periodic = _Record(record_path or out_dir / "logs" / "world.record.json", summary_so_far)
+        self.periodic = _Record(self.record_path or self.out_dir / "logs" / "world.record.json", self.summary_so_far)
         # the ground truth, for observers (the ROS 2 bridge): encoded only while one listens
-        truth_pub = session.declare_publisher(keys.truth(run))
-        commands = _Commands(inbox.rejects)
-        subs = [
-            session.declare_subscriber(keys.reference(run, "*"), inbox.on_reference),
-            session.declare_subscriber(keys.radio_tx(run, "*"), inbox.on_radio),
-            session.liveliness().declare_subscriber(keys.alive(run, "agent", "*"), live.on_sample, history=True),
+        self.truth_pub = session.declare_publisher(keys.truth(run))
+        self.commands = _Commands(self.inbox.rejects)
+        self.subs = [
+            session.declare_subscriber(keys.reference(run, "*"), self.inbox.on_reference),
+            session.declare_subscriber(keys.radio_tx(run, "*"), self.inbox.on_radio),
+            session.liveliness().declare_subscriber(keys.alive(run, "agent", "*"), self.live.on_sample, history=True),
         ]
         if sc.external_control:
-            subs.append(session.declare_subscriber(keys.command(run, "*"), commands.on_command))
+            self.subs.append(session.declare_subscriber(keys.command(run, "*"), self.commands.on_command))
+
+    def summary_so_far(self, ending: str | None, wall_s: float | None = None) -> records.Summary:
+        """The world's record now; ``ending``: its ended_by (and then not complete), None: the core's."""
+        if wall_s is None:
+            wall_s = 0.0 if self.t0 is None else time.monotonic() - self.t0
+        summary = self.core.summary(
+            wall_s,
+            rejected_by_kind=dict(self.inbox.rejects.counts),
+            wall_breakdown=self.lockstep,
+            max_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        )
+        return msgspec.structs.replace(
+            summary,
+            **self.link.clock.stats(time.monotonic()),
+            realtime_behind_s=None if self.lockstep else round(self.link.max_behind_s, 3),
+            world_cpu_s=records.cpu_seconds(),
+            provenance=provenance(),
+            **({} if ending is None else {"ended_by": ending, "complete": False}),
+        )
+
+    def fly(self) -> int | None:
+        """Wait for every agent, fly to the end (or ``stop``), send the last frames; the exit
+        code when the agents did not come up (None: they did)."""
+        n, core = self.n, self.core
+        deadline = time.monotonic() + self.sc.lockstep.startup_timeout_s
+        while len(self.live.snapshot()) < n and not self.stop.is_set():
+            if time.monotonic() > deadline:
+                missing = sorted(set(range(n)) - self.live.snapshot())
+                log.error("agents %s did not come up within the start-up timeout", missing)
+                return EXIT_AGENTS_MISSING
+            time.sleep(0.02)
+        log.info("all %d agents alive; starting (%s)", n, self.sc.pace)
+        self.t0 = t0 = time.monotonic()
+        self.link.start()
+        self.periodic.next = t0  # the first record at the first tick: a world killed at any point of its flight leaves one
+        provenance()  # computed once per process (git, library versions: ~25 ms): not in the first record's cost
         try:
-            deadline = time.monotonic() + sc.lockstep.startup_timeout_s
-            while len(live.snapshot()) < n and not stop.is_set():
-                if time.monotonic() > deadline:
-                    missing = sorted(set(range(n)) - live.snapshot())
-                    log.error("agents %s did not come up within the start-up timeout", missing)
-                    return EXIT_AGENTS_MISSING
-                time.sleep(0.02)
-            log.info("all %d agents alive; starting (%s)", n, sc.pace)
-            t0 = time.monotonic()
-            link.start()
-            periodic.next = t0  # the first record at the first tick: a world killed at any point of its flight leaves one
-            provenance()  # computed once per process (git, library versions: ~25 ms): not in the first record's cost
-            try:
-                while not core.done and not stop.is_set():
-                    core.apply_commands(commands.drain())  # the latest of each UAV's wins
-                    m = core.tick(link)
-                    if _matching(truth_pub):
-                        truth_pub.put(core.truth(m).encode())
-                    if recorder is not None:
-                        t_rec = time.perf_counter()
-                        recorder.tick(core.view(m))
-                        core.wall["recording_s"] += time.perf_counter() - t_rec  # the recorder's share of the loop
-                    if core.tick_count % 25 == 0:
-                        log.info(
-                            "t=%.1f s phase=%s order=%.3f groups=%d alive=%d",
-                            core.t, m["phase"], m["order"], m["groups"], m["alive"],
-                        )  # fmt: skip
-                    periodic.maybe()
-            except OSError as e:
-                if e.errno not in DISK_FULL:
-                    raise
-                # metrics.csv or trajectory.csv could not be written: flying on would leave
-                # a flight nobody can read back
-                ended_by = "disk_full"
-                log.error("the disk of %s is full (%s): the flight stops at t=%.1f s", out_dir, e.strerror, core.t)
-                rc = EXIT_ERROR
-            wall = time.monotonic() - t0
-            # the token goes first: an agent takes an end-of-run frame only once the world is
-            # gone (anybody on an open bus can send one: agent/admission.py)
+            self._loop()
+        except OSError as e:
+            if e.errno not in DISK_FULL:
+                raise
+            # metrics.csv or trajectory.csv could not be written: flying on would leave
+            # a flight nobody can read back
+            self.ended_by = "disk_full"
+            log.error("the disk of %s is full (%s): the flight stops at t=%.1f s", self.out_dir, e.strerror, core.t)
+            self.rc = EXIT_ERROR
+        self.wall = time.monotonic() - t0
+        # the token goes first: an agent takes an end-of-run frame only once the world is
+        # gone (anybody on an open bus can send one: agent/admission.py)
+        token, self.token = self.token, None
+        if token is not None:
             token.undeclare()
-            token = None
-            link.send_final(core.final_frames())
-            if stop.is_set():
-                log.warning("stopped at t=%.1f s", core.t)
-                rc = EXIT_ERROR
-        finally:
-            final = summary_so_far(ended_by, wall or None)  # (wall 0: it did not get to the end of its loop)
-            target = record_path or out_dir / "summary.json"
-            if periodic.path != target:  # on its own: the periodic record is not left saying in_flight
-                periodic.write(final, final=True)
-            if not periodic.write(final, target, final=True):
-                rc = EXIT_ERROR
-            if periodic.written:
-                log.info(
-                    "periodic records: %d written, %.1f ms each on average (%.3f %% of the wall time)",
-                    periodic.written,
-                    1e3 * periodic.cost_s / periodic.written,
-                    100 * periodic.cost_s / max(time.monotonic() - (t0 or t_build), 1e-9),
-                )
-            try:
-                core.close()
-            except OSError as e:  # the last rows of a full disk's metrics.csv: lost, and said so
-                log.error("could not close metrics.csv and trajectory.csv: %s", e.strerror or e)
+        self.link.send_final(core.final_frames())
+        if self.stop.is_set():
+            log.warning("stopped at t=%.1f s", core.t)
+            self.rc = EXIT_ERROR
+        return None
+
+    def _loop(self) -> None:
+        """The ticks: outside commands in, a tick, the truth and the recorder out, the periodic record."""
+        core, recorder = self.core, self.recorder
+        while not core.done and not self.stop.is_set():
+            core.apply_commands(self.commands.drain())  # the latest of each UAV's wins
+            m = core.tick(self.link)
+            if _matching(self.truth_pub):
+                self.truth_pub.put(core.truth(m).encode())
             if recorder is not None:
-                # stopped (SIGTERM, Ctrl-C): the launcher's grace is 5 s, too short to compact safely
-                recorder.close(compact_file=not stop.is_set())
-            beat.__exit__()
-            for s in subs:
-                s.undeclare()
-            truth_pub.undeclare()
-            if token is not None:
-                token.undeclare()
-            queryable.undeclare()
-    log.info("done: %.1f s simulated in %.2f s wall", core.t, wall)
-    return rc
+                t_rec = time.perf_counter()
+                recorder.tick(core.view(m))
+                core.wall["recording_s"] += time.perf_counter() - t_rec  # the recorder's share of the loop
+            if core.tick_count % 25 == 0:
+                log.info(
+                    "t=%.1f s phase=%s order=%.3f groups=%d alive=%d",
+                    core.t, m["phase"], m["order"], m["groups"], m["alive"],
+                )  # fmt: skip
+            self.periodic.maybe()
+
+    def finish(self) -> None:
+        """The final record (summary.json beside the launcher's record), then close everything."""
+        periodic = self.periodic
+        final = self.summary_so_far(self.ended_by, self.wall or None)  # (wall 0: it did not get to the end of its loop)
+        target = self.record_path or self.out_dir / "summary.json"
+        if periodic.path != target:  # on its own: the periodic record is not left saying in_flight
+            periodic.write(final, final=True)
+        if not periodic.write(final, target, final=True):
+            self.rc = EXIT_ERROR
+        if periodic.written:
+            log.info(
+                "periodic records: %d written, %.1f ms each on average (%.3f %% of the wall time)",
+                periodic.written,
+                1e3 * periodic.cost_s / periodic.written,
+                100 * periodic.cost_s / max(time.monotonic() - (self.t0 or self.t_build), 1e-9),
+            )
+        try:
+            self.core.close()
+        except OSError as e:  # the last rows of a full disk's metrics.csv: lost, and said so
+            log.error("could not close metrics.csv and trajectory.csv: %s", e.strerror or e)
+        if self.recorder is not None:
+            # stopped (SIGTERM, Ctrl-C): the launcher's grace is 5 s, too short to compact safely
+            self.recorder.close(compact_file=not self.stop.is_set())
+        self.beat.__exit__()
+        for s in self.subs:
+            s.undeclare()
+        self.truth_pub.undeclare()
+        if self.token is not None:
+            self.token.undeclare()
+        self.queryable.undeclare()
 
 
 def _matching(pub: zenoh.Publisher) -> bool:

@@ -51,6 +51,39 @@ class Aggregates:
     first_split_t: float | None = None  # the first split that lasted SPLIT_PERSIST_S [s sim time]
     last_positions: np.ndarray | None = None  # the flying UAVs' positions at the last flocking tick [m]
 
+    def add_flocking(
+        self, t: float, m: dict, position: np.ndarray, heading: np.ndarray, flying: np.ndarray, centre: tuple[float, float] | None
+    ) -> None:
+        """Take a flocking tick at ``t`` [s]: its metrics row ``m``, true positions (n, 3) [m]
+        and headings (n,) [rad], ``flying`` (n,) bool, the flock centre (x, y) [m] (None: none flying)."""
+        self.t.append(t)
+        self.order.append(m["order"])
+        self.order_motion.append(m["order_motion"])
+        self.order_velocity.append(m["order_velocity"])
+        self.order_moving.append(m["order_moving"])
+        if self.heading_start is None:
+            self.heading_start = np.array(heading, dtype=float)
+            self.order_start = m["order"]
+        turned = np.abs(wrap_angle(np.asarray(heading, dtype=float)[flying] - self.heading_start[flying]))
+        if turned.size:
+            self.heading_change_max = max(self.heading_change_max, float(turned.max()))
+            self.heading_turn_rms = math.sqrt(float(np.mean(turned * turned)))
+        if m["groups"] > 1:
+            if self.split_since is None:
+                self.split_since = t
+            if self.first_split_t is None and t - self.split_since >= SPLIT_PERSIST_S - 1e-9:
+                self.first_split_t = self.split_since
+        else:
+            self.split_since = None
+        self.last_positions = np.array(position[flying], dtype=float)
+        self.flying.append(m["flying"])
+        self.nn.append(m["mean_nn_distance"])
+        self.centre_speed.append(m["centre_speed"])
+        if centre is not None:
+            if self.centre_start is None:
+                self.centre_start = centre
+            self.centre_last = centre
+
     def window(self, t_end: float) -> np.ndarray:
         """Which flocking ticks μ̄'s window (the last 100 s) covers."""
         return np.asarray(self.t, dtype=float) >= t_end - STEADY_WINDOW_S - 1e-9
@@ -145,41 +178,19 @@ class RunLog:
             if m["alive"] > 0:
                 acc.min_clearance = min(acc.min_clearance, m["min_clearance"])
         if phase == Phase.FLOCK:
-            acc.t.append(t)
-            acc.order.append(m["order"])
-            acc.order_motion.append(m["order_motion"])
-            acc.order_velocity.append(m["order_velocity"])
-            acc.order_moving.append(m["order_moving"])
-            if acc.heading_start is None:
-                acc.heading_start = np.array(heading, dtype=float)
-                acc.order_start = m["order"]
-            turned = np.abs(wrap_angle(np.asarray(heading, dtype=float)[flying] - acc.heading_start[flying]))
-            if turned.size:
-                acc.heading_change_max = max(acc.heading_change_max, float(turned.max()))
-                acc.heading_turn_rms = math.sqrt(float(np.mean(turned * turned)))
-            if m["groups"] > 1:
-                if acc.split_since is None:
-                    acc.split_since = t
-                if acc.first_split_t is None and t - acc.split_since >= SPLIT_PERSIST_S - 1e-9:
-                    acc.first_split_t = acc.split_since
-            else:
-                acc.split_since = None
-            acc.last_positions = np.array(position[flying], dtype=float)
-            acc.flying.append(m["flying"])
-            acc.nn.append(m["mean_nn_distance"])
-            acc.centre_speed.append(m["centre_speed"])
-            if who:
-                if acc.centre_start is None:
-                    acc.centre_start = centre
-                acc.centre_last = centre
+            acc.add_flocking(t, m, position, heading, flying, centre if who else None)
         acc.last = m
+        self._write(t, m, position, heading, control)
+        return m
+
+    def _write(self, t: float, m: dict, position: np.ndarray, heading: np.ndarray, control: list[str]) -> None:
+        """The tick's metrics.csv row and its trajectory.csv rows (one per UAV) [s, m, rad]."""
         if self._csv is not None and self._traj is not None:
             self._csv.writerow(_fmt(m[c]) for c in METRIC_COLUMNS)
             for i in range(len(heading)):
                 p = position[i]
                 self._traj.writerow((f"{t:.3f}", i, f"{p[0]:.3f}", f"{p[1]:.3f}", f"{p[2]:.3f}", f"{heading[i]:.4f}", control[i]))
             self._files[1].flush()  # one write per tick, not a 64 kB block a SIGKILL would lose
-        return m
 
     def close(self) -> None:
         for f in self._files:
