@@ -11,13 +11,10 @@ liveliness token declared — and the probe is a shell test of the file's age
 
 from __future__ import annotations
 
-import logging
 import os
 import threading
 from collections.abc import Callable
 from pathlib import Path
-
-log = logging.getLogger("zswarm.heartbeat")
 
 #: environment variable naming the heartbeat file
 ENV = "ZSWARM_HEARTBEAT"
@@ -43,7 +40,6 @@ class Heartbeat:
         self.healthy = healthy
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.failed = 0  # beats that raised (the first is logged as a warning, the rest at debug)
 
     @classmethod
     def from_env(cls, healthy: Callable[[], bool] = lambda: True) -> Heartbeat:
@@ -56,10 +52,8 @@ class Heartbeat:
         try:
             if self.healthy():
                 self.path.touch()
-        except Exception as e:  # broad: an OSError from touch, or whatever ``healthy`` (a session's probe) raises
-            # counted and logged, never raised: a full disk or a closing session must not stop a flight
-            self.failed += 1
-            (log.warning if self.failed == 1 else log.debug)("heartbeat %s not touched: %r", self.path, e)
+        except Exception:
+            pass
 
     def _run(self) -> None:
         while not self._stop.wait(PERIOD_S):

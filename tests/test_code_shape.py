@@ -29,6 +29,7 @@ LONG_ALLOWED = {
 #: files whose broad excepts another branch owns (the merger empties this)
 BROAD_ALLOWED = {
     "agent/brain.py",  # split in branch i32-compose (its two count and log through Brain._failed)
+    "base/heartbeat.py",  # split in branch i32-compose (main has it already: a71931c says its errors once)
 }
 
 BROAD_NAMES = {"Exception", "BaseException"}
@@ -166,22 +167,3 @@ def test_the_length_check_counts_methods_and_nested_functions_from_their_def_lin
     p.write_text(p.read_text().replace("x0 = 0", "x0 = 0\n        x0 = -1"))
     assert long_functions(p) == {"m.py:C.m": 81}
     assert set(long_functions(p, limit=1)) == {"m.py:C.m", "m.py:g", "m.py:g.inner"}
-
-
-def test_a_heartbeat_that_cannot_be_written_counts_it_and_never_raises(tmp_path, caplog):
-    """One of the broad excepts made to speak: a beat that fails (a full disk, a session's
-    probe that raises) is counted and logged, and the flight goes on."""
-    from zswarm.heartbeat import Heartbeat
-
-    def probe() -> bool:
-        raise RuntimeError("session closed")
-
-    missing = Heartbeat(str(tmp_path / "no-such-folder" / "beat"))
-    missing.beat()
-    missing.beat()
-    assert missing.failed == 2 and "not touched" in caplog.text
-    probing = Heartbeat(str(tmp_path / "beat"), probe)
-    probing.beat()
-    assert probing.failed == 1 and not (tmp_path / "beat").exists()
-    Heartbeat(str(tmp_path / "beat")).beat()
-    assert (tmp_path / "beat").exists()
