@@ -28,8 +28,10 @@ LONG_ALLOWED = {
 }
 #: files whose broad excepts another branch owns (the merger empties this)
 BROAD_ALLOWED = {
-    "agent/brain.py",  # split in branch i32-compose (its two count and log through Brain._failed)
-    "base/heartbeat.py",  # split in branch i32-compose (main has it already: a71931c says its errors once)
+    # split in branch i32-compose, merged without touching these two: both count the controller's
+    # failure and log the first (Brain._failed); keep this entry until they carry a '# broad:' reason
+    "agent/brain.py",
+    "base/heartbeat.py",  # split in branch i32-compose (merged: a71931c says its errors once, which passes)
 }
 
 BROAD_NAMES = {"Exception", "BaseException"}
