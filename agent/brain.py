@@ -134,7 +134,7 @@ class Brain:
             if no_fix is not None and f.phase == Phase.FLOCK:
                 try:
                     no_fix(*self.observe_without_fix(f))
-                except Exception:
+                except Exception:  # broad: a user's law may raise anything; _failed counts and logs it
                     self._failed(f)
             # no GNSS fix: keep asking for the last reference (the world ignores it anyway)
             pos, heading = self.last_target or ((0.0, 0.0, 0.0), f.heading)
@@ -155,7 +155,7 @@ class Brain:
             target = cmd.finite()
             motion = getattr(cmd, "motion_heading", None)
             motion = float(motion) if motion is not None and math.isfinite(motion) else math.nan
-        except Exception:
+        except Exception:  # broad: a user's law may raise anything; _failed counts and logs it, the UAV holds
             self._failed(f)
             target, motion = (f.position, f.heading), math.nan
         self.last_target = target
