@@ -103,6 +103,7 @@ class Brain:
             sensing=sensing,
             mode=self.mode,
             dt=self.dt,
+            readings=f.readings,
         )
 
     def observe_without_fix(self, f: SensorFrame) -> tuple[Observation, float]:
@@ -123,7 +124,8 @@ class Brain:
                 neighbour_ages=np.zeros(0),
             )
             return obs, f.t
-        return self.observe(dataclasses.replace(f, position=last.position, velocity=last.velocity)), f.t - last.t
+        then = f.readings.replace(position=last.position, velocity=last.velocity)
+        return self.observe(dataclasses.replace(f, readings=then)), f.t - last.t
 
     def decide(self, f: SensorFrame) -> Reference:
         """The flight-stack reference for the frame's tick."""

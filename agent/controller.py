@@ -33,7 +33,7 @@ import importlib.util
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -74,6 +74,9 @@ class Observation:
       or its last detection (UVDAR).
     Context: ``sensing`` "gnss" or "uvdar"; ``mode`` "3d" or "2d"; ``dt`` [s] between
     control instants.
+    Every own-state reading of the sensor frame, by name (``zswarm.sensors.registry``: the
+    ones above and any other, such as ``baro_altitude`` [m]): ``readings`` (a mapping) and
+    :meth:`reading`.
     """
 
     agent: int
@@ -90,6 +93,16 @@ class Observation:
     sensing: str = "gnss"
     mode: str = "3d"
     dt: float = 0.2
+    readings: Mapping[str, Any] = field(default_factory=dict)
+
+    def reading(self, name: str) -> Any:
+        """The own-state reading ``name`` of the sensor frame (its unit and bounds: the
+        sensor's declaration in ``zswarm.sensors``): a float, or an array for a vector.
+        KeyError naming the readings there are if there is none of that name."""
+        if name not in self.readings:
+            raise KeyError(f"no reading {name!r}: this observation has {sorted(self.readings)}")
+        v = self.readings[name]
+        return np.array(v, dtype=float) if isinstance(v, tuple) else v
 
     def neighbours_world(self) -> np.ndarray:
         """``neighbours`` rotated back into world axes (m, 3) [m], still relative to the UAV."""

@@ -33,6 +33,7 @@ from zswarm.agent.controller import ControllerError
 from zswarm.agent.costs import InstantCosts
 from zswarm.config import Scenario, ScenarioError, for_run, from_json
 from zswarm.heartbeat import Heartbeat
+from zswarm.sensors import registry
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     RX_DTYPE,
@@ -43,7 +44,6 @@ from zswarm.wire.messages import (
     decode_delivery,
     decode_detections,
     decode_radio,
-    decode_sensors,
 )
 from zswarm.wire.rejects import Rejects
 from zswarm.wire.session import Endpoints, endpoint_list, open_client
@@ -247,7 +247,7 @@ def run_agent(
 
         # what the world sends this agent, by the last part(s) of the key
         inputs = {
-            keys.sensors(run, agent_id): ("sensors", decode_sensors),
+            keys.sensors(run, agent_id): ("sensors", registry.decode_frame),
             keys.radio_rx(run, agent_id): ("radio", decode_delivery),
             keys.uvdar(run, agent_id): ("uvdar", decode_detections),
         }

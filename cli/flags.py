@@ -199,8 +199,12 @@ class Sources:
             check_replaced(self.base, self.over)
         except ScenarioError as e:
             raise ScenarioError(f"{self.file}: {e}", e.key) from None
+        from zswarm.sensors import registry  # numpy: not on the path of `zswarm --help`
+
         try:
-            return resolve(self.tables(**extra))
+            sc = resolve(self.tables(**extra))
+            registry.check(sc)  # [sensors.NAME]: the registry's sensors and their settings
+            return sc
         except ScenarioError as e:
             raise ScenarioError(self._where(e)) from None
 

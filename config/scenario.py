@@ -160,6 +160,12 @@ class Scenario(_Section, frozen=True, kw_only=True):
     wind: WindParams = field(default_factory=WindParams)
     wifi: WifiParams = field(default_factory=WifiParams)
     uvdar: UvdarParams = field(default_factory=UvdarParams)
+    sensors: Annotated[
+        dict[str, dict[str, Any]],
+        Meta(
+            description="settings of the sensors in zswarm.sensors.registry that have no section above: one [sensors.NAME] table each, checked by the sensor's own settings (e.g. [sensors.barometer])"
+        ),
+    ] = field(default_factory=dict)
     lockstep: LockstepParams = field(default_factory=LockstepParams)
     failsafe: FailsafeParams = field(default_factory=FailsafeParams)
     faults: Annotated[tuple[Fault, ...], Meta(description="scripted faults ([[faults]] tables)")] = ()

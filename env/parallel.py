@@ -76,6 +76,7 @@ from zswarm.config import Kill, Respawn, Scenario
 from zswarm.env import spaces
 from zswarm.env.remote import ENV_ROLE
 from zswarm.env.rewards import RewardState, flocking_reward
+from zswarm.sensors import registry
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     Detections,
@@ -87,7 +88,6 @@ from zswarm.wire.messages import (
     SensorFrame,
     Truth,
     decode_policy_observation,
-    decode_sensors,
     decode_truth,
 )
 from zswarm.world.core import WorldCore
@@ -454,7 +454,7 @@ class _Processes:
 
     def _on_frame(self, sample) -> None:
         def put():
-            f = decode_sensors(sample.payload.to_bytes())
+            f = registry.decode_frame(sample.payload.to_bytes())
             if 0 <= f.agent < self.n:
                 self.frames[f.tick][f.agent] = f
 

@@ -1,6 +1,6 @@
 """What a policy sees and does, as flat arrays: pure functions, numpy in, numpy out.
 
-Observation of one UAV (``float32``, length ``OWN + K·PER_NEIGHBOUR``), from the
+Observation of one UAV (``float32``, length ``OWN + K·PER_NEIGHBOUR + readings_size()``), from the
 :class:`~zswarm.agent.controller.Observation` its controller would get at the same instant,
 in the UAV's own **heading frame** (x forward along its heading, y to its left, z up), as the
 paper's law sees its neighbours: nothing in it is a world position, and every entry is
@@ -19,7 +19,14 @@ slice                 size   what                                               
 8 + 8k + 3 : + 6      3      neighbour k's velocity [m/s], heading frame (0: unknown)   ±``speed``
 8 + 8k + 6            1      age of what it knows of neighbour k [s]                    0 … ``age``
 8 + 8k + 7            1      mask: 1 for a neighbour, 0 for padding                     0 … 1
+8 + 8K : …            r      the other sensors' own readings (:func:`extra_readings`),  declared
+                             in the registry's order, flattened: ``baro_altitude`` [m]  bounds
 ====================  =====  =========================================================  ===============
+
+The last part follows the sensor registry (``zswarm.sensors.registry``): every own-state
+reading of the sensor frame that the fixed part above does not carry (position, velocity,
+heading, height above ground), clipped to the bounds its sensor declares; a sensor added
+to the registry adds its entries here (0, or its bound nearest 0, if an observation lacks it).
 
 Neighbours are the K nearest the UAV knows of, nearest first; the rest is zeros. A vector
 longer than its bound (a neighbour farther than ``range``, say) is scaled down onto the
@@ -50,6 +57,8 @@ import numpy as np
 from zswarm.agent.controller import Command, Observation
 from zswarm.config import Scenario
 from zswarm.geometry import heading_to_world
+from zswarm.sensors import registry
+from zswarm.wire.readings import Reading
 
 OWN = 8
 PER_NEIGHBOUR = 8
@@ -79,8 +88,22 @@ def observation_bounds(sc: Scenario) -> ObservationBounds:
     return ObservationBounds(float(speed), float(sc.rangefinder.max_range), float(reach), AGE_MAX_S)
 
 
+#: the own-state readings the fixed part of the vector carries already
+IN_FIXED_PART = frozenset({"position", "velocity", "heading", "height_above_ground"})
+
+
+def extra_readings() -> tuple[Reading, ...]:
+    """The own-state readings of the registry's sensors at the end of the vector, in order."""
+    return tuple(r for r in registry.layout().readings if r.name not in IN_FIXED_PART)
+
+
+def readings_size() -> int:
+    """How many entries :func:`extra_readings` take."""
+    return sum(r.size for r in extra_readings())
+
+
 def observation_size(k: int) -> int:
-    return OWN + PER_NEIGHBOUR * k
+    return OWN + PER_NEIGHBOUR * k + readings_size()
 
 
 def observation_box(k: int, bounds: ObservationBounds) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +112,10 @@ def observation_box(k: int, bounds: ObservationBounds) -> tuple[np.ndarray, np.n
     own_hi = [bounds.speed] * 3 + [1.0, 1.0, bounds.height, 1.0, bounds.age]
     nb_lo = [-bounds.range] * 3 + [-bounds.speed] * 3 + [0.0, 0.0]
     nb_hi = [bounds.range] * 3 + [bounds.speed] * 3 + [bounds.age, 1.0]
-    return np.array(own_lo + nb_lo * k, dtype=np.float32), np.array(own_hi + nb_hi * k, dtype=np.float32)
+    extra = extra_readings()
+    r_lo = [r.low for r in extra for _ in range(r.size)]
+    r_hi = [r.high for r in extra for _ in range(r.size)]
+    return np.array(own_lo + nb_lo * k + r_lo, dtype=np.float32), np.array(own_hi + nb_hi * k + r_hi, dtype=np.float32)
 
 
 def _finite(x: float, default: float = 0.0) -> float:
@@ -104,7 +130,7 @@ def flatten(obs: Observation, k: int, bounds: ObservationBounds | None = None, f
     ``bounds`` (default :class:`ObservationBounds`). ``fix_age_s``: None with a fix; in an
     outage, the age of the last fix that ``obs`` was built on [s]."""
     b = bounds or _DEFAULT_BOUNDS
-    out = np.zeros(OWN + PER_NEIGHBOUR * k, dtype=np.float32)
+    out = np.zeros(observation_size(k), dtype=np.float32)
     # rotations by −heading, as zswarm.geometry.world_to_heading (C-library cos and sin)
     c, s = math.cos(obs.heading), math.sin(obs.heading)
     vx, vy, vz = (_finite(float(x)) for x in obs.velocity)
@@ -114,6 +140,7 @@ def flatten(obs: Observation, k: int, bounds: ObservationBounds | None = None, f
     hag = _finite(float(obs.height_above_ground), b.height)
     age = 0.0 if fix_age_s is None else min(max(_finite(float(fix_age_s), b.age), 0.0), b.age)
     out[:OWN] = (own[0] * scale, own[1] * scale, own[2] * scale, c, s, min(max(hag, 0.0), b.height), fix_age_s is None, age)
+    _readings(obs, out[OWN + PER_NEIGHBOUR * k :])
     rel = np.asarray(obs.neighbours, dtype=float).reshape(-1, 3)
     if not (len(rel) and k):
         return out
@@ -140,6 +167,16 @@ def flatten(obs: Observation, k: int, bounds: ObservationBounds | None = None, f
         blocks *= np.where(over, lim / np.where(over, big3, 1.0), 1.0)[:, :, None]
     out[OWN : OWN + PER_NEIGHBOUR * m] = rows.ravel()
     return out
+
+
+def _readings(obs: Observation, out: np.ndarray) -> None:
+    """The :func:`extra_readings` of ``obs`` into ``out``, each within its declared bounds."""
+    at = 0
+    for r in extra_readings():
+        v = np.asarray(obs.readings.get(r.name, 0.0), dtype=float).reshape(-1)
+        v = np.nan_to_num(v, nan=min(max(0.0, r.low), r.high), posinf=r.high, neginf=r.low)
+        out[at : at + r.size] = np.clip(v, r.low, r.high)
+        at += r.size
 
 
 def action_limits(sc: Scenario) -> np.ndarray:

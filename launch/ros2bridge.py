@@ -59,8 +59,9 @@ import zenoh
 from zswarm.config import Scenario
 from zswarm.ros2 import messages as msgs
 from zswarm.ros2 import rmw
+from zswarm.sensors import registry
 from zswarm.wire import keys
-from zswarm.wire.messages import Reference, decode_reference, decode_sensors, decode_truth
+from zswarm.wire.messages import Reference, decode_reference, decode_truth
 from zswarm.wire.session import Endpoints, endpoint_list, open_client
 
 log = logging.getLogger("zswarm.ros2")
@@ -369,7 +370,7 @@ class Bridge:
                 self._count("order")
 
     def on_sensors(self, sample: zenoh.Sample) -> None:
-        f = decode_sensors(sample.payload.to_bytes())
+        f = registry.decode_frame(sample.payload.to_bytes())
         if not 0 <= f.agent < self.n or not f.fix_valid:
             return
         with self._lock:

@@ -14,6 +14,9 @@ standard deviation σ, correlation time τ. It is split (docs/design.md §5) int
 Vertical errors are ``vertical_ratio`` times the horizontal ones (VDOP > HDOP). The
 heading gets white noise of ``heading_sigma_deg``. Units: m, s, degrees as named.
 Everything is seeded.
+
+:class:`GnssSensor` is its registry entry: the fix (position, velocity) and the heading in
+the sensor frame.
 """
 
 from __future__ import annotations
@@ -23,8 +26,12 @@ import math
 import numpy as np
 
 from zswarm.config import GnssParams
+from zswarm.geometry import wrap_angle
+from zswarm.sensors.sensor import GroundTruth, Sensor
+from zswarm.wire.messages import MAX_ABS_POSITION_M, MAX_ABS_VELOCITY
+from zswarm.wire.readings import Reading
 
-__all__ = ["GnssParams", "Gnss", "ou_step"]
+__all__ = ["GnssParams", "Gnss", "GnssSensor", "ou_step"]
 
 
 def ou_step(x: np.ndarray, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
@@ -59,3 +66,35 @@ class Gnss:
     def heading_noise(self, m: int | None = None) -> np.ndarray:
         """Heading errors [rad] for one fix of ``m`` receivers (default: all n)."""
         return np.radians(self.p.heading_sigma_deg) * self.rng.standard_normal(self.independent.shape[0] if m is None else m)
+
+
+class GnssSensor(Sensor):
+    """The GNSS receiver as the sensor frame carries it: the fix it holds (refreshed each
+    control tick, 5 Hz) and a fresh heading. ``jump`` (n, 3) [m]: a fault's offset of the
+    fix (the world's ``gnss_jump``); ``error``: the error of the fix held now."""
+
+    name = "gnss"
+    section = "gnss"
+    stream = 0x6E55
+    readings = (
+        Reading("position", "m", -MAX_ABS_POSITION_M, MAX_ABS_POSITION_M, (3,), what="own GNSS fix, world frame"),
+        Reading("velocity", "m/s", -MAX_ABS_VELOCITY, MAX_ABS_VELOCITY, (3,), what="own velocity, world frame"),
+        Reading("heading", "rad", -1.0e3, 1.0e3, what="heading, 0 = east, counter-clockwise"),
+    )
+
+    def __init__(self, n: int, params: GnssParams, seed: int):
+        super().__init__(n, params, seed)
+        self.gnss = Gnss(n, params, seed)  # its own generator, on this stream
+        self.error = self.gnss.error  # (n, 3) [m]: fix = truth + error
+        self.jump = np.zeros((n, 3))  # fault: fix offset [m]
+
+    def advance(self, tick: int, dt: float) -> None:
+        """The receivers' errors at control tick ``tick``: they refresh every ``dt`` [s] (5 Hz, robotsim)."""
+        self.error = (self.gnss.step(dt) if tick > 0 else self.gnss.error) + self.jump
+
+    def read(self, idx: np.ndarray, truth: GroundTruth) -> dict[str, np.ndarray]:
+        return {
+            "position": truth.position + self.error[idx],
+            "velocity": truth.velocity,
+            "heading": wrap_angle(truth.heading + self.gnss.heading_noise(len(idx))),
+        }

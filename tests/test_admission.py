@@ -4,7 +4,8 @@ import numpy as np
 
 from zswarm.agent.admission import FrameGuard, time_fits_tick
 from zswarm.agent.perception import NeighbourTable
-from zswarm.wire.messages import RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame
+from zswarm.sensors.registry import frame
+from zswarm.wire.messages import RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference
 from zswarm.world.admission import ANSWER_WINDOW_TICKS, AnswerGuard
 
 DT = 0.2
@@ -38,7 +39,7 @@ def test_the_world_admits_one_answer_per_frame_sent_and_says_why_it_refuses_the_
 
 
 def _frame(k, phase=Phase.FLOCK, agent=0, x=0.0):
-    return SensorFrame(agent, k, k * DT + 0.04, phase, (x, 0.0, 5.0), (0.0, 0.0, 0.0), 0.0, 3.0)
+    return frame(agent, k, k * DT + 0.04, phase, position=(x, 0.0, 5.0), heading=0.0, height_above_ground=3.0)
 
 
 def test_time_fits_its_tick():
@@ -52,7 +53,7 @@ def test_an_agent_takes_frames_in_order_and_refuses_replays_stale_and_far_ahead_
     assert g.frame(_frame(5), 0.1) == "replay"  # the same frame again
     assert g.frame(_frame(5, x=1.0), 0.1) == "replay"  # another for the same tick
     assert g.frame(_frame(4), 0.1) == "stale"
-    assert g.frame(SensorFrame(0, 6, 100.0, Phase.FLOCK, (0.0, 0.0, 5.0), (0.0,) * 3, 0.0, 3.0), 0.1) == "time"
+    assert g.frame(frame(0, 6, 100.0, Phase.FLOCK, position=(0.0, 0.0, 5.0), height_above_ground=3.0), 0.1) == "time"
     assert g.frame(_frame(6, x=1e4), 0.1) == "position"
     assert g.frame(_frame(10_000), 0.1) == "tick"
     assert g.frame(_frame(6), 0.2) is None  # the real next one: the far-ahead one did not re-base

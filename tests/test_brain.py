@@ -6,7 +6,8 @@ import pytest
 from zswarm.agent.brain import Brain
 from zswarm.agent.flocking import ProximalFlocking
 from zswarm.config import FlockingParams
-from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RX_DTYPE, Phase, SensorFrame
+from zswarm.sensors import registry
+from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RX_DTYPE, Phase
 
 P = FlockingParams()
 
@@ -17,7 +18,9 @@ def brain_of(agent, mode, uvdar_filter="kalman"):
 
 
 def frame(tick, t, phase=Phase.FLOCK, pos=(0.0, 0.0, 5.0), heading=0.0, hag=5.0, flags=FIX_VALID):
-    return SensorFrame(0, tick, t, phase, pos, (0.0, 0.0, 0.0), heading, hag, flags)
+    return registry.frame(
+        0, tick, t, phase, flags, position=pos, velocity=(0.0, 0.0, 0.0), heading=heading, height_above_ground=hag
+    )
 
 
 def rx(sender, t, pos, height=0.0):

@@ -14,11 +14,14 @@ from zswarm.agent.controller import Command, Controller, ControllerError, Observ
 from zswarm.agent.flocking import ProximalFlocking
 from zswarm.config import Scenario, ScenarioError, decode
 from zswarm.launch.inprocess import run_inprocess
-from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase, SensorFrame
+from zswarm.sensors import registry
+from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase
 
 
 def frame(tick, t, phase=Phase.FLOCK, pos=(0.0, 0.0, 5.0), heading=0.0):
-    return SensorFrame(0, tick, t, phase, pos, (0.5, 0.0, 0.0), heading, 5.0, FIX_VALID)
+    return registry.frame(
+        0, tick, t, phase, FIX_VALID, position=pos, velocity=(0.5, 0.0, 0.0), heading=heading, height_above_ground=5.0
+    )
 
 
 class Boom(Controller):

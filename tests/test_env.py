@@ -51,14 +51,14 @@ def _obs(position=(1.0, 2.0, 3.0), heading=0.0, neighbours=((4.0, 0.0, 0.0), (-1
 
 def test_flat_observation_layout_is_relative_and_bounded():
     v = spaces.flatten(_obs(heading=np.pi / 2), k=3)
-    assert v.dtype == np.float32 and v.shape == (spaces.observation_size(3),) == (8 + 8 * 3,)
+    assert v.dtype == np.float32 and v.shape == (spaces.observation_size(3),) == (8 + 8 * 3 + spaces.readings_size(),)
     # own velocity east, the UAV heading north: to its right (−y of the heading frame); no world position anywhere
     assert np.allclose(v[:8], [0, -0.5, 0, 0, 1, 2.5, 1, 0], atol=1e-7)
     first, second, pad = v[8:16], v[16:24], v[24:32]
     assert np.allclose(first, [-1, 1, 0, 0, 0, 0, 0.3, 1])  # the nearest first; unknown velocity (UVDAR) as 0
     assert np.allclose(second, [4, 0, 0, 0, 0, 0, 0.3, 1])
     assert not pad.any()
-    assert spaces.flatten(_obs(), k=1)[8:16][-1] == 1 and spaces.flatten(_obs(), k=0).shape == (8,)
+    assert spaces.flatten(_obs(), k=1)[8:16][-1] == 1 and spaces.flatten(_obs(), k=0).shape == (8 + spaces.readings_size(),)
     # the same observation anywhere in the world: the same vector
     assert np.array_equal(spaces.flatten(_obs(position=(900.0, -400.0, 30.0)), 2), spaces.flatten(_obs(), 2))
     # out of bounds: scaled onto the box, direction kept; the vector is inside the space's box
@@ -88,7 +88,7 @@ def test_flatten_matches_the_geometry_module():
         v = spaces.flatten(o, 4)
         assert np.array_equal(v[0:3], world_to_heading(vel.reshape(1, 3), heading)[0].astype(np.float32))
         order = np.argsort((o.neighbours**2).sum(axis=1), kind="stable")
-        rows = v[8:].reshape(4, 8)
+        rows = v[8 : 8 + 32].reshape(4, 8)
         assert np.array_equal(rows[:, 3:6], world_to_heading(nb_vel[order], heading).astype(np.float32))
 
 
@@ -97,7 +97,8 @@ def test_a_brain_shows_a_no_fix_controller_its_last_fix_during_an_outage():
     built on the last fix and its age; its answer is not flown; one without it is not asked."""
     from zswarm.agent.brain import Brain
     from zswarm.agent.controller import Command, Controller
-    from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase, SensorFrame
+    from zswarm.sensors import registry
+    from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase
 
     class Seen(Controller):
         def __init__(self):
@@ -113,7 +114,10 @@ def test_a_brain_shows_a_no_fix_controller_its_last_fix_during_an_outage():
             raise RuntimeError("its answer does not matter")
 
     def frame(tick, pos, flags=FIX_VALID, vel=(0.5, 0.0, 0.0)):
-        return SensorFrame(0, tick, tick * 0.2, Phase.FLOCK, pos, vel if flags else (0.0, 0.0, 0.0), 0.3, 4.0, flags)
+        v = vel if flags else (0.0, 0.0, 0.0)
+        return registry.frame(
+            0, tick, tick * 0.2, Phase.FLOCK, flags, position=pos, velocity=v, heading=0.3, height_above_ground=4.0
+        )
 
     law = Seen()
     b = Brain(0, law, "3d")
@@ -208,7 +212,7 @@ def test_actions_fly_the_uavs_and_close_leaves_nothing():
     episode ends (truncated) with the run; close() leaves no world thread."""
     env = SwarmParallelEnv(_scenario(n=2, duration=6.0), in_process=True, neighbours=2, max_steps=20)
     obs, _ = env.reset(seed=4)
-    assert set(obs) == {"uav0", "uav1"} and obs["uav0"].shape == (8 + 16,)
+    assert set(obs) == {"uav0", "uav1"} and obs["uav0"].shape == (8 + 16 + spaces.readings_size(),)
     x0 = env.state().reshape(-1, 6)[:, 0].copy()
     for _ in range(20):
         heading = {a: float(np.arctan2(o[4], o[3])) for a, o in obs.items()}

@@ -151,6 +151,7 @@ def _hostile_payloads(rng, make, own: int, other: int):
 def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
     import zenoh
 
+    from zswarm.sensors.registry import frame
     from zswarm.wire import keys
     from zswarm.wire.messages import (
         DET_DTYPE,
@@ -160,7 +161,6 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
         RadioDelivery,
         RadioPacket,
         Reference,
-        SensorFrame,
     )
     from zswarm.wire.session import open_client
 
@@ -204,7 +204,7 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
                     expected[who] += len(payloads)
 
             def sensors(k, x):
-                return SensorFrame(k, 1, 1.0, Phase.FLOCK, (x, 2.0, 5.0), (0.0, 0.0, 0.0), 0.0, 5.0).encode()
+                return frame(k, 1, 1.0, Phase.FLOCK, position=(x, 2.0, 5.0), height_above_ground=5.0).encode()
 
             def delivery(k, x):
                 rx = np.zeros(1, RX_DTYPE)

@@ -5,6 +5,7 @@ nothing ends or silences an agent, and what is accepted is never counted as reje
 One real-time run (module fixture) carries the attacks that once killed the world or an
 agent, each aimed at its own agent; a lockstep run and a flood run have their own."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -32,15 +33,15 @@ class _Snoop:
     """The newest sensor frame the world sent each agent (what an attacker on the bus sees)."""
 
     def __init__(self, session, run: str):
+        from zswarm.sensors.registry import decode_frame
         from zswarm.wire import keys
-        from zswarm.wire.messages import decode_sensors
 
         self.latest: dict = {}
         self.frames: dict[int, list] = {i: [] for i in range(N)}
         self.lock = threading.Lock()
 
         def on(sample):
-            f = decode_sensors(sample.payload.to_bytes())
+            f = decode_frame(sample.payload.to_bytes())
             with self.lock:
                 self.latest[f.agent] = f
                 self.frames[f.agent].append(sample.payload.to_bytes())
@@ -60,7 +61,7 @@ def attacked(tmp_path_factory):
     import zenoh
 
     from zswarm.wire import keys
-    from zswarm.wire.messages import RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference, SensorFrame, decode_reference
+    from zswarm.wire.messages import FIX_VALID, RX_DTYPE, Phase, RadioDelivery, RadioPacket, Reference, decode_reference
     from zswarm.wire.session import open_client
 
     out = tmp_path_factory.mktemp("attacked")
@@ -89,14 +90,16 @@ def attacked(tmp_path_factory):
 
             # 2. an end-of-run frame to agent 3, with the tick and time of its newest real one
             f = snoop.frame(3)
-            done = SensorFrame(3, f.tick + 1, (f.tick + 1) * 0.2, Phase.DONE, f.position, f.velocity, f.heading, 0.0)
+            done = dataclasses.replace(f, agent=3, tick=f.tick + 1, t=(f.tick + 1) * 0.2, phase=Phase.DONE, flags=FIX_VALID)
             put(keys.sensors(run, 3), [done.encode()], "done")
 
             # 3. agent 2: a frame of tick 4·10⁹ (its time cannot be that tick's), and one far
             #    ahead with a matching time
             f = snoop.frame(2)
-            huge = SensorFrame(2, 4_000_000_000, f.t, Phase.FLOCK, f.position, f.velocity, f.heading, 3.0)
-            ahead = SensorFrame(2, f.tick + 10**4, (f.tick + 10**4) * 0.2, Phase.FLOCK, f.position, f.velocity, f.heading, 3.0)
+            huge = dataclasses.replace(f, agent=2, tick=4_000_000_000, phase=Phase.FLOCK, flags=FIX_VALID)
+            ahead = dataclasses.replace(
+                f, agent=2, tick=f.tick + 10**4, t=(f.tick + 10**4) * 0.2, phase=Phase.FLOCK, flags=FIX_VALID
+            )
             put(keys.sensors(run, 2), [huge.encode()], "tick_huge")
             put(keys.sensors(run, 2), [ahead.encode()], "tick_ahead")
 
@@ -117,9 +120,9 @@ def attacked(tmp_path_factory):
             below = [0]
 
             def answer_below(sample):
-                from zswarm.wire.messages import decode_sensors
+                from zswarm.sensors.registry import decode_frame
 
-                fr = decode_sensors(sample.payload.to_bytes())
+                fr = decode_frame(sample.payload.to_bytes())
                 if fr.phase == Phase.FLOCK:
                     ref = Reference(4, fr.tick, fr.t, (fr.position[0], fr.position[1], -5.0), 0.0)
                     session.put(keys.reference(run, 4), ref.encode())

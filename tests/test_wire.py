@@ -6,6 +6,7 @@ import struct
 import numpy as np
 import pytest
 
+from zswarm.sensors import registry
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     DET_DTYPE,
@@ -17,12 +18,10 @@ from zswarm.wire.messages import (
     RadioDelivery,
     RadioPacket,
     Reference,
-    SensorFrame,
     decode_delivery,
     decode_detections,
     decode_radio,
     decode_reference,
-    decode_sensors,
 )
 
 
@@ -38,12 +37,12 @@ def _frame(**kw):
         height_above_ground=4.2,
     )
     base.update(kw)
-    return SensorFrame(**base)
+    return registry.frame(**base)
 
 
 def test_round_trips():
     f = _frame()
-    assert decode_sensors(f.encode()) == f
+    assert registry.decode_frame(f.encode()) == f
     r = Reference(2, 9, 1.8, (1.0, -2.0, 5.5), -3.0, 0.25)
     assert decode_reference(r.encode()) == r
     none = decode_reference(Reference(2, 9, 1.8, (1.0, -2.0, 5.5), -3.0).encode())
@@ -70,18 +69,18 @@ def test_round_trips():
 )
 def test_sensors_reject_malformed(buf):
     with pytest.raises(DecodeError):
-        decode_sensors(buf)
+        registry.decode_frame(buf)
 
 
 def test_reject_wrong_version_nan_and_huge():
     good = bytearray(_frame().encode())
     good[2] = SCHEMA_VERSION + 1
     with pytest.raises(DecodeError, match="version"):
-        decode_sensors(bytes(good))
+        registry.decode_frame(bytes(good))
     with pytest.raises(DecodeError):
-        decode_sensors(_frame(position=(math.nan, 0.0, 0.0)).encode())
+        registry.decode_frame(_frame(position=(math.nan, 0.0, 0.0)).encode())
     with pytest.raises(DecodeError):
-        decode_sensors(_frame(height_above_ground=math.inf).encode())
+        registry.decode_frame(_frame(height_above_ground=math.inf).encode())
     with pytest.raises(DecodeError):
         decode_reference(Reference(1, 1, 0.0, (1e9, 0, 0), 0).encode())
     with pytest.raises(DecodeError):
@@ -105,7 +104,7 @@ def test_random_bytes_never_raise_anything_but_decode_error():
         buf = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
         if rng.random() < 0.5:  # keep a valid header, scramble the rest
             buf = good[:20] + buf
-        for decode in (decode_sensors, decode_reference, decode_radio, decode_delivery):
+        for decode in (registry.decode_frame, decode_reference, decode_radio, decode_delivery):
             try:
                 decode(buf)
             except DecodeError:

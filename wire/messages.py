@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 4
+from zswarm.wire.readings import Layout, Readings
+
+SCHEMA_VERSION = 5
 MAGIC = b"ZS"
 
 _HEADER = struct.Struct("<2sBBiId")
@@ -181,7 +183,7 @@ def decode_reference(buf: bytes) -> Reference:
 
 # --- sensor frame: what the world tells one agent about itself -------------------------
 
-_SENS_BODY = struct.Struct("<BB3d3ddd")  # phase, flags, position, velocity, heading, height
+_SENS_HEAD = struct.Struct("<BB")  # phase, flags; then one record of the readings' Layout
 
 #: SensorFrame.flags bit: the GNSS fix is valid (clear during a GNSS outage)
 FIX_VALID = 1
@@ -193,20 +195,38 @@ RADIO_SLOT = 2
 class SensorFrame:
     """One control tick's own sensor data for agent ``agent`` (the addressee).
 
-    phase: :class:`Phase`; position [m] and velocity [m/s]: own GNSS fix, world frame;
-    heading [rad]; height_above_ground [m]: downward rangefinder; flags: :data:`FIX_VALID`
-    (without it, position and velocity carry no information), :data:`RADIO_SLOT` (transmit now).
+    phase: :class:`Phase`; readings: one record of every own-state reading the registered
+    sensors declare (:class:`~zswarm.wire.readings.Readings`, by name; the registry is
+    ``zswarm.sensors.registry``); flags: :data:`FIX_VALID` (without it, position and
+    velocity carry no information), :data:`RADIO_SLOT` (transmit now).
+
+    The built-in sensors' readings are also attributes: position [m] and velocity [m/s]
+    (own GNSS fix, world frame), heading [rad], height_above_ground [m] (downward
+    rangefinder).
     """
 
     agent: int
     tick: int
     t: float
     phase: Phase
-    position: tuple[float, float, float]
-    velocity: tuple[float, float, float]
-    heading: float
-    height_above_ground: float
+    readings: Readings
     flags: int = FIX_VALID
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return self.readings["position"]
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        return self.readings["velocity"]
+
+    @property
+    def heading(self) -> float:
+        return self.readings["heading"]
+
+    @property
+    def height_above_ground(self) -> float:
+        return self.readings["height_above_ground"]
 
     @property
     def fix_valid(self) -> bool:
@@ -217,28 +237,31 @@ class SensorFrame:
         return bool(self.flags & RADIO_SLOT)
 
     def encode(self) -> bytes:
-        return _header(Kind.SENSORS, self.agent, self.tick, self.t) + _SENS_BODY.pack(
-            int(self.phase), int(self.flags), *self.position, *self.velocity, self.heading, self.height_above_ground
+        return (
+            _header(Kind.SENSORS, self.agent, self.tick, self.t)
+            + _SENS_HEAD.pack(int(self.phase), int(self.flags))
+            + self.readings.raw
         )
 
 
-def decode_sensors(buf: bytes) -> SensorFrame:
+def decode_sensors(buf: bytes, layout: Layout) -> SensorFrame:
+    """The frame in ``buf``, its readings a record of ``layout`` (the registry's:
+    ``zswarm.sensors.registry.LAYOUT``, or ``registry.decode_frame``), each reading checked
+    against its declared bounds."""
     buf = bytes(buf)
     agent, tick, t = _check_header(buf, Kind.SENSORS)
-    if len(buf) != _HEADER.size + _SENS_BODY.size:
+    if len(buf) != _HEADER.size + _SENS_HEAD.size + layout.itemsize:
         raise DecodeError(f"sensor frame of {len(buf)} bytes")
-    v = _SENS_BODY.unpack_from(buf, _HEADER.size)
-    phase, flags, v = v[0], v[1], v[2:]
+    phase, flags = _SENS_HEAD.unpack_from(buf, _HEADER.size)
     if phase not in Phase._value2member_map_:
         raise DecodeError(f"unknown phase {phase}")
     if flags & ~(FIX_VALID | RADIO_SLOT):
         raise DecodeError(f"unknown flags {flags:#x}")
-    _check_vec("position", v[0:3], MAX_ABS_POSITION_M)
-    _check_vec("velocity", v[3:6], MAX_ABS_VELOCITY)
-    _check_vec("heading", v[6], 1.0e3)
-    if not math.isfinite(v[7]) or v[7] < 0.0:
-        raise DecodeError("height above ground not finite or negative")
-    return SensorFrame(agent, tick, t, Phase(phase), tuple(v[0:3]), tuple(v[3:6]), v[6], v[7], flags)
+    try:
+        readings = layout.unpack(buf[_HEADER.size + _SENS_HEAD.size :])
+    except ValueError as e:
+        raise DecodeError(str(e)) from None
+    return SensorFrame(agent, tick, t, Phase(phase), readings, flags)
 
 
 # --- radio delivery: what one agent's radio received ------------------------------------

@@ -177,7 +177,7 @@ class WorldCore:
         # the parts, in the order of a tick
         self.phases = FlightPhases(self.takeoff_z, sc.hover_s, sc.takeoff_timeout_s, sc.duration_s)
         self.medium = Medium(n, sc.wifi, self.seed)
-        self.sensors = OwnSensors(n, sc.gnss, sc.rangefinder, self.seed)
+        self.sensors = OwnSensors(sc)
         self.uvdar = UvdarSensing(n, sc.uvdar, self.seed, self.substeps, self.control_dt)
         self.wind = Wind(sc.wind, self.seed)
         self.gust = np.zeros(3)  # fault: extra wind [m/s]
@@ -523,13 +523,7 @@ class WorldCore:
 
     def final_frames(self) -> list[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""
-        st = self.swarm.state
-        return [
-            SensorFrame(
-                i, self.tick_count, self.t, Phase.DONE, tuple(st.position[i]), tuple(st.velocity[i]), float(st.heading[i]), 0.0
-            )
-            for i in range(self.n)
-        ]
+        return self.sensors.done_frames(self.tick_count, self.t, self.swarm)
 
     def summary(
         self,

@@ -1,8 +1,9 @@
 """The world's sensor suite: what each UAV's own sensors report, from ground truth.
 
-* :class:`OwnSensors` — the GNSS fix (5 Hz, with the models of :mod:`zswarm.sensors.gnss`
-  and the GNSS faults) and the downward rangefinder, one :class:`SensorFrame` per agent
-  and control tick;
+* :class:`OwnSensors` — runs the sensors of the registry (:mod:`zswarm.sensors.registry`:
+  the GNSS fix, 5 Hz, with the models of :mod:`zswarm.sensors.gnss` and the GNSS faults;
+  the downward rangefinder; the barometer), one :class:`SensorFrame` per agent and control
+  tick, its readings one record of the registry's layout;
 * :class:`UvdarSensing` — the UVDAR pipeline: 10 Hz camera frames (geometry, occlusion
   by ray casts, noise), the per-observer tracker, and each agent's tracks in its heading
   frame as :class:`Detections`.
@@ -15,60 +16,67 @@ from __future__ import annotations
 
 import numpy as np
 
-from zswarm.config import GnssParams, RangefinderParams, UvdarParams
-from zswarm.geometry import atan2, matmul, matvec, world_to_heading, wrap_angle, yaw_matrix
-from zswarm.sensors import rangefinder, uvdar
-from zswarm.sensors.gnss import Gnss
+from zswarm.config import Scenario, UvdarParams
+from zswarm.geometry import atan2, matmul, matvec, world_to_heading, yaw_matrix
+from zswarm.sensors import registry, uvdar
+from zswarm.sensors.gnss import GnssSensor
+from zswarm.sensors.sensor import GroundTruth
 from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RADIO_SLOT, Detections, Phase, SensorFrame
 from zswarm.world.swarm import Swarm
 
 
 class OwnSensors:
-    """GNSS fix + rangefinder for ``n`` UAVs; ``error`` is the error of the fix they hold now."""
+    """The registry's sensors for ``n`` UAVs (GNSS fix, rangefinder, barometer, …);
+    ``error`` is the error of the GNSS fix they hold now; ``outage`` and ``jump`` are the
+    GNSS faults' (no valid fix; the fix's offset [m])."""
 
-    def __init__(self, n: int, gnss: GnssParams, rf: RangefinderParams, seed: int):
-        self.n = n
-        self.gnss = Gnss(n, gnss, seed)
-        self.rf = rf
-        self._rf_rng = np.random.default_rng([seed, 0x4A6E])
-        self.error = self.gnss.error  # (n, 3) [m]: fix = truth + error
+    def __init__(self, sc: Scenario):
+        n = self.n = sc.agents
+        self.models = registry.build(sc)  # each seeded from sc.seed on its own stream
+        self.layout = registry.layout()
+        self.gnss_sensor = next(m for m in self.models if isinstance(m, GnssSensor))
+        self.gnss = self.gnss_sensor.gnss
         self.outage = np.zeros(n, dtype=bool)  # fault: no valid fix
-        self.jump = np.zeros((n, 3))  # fault: fix offset [m]
+        self.jump = self.gnss_sensor.jump  # fault: fix offset [m]
+
+    @property
+    def error(self) -> np.ndarray:
+        """(n, 3) [m]: fix = truth + error."""
+        return self.gnss_sensor.error
 
     def advance(self, tick: int, dt: float) -> None:
-        """The receivers' errors at control tick ``tick``: they refresh every ``dt`` [s] (5 Hz, robotsim)."""
-        self.error = (self.gnss.step(dt) if tick > 0 else self.gnss.error) + self.jump
+        """Control tick ``tick`` starts (``dt`` [s] after the last): the sensors move on (the
+        GNSS receivers' errors refresh, 5 Hz as robotsim's)."""
+        for m in self.models:
+            m.advance(tick, dt)
 
     def read(
         self, agents: list[int], tick: int, t: float, swarm: Swarm, phases: list[Phase], slots: list[bool]
     ) -> list[SensorFrame]:
         """The frames of ``agents`` at their control instant (sim time ``t`` [s]): the fix they
-        hold, a fresh heading and rangefinder reading; ``slots``: whose radio slot it is."""
+        hold, a fresh heading, rangefinder and barometer reading; ``slots``: whose radio slot it is."""
         idx = np.asarray(agents, dtype=int)
         st = swarm.state
-        pos = st.position[idx] + self.error[idx]
-        heading = wrap_angle(st.heading[idx] + self.gnss.heading_noise(len(idx)))
-        true_range = swarm.scene.rangefinder(st.position[idx], self.rf.max_range)
-        hag = rangefinder.measure(true_range, self.rf, self._rf_rng)
-        frames = []
-        zero = (0.0, 0.0, 0.0)
-        for k, i in enumerate(agents):
-            ok = not self.outage[i]
-            flags = (FIX_VALID if ok else 0) | (RADIO_SLOT if slots[k] else 0)
-            frames.append(
-                SensorFrame(
-                    i,
-                    tick,
-                    t,
-                    phases[k],
-                    tuple(pos[k]) if ok else zero,
-                    tuple(st.velocity[i]) if ok else zero,
-                    float(heading[k]),
-                    float(hag[k]),
-                    flags,
-                )
-            )
-        return frames
+        pos = st.position[idx]
+        truth = GroundTruth(pos, st.velocity[idx], st.heading[idx], lambda max_range: swarm.scene.rangefinder(pos, max_range))
+        rec = self.layout.records(len(idx))
+        for m in self.models:
+            for name, v in m.read(idx, truth).items():
+                rec[name] = v
+        lost = self.outage[idx]
+        rec["position"][lost] = 0.0  # no fix: position and velocity carry no information
+        rec["velocity"][lost] = 0.0
+        return [
+            SensorFrame(i, tick, t, phases[k], r, (0 if lost[k] else FIX_VALID) | (RADIO_SLOT if slots[k] else 0))
+            for k, (i, r) in enumerate(zip(agents, self.layout.rows(rec)))
+        ]
+
+    def done_frames(self, tick: int, t: float, swarm: Swarm) -> list[SensorFrame]:
+        """The end-of-run frame of every agent (phase DONE, the true state): they may exit."""
+        st = swarm.state
+        rec = self.layout.records(self.n)
+        rec["position"], rec["velocity"], rec["heading"] = st.position, st.velocity, st.heading
+        return [SensorFrame(i, tick, t, Phase.DONE, r) for i, r in enumerate(self.layout.rows(rec))]
 
 
 class UvdarSensing:
