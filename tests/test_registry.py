@@ -281,3 +281,15 @@ def test_a_flight_is_the_same_bits_with_and_without_the_barometer(tmp_path, monk
 def test_msgspec_sections_of_sensors_are_strict():
     with pytest.raises(msgspec.ValidationError):
         msgspec.convert({"noise_m": math.inf}, Barometer.Params, strict=True)
+
+
+def test_a_layout_with_other_dtypes_packs_reads_and_checks_by_name():
+    lay = Layout([Reading("count", "1", 0, 10, dtype="<u2", what="a count"), Reading("v", "m", -1, 1, (2,), "<f4", what="v")])
+    r = lay.pack({"count": 7, "v": (0.5, -0.25)})
+    assert dict(r) == {"count": 7, "v": (0.5, -0.25)} and lay.unpack(r.raw) == r
+    assert lay.check(lay.pack({"count": 11}).raw) == "count out of range"
+    assert lay.check(lay.pack({"v": (np.nan, 0.0)}).raw) == "v not finite"
+    with pytest.raises(KeyError, match="no such reading"):
+        lay.pack({"x": 1})
+    with pytest.raises(ValueError, match="declared twice"):
+        Layout([Reading("a", "m", 0, 1), Reading("a", "m", 0, 1)])

@@ -16,6 +16,7 @@ passes it. Both ends of a run build it from the same registry.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -73,6 +74,18 @@ class Layout:
         self.dtype = np.dtype([(r.name, r.dtype, r.shape) for r in own])
         self.itemsize = self.dtype.itemsize
         self._by_name = {r.name: r for r in own}
+        # every reading float64 (the usual case): one struct unpack decodes and checks a record
+        self._struct = (
+            struct.Struct("<" + "d" * sum(r.size for r in own))
+            if all(np.dtype(r.dtype) == np.dtype("<f8") for r in own)
+            else None
+        )
+        self._lo = [r.low for r in own for _ in range(r.size)]
+        self._hi = [r.high for r in own for _ in range(r.size)]
+        at, self._slices = 0, []
+        for r in own:
+            self._slices.append((r.name, at, at + r.size, bool(r.shape)))
+            at += r.size
 
     def __getitem__(self, name: str) -> Reading:
         return self._by_name[name]
@@ -108,12 +121,26 @@ class Layout:
         declared bounds), or None."""
         if len(raw) != self.itemsize:
             return f"readings of {len(raw)} bytes, expected {self.itemsize}"
+        if self._struct is not None and all(lo <= x <= hi for x, lo, hi in zip(self._struct.unpack(raw), self._lo, self._hi)):
+            return None  # NaN fails every comparison
         rec = np.frombuffer(raw, dtype=self.dtype, count=1)
         for r in self.readings:
             v = rec[r.name].astype(float, copy=False)
             if not bool(((v >= r.low) & (v <= r.high)).all()):  # NaN fails both
                 return f"{r.name} not finite" if not np.isfinite(v).all() else f"{r.name} out of range"
         return None
+
+    def values(self, raw: bytes) -> dict[str, Any]:
+        """The record ``raw`` by name: a scalar as a float, a vector as a tuple of floats."""
+        if self._struct is not None:
+            v = self._struct.unpack(raw)
+            return {name: (v[a:b] if vec else v[a]) for name, a, b, vec in self._slices}
+        rec = np.frombuffer(raw, dtype=self.dtype, count=1)
+        out = {}
+        for r in self.readings:
+            x = rec[r.name][0]
+            out[r.name] = tuple(x.reshape(-1).tolist()) if x.ndim else x.item()
+        return out
 
     def unpack(self, raw: bytes) -> Readings:
         """The record ``raw`` as :class:`Readings`; ValueError (what is wrong) unless it fits."""
@@ -127,11 +154,12 @@ class Readings(Mapping[str, Any]):
     """One record of a :class:`Layout`, immutable and hashable, read by name: a scalar as a
     float, a vector as a tuple of floats (as the frame's own attributes always were)."""
 
-    __slots__ = ("layout", "raw")
+    __slots__ = ("_values", "layout", "raw")
 
     def __init__(self, layout: Layout, raw: bytes):
         self.layout = layout
         self.raw = bytes(raw)
+        self._values: dict[str, Any] | None = None
 
     @property
     def record(self) -> np.ndarray:
@@ -139,10 +167,11 @@ class Readings(Mapping[str, Any]):
         return np.frombuffer(self.raw, dtype=self.layout.dtype, count=1)
 
     def __getitem__(self, name: str) -> Any:
-        if name not in self.layout.names:
+        if self._values is None:
+            self._values = self.layout.values(self.raw)
+        if name not in self._values:
             raise KeyError(f"no reading {name!r}: the frame has {list(self.layout.names)}")
-        v = self.record[name][0]
-        return tuple(v.reshape(-1).tolist()) if v.ndim else v.item()
+        return self._values[name]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.layout.names)
