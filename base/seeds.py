@@ -13,7 +13,8 @@ from __future__ import annotations
 
 START = 1  # world/core.py start_layout: the start grid's jitter and the headings
 GNSS = 0x6E55  # sensors/gnss.py: the receivers' OU errors and heading noise
-RANGEFINDER = 0x4A6E  # world/sensing.py OwnSensors: the rangefinder's noise
+RANGEFINDER = 0x4A6E  # sensors/rangefinder.py: the rangefinder's noise
+BAROMETER = 0xBA20  # sensors/barometer.py: the barometer's white noise and slow error
 UVDAR = 0x0FDA  # world/sensing.py UvdarSensing: the measurements' noise
 UVDAR_ID_SWAP = 0x5AA9  # world/sensing.py UvdarSensing: which measurements carry another's ID
 UVDAR_PHANTOM = 0xFA15  # world/sensing.py UvdarSensing: phantom detections

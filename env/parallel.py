@@ -78,6 +78,7 @@ from zswarm.env.remote import ENV_ROLE
 from zswarm.env.rewards import RewardState, flocking_reward
 from zswarm.launch.options import RunOptions
 from zswarm.results.reader import read_scenario
+from zswarm.sensors import registry
 from zswarm.wire import keys
 from zswarm.wire.messages import (
     Detections,
@@ -89,7 +90,6 @@ from zswarm.wire.messages import (
     SensorFrame,
     Truth,
     decode_policy_observation,
-    decode_sensors,
     decode_truth,
 )
 from zswarm.world.core import WorldCore
@@ -463,7 +463,7 @@ class _Processes:
 
     def _on_frame(self, sample) -> None:
         def put():
-            f = decode_sensors(sample.payload.to_bytes())
+            f = registry.decode_frame(sample.payload.to_bytes())
             if 0 <= f.agent < self.n:
                 self.frames[f.tick][f.agent] = f
 

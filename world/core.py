@@ -190,7 +190,7 @@ class WorldCore:
         n = self.n
         self.phases = FlightPhases(self.takeoff_z, sc.hover_s, sc.takeoff_timeout_s, sc.duration_s)
         self.medium = Medium(n, sc.wifi, self.seed)
-        self.sensors = OwnSensors(n, sc.gnss, sc.rangefinder, self.seed)
+        self.sensors = OwnSensors(sc)
         self.uvdar = UvdarSensing(n, sc.uvdar, self.seed, self.substeps, self.control_dt)
         self.wind = Wind(sc.wind, self.seed)
         self.gust = np.zeros(3)  # fault: extra wind [m/s]
@@ -357,7 +357,7 @@ class WorldCore:
 
     def final_frames(self) -> list[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""
-        return outputs.final_frames(self.swarm, self.tick_count, self.t)
+        return self.sensors.done_frames(self.tick_count, self.t, self.swarm)
 
     def summary(
         self,

@@ -1,5 +1,5 @@
-"""What a tick leaves beside its metrics row: the recorder's :class:`TickView`, the true
-state (:func:`truth`) and the end-of-run frames (:func:`final_frames`). Positions [m] world
+"""What a tick leaves beside its metrics row: the recorder's :class:`TickView`, and the true
+state (:func:`truth`) (the end-of-run frames are sensing's: ``OwnSensors.done_frames``). Positions [m] world
 frame, velocities [m/s], headings [rad], times [s] sim time."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zswarm.wire.messages import TRUTH_DTYPE, Phase, SensorFrame, Truth
+from zswarm.wire.messages import TRUTH_DTYPE, Truth
 from zswarm.world.events import Event
 from zswarm.world.failsafe import Supervisor
 from zswarm.world.swarm import Swarm
@@ -49,12 +49,3 @@ def truth(swarm: Swarm, tick: int, t: float, metrics: dict) -> Truth:
     st["flying"] = ~swarm.crashed & ~swarm.landed
     order = float(metrics.get("order", math.nan))
     return Truth(tick, t, order if math.isfinite(order) else math.nan, st)
-
-
-def final_frames(swarm: Swarm, tick: int, t: float) -> list[SensorFrame]:
-    """The end-of-run frame for every agent (phase DONE): they may exit."""
-    st = swarm.state
-    return [
-        SensorFrame(i, tick, t, Phase.DONE, tuple(st.position[i]), tuple(st.velocity[i]), float(st.heading[i]), 0.0)
-        for i in range(len(st.position))
-    ]
