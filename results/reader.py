@@ -10,6 +10,7 @@ gains or a column metrics.csv gains is read the same way everywhere.
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,16 @@ def read_scenario(path: Path | str) -> Scenario:
     zswarm did not write, ``OSError`` if it is missing."""
     path = Path(path)
     return from_json((path / "scenario.json" if path.is_dir() else path).read_bytes())
+
+
+def read_scenario_provenance(path: Path | str) -> dict[str, Any] | None:
+    """The ``provenance`` record a run folder's scenario.json (or that file) carries: who
+    wrote the run, at which commit; None if it has none (older runs) or is not an object.
+    ``OSError`` if it is missing, ``ValueError`` if it is not JSON."""
+    path = Path(path)
+    data = json.loads((path / "scenario.json" if path.is_dir() else path).read_bytes())
+    prov = data.get("provenance") if isinstance(data, dict) else None
+    return prov if isinstance(prov, dict) else None
 
 
 def read_new_rows(path: Path | str, offset: int, columns: tuple[str, ...] | list[str]) -> tuple[list[dict[str, str]], int]:

@@ -15,7 +15,6 @@ For a multi-seed folder (seeds.csv), a plot of μ̄ per seed.
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,10 +24,10 @@ import msgspec
 import numpy as np
 
 from zswarm import records
-from zswarm.config import Scenario, ScenarioError, from_json
+from zswarm.config import Scenario, ScenarioError
 from zswarm.palette import uav_colours_float
 from zswarm.results import summary_text
-from zswarm.results.reader import read_columns, read_summary, summary_dict
+from zswarm.results.reader import read_columns, read_scenario, read_scenario_provenance, read_summary, summary_dict
 from zswarm.world.runlog import rounded
 
 #: The report's figures (PNG names; with ``--format svg|pdf`` only the extension changes).
@@ -169,9 +168,8 @@ def read_run(run_dir: Path) -> Run:
     for need in ("scenario.json", "metrics.csv"):
         if not (run_dir / need).exists():
             raise ReportError(f"{run_dir}: no {need} (is this a zswarm run folder?)")
-    data = (run_dir / "scenario.json").read_bytes()
     try:
-        sc = from_json(data)
+        sc = read_scenario(run_dir)
     except ScenarioError as e:
         raise ReportError(f"{run_dir}: {e}") from None
     summary = source = None
@@ -185,7 +183,7 @@ def read_run(run_dir: Path) -> Run:
             raise ReportError(f"{run_dir / name}: {e}") from None
     if source == "summary.json" and not (run_dir / "trajectory.csv").exists():
         raise ReportError(f"{run_dir}: no trajectory.csv (is this a zswarm run folder?)")
-    prov = (summary or {}).get("provenance") or json.loads(data).get("provenance")
+    prov = (summary or {}).get("provenance") or read_scenario_provenance(run_dir)
     m = _read_csv(run_dir / "metrics.csv")
     tr = _read_csv(run_dir / "trajectory.csv")
     if tr is not None and "id" in tr:
@@ -753,7 +751,7 @@ def _seeds_label(run_dir: Path, seeds: np.ndarray) -> str:
     what = f"seeds {seeds.min()}–{seeds.max()}" if seeds.size > 1 else f"seed {seeds.min()}" if seeds.size else "no seed"
     for p in sorted(run_dir.glob("seed-*/scenario.json")):
         try:
-            sc = from_json(p.read_bytes())
+            sc = read_scenario(p)
         except (OSError, ScenarioError):
             continue
         return f"{sc.name or 'defaults'}: {sc.agents} UAVs, {sc.sensing} {sc.resolved_mode}, {what} ({run_dir.name})"

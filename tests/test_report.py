@@ -437,9 +437,8 @@ def test_report_wait_waits_for_a_summary_written_after_it_started(finished, tmp_
 
 #: the files a run folder holds, which only results/reader.py reads
 RUN_FILES = ("summary.json", "scenario.json", "metrics.csv", "trajectory.csv", "seeds.csv")
-#: readers left beside it, each with its reason: the report keeps scenario.json's raw bytes
-#: for their provenance record (its read_run is being split on another branch)
-OTHER_READERS = {"results/report.py"}
+#: readers left beside it, each with its reason (none: the report reads through it too)
+OTHER_READERS: set[str] = set()
 
 
 def _reads(node) -> bool:
