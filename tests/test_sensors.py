@@ -188,18 +188,27 @@ def test_the_seed_stream_tags_are_one_table_of_unique_values():
 
     from conftest import ROOT_DIR
 
-    assert len(set(seeds.TAGS.values())) == len(seeds.TAGS) >= 11
+    assert len(set(seeds.TAGS.values())) == len(seeds.TAGS) >= 12
     assert seeds.TAGS["GNSS"] == 0x6E55 and seeds.TAGS["START"] == 1  # contracts: the flights are drawn from them
     used, own = set(), []
     for folder in ("base", "world", "sensors", "agent", "env", "launch", "config", "wire", "results"):
         for path in (ROOT_DIR / folder).glob("*.py"):
             for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["stream"]:
+                    # a registered sensor declares its stream (sensors/sensor.py draws from it)
+                    v = node.value
+                    if isinstance(v, ast.Attribute) and isinstance(v.value, ast.Name) and v.value.id == "seeds":
+                        used.add(v.attr)
+                    else:
+                        own.append(f"{path.relative_to(ROOT_DIR)}:{node.lineno}")
                 if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "default_rng" and node.args:
                     arg = node.args[0]
                     if isinstance(arg, ast.List) and len(arg.elts) == 2:
                         tag = arg.elts[1]
                         if isinstance(tag, ast.Attribute) and isinstance(tag.value, ast.Name) and tag.value.id == "seeds":
                             used.add(tag.attr)
+                        elif isinstance(tag, ast.Attribute) and tag.attr == "stream" and path.name == "sensor.py":
+                            pass  # the Sensor base draws from its class's declared stream (below)
                         else:
                             own.append(f"{path.relative_to(ROOT_DIR)}:{node.lineno}")
     assert not own, f"a seed-stream tag written outside zswarm.seeds: {own}"
