@@ -2,6 +2,7 @@
 
     python bench/bench_swarm.py physics        # µs per physics step vs N, no networking
     python bench/bench_swarm.py run [N ...]    # zswarm run -n N --seed 1 (lockstep, 160 s)
+    python bench/bench_swarm.py kernels [N ...]  # µs per step, NumPy against the compiled path (needs Numba)
 
 Prints a markdown table; copy it into bench/RESULTS.md with the machine it ran on.
 """
@@ -43,6 +44,62 @@ def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
         print(f"| {n} | {dt * 1e6:.0f} | {dt * 1e6 / n:.1f} | {0.01 / dt:.1f} |")
 
 
+def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
+    """The two per-step paths (ZSWARM_WORLD_KERNELS) side by side in this process: a swarm
+    each, stepped in alternating blocks of ``seconds`` simulated, ``rounds`` times; the
+    world's own work is the step minus Bullet's ``stepSimulation``. Medians of the rounds."""
+    import os
+    import statistics
+
+    from zswarm.world.kernels import ENV
+    from zswarm.world.swarm import Swarm
+    from zswarm.world.terrain import generate_dunes, height_at
+
+    ter = generate_dunes(1)
+    print("| UAVs | path | µs per physics step | of it stepSimulation | world's own work µs | own work vs numpy |")
+    print("|---:|---|---:|---:|---:|---:|")
+    for n in ns:
+        side = int(np.ceil(np.sqrt(n)))
+        xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 6.0
+        starts = np.column_stack([xy, height_at(ter, xy) + 5.0])
+        swarms, spent = {}, {}
+        for path in ("numpy", "numba"):
+            os.environ[ENV] = path
+            sw = Swarm(ter, starts, np.zeros(n))
+            sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
+            sw.set_goals(slice(None), starts + [5.0, 0.0, 0.0], np.zeros(n))
+            t0 = time.perf_counter()
+            sw.step(height_at(ter, sw.state.position[:, :2]))  # the first call compiles or loads the cache
+            print(f"<!-- N = {n}, {path}: first step {time.perf_counter() - t0:.3f} s -->")
+            swarms[path], spent[path] = sw, {"step": [], "bullet": []}
+        os.environ.pop(ENV, None)
+        steps = int(seconds / 0.01)
+        for _ in range(rounds):
+            for path, sw in swarms.items():
+                bullet = [0.0]
+                inner = sw.scene.step
+
+                def timed(inner=inner, bullet=bullet):
+                    t = time.perf_counter()
+                    inner()
+                    bullet[0] += time.perf_counter() - t
+
+                sw.scene.step = timed
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    sw.step(height_at(ter, sw.state.position[:, :2]))
+                spent[path]["step"].append((time.perf_counter() - t0) / steps)
+                spent[path]["bullet"].append(bullet[0] / steps)
+                sw.scene.step = inner
+        own_ref = None
+        for path, sw in swarms.items():
+            step, bullet = statistics.median(spent[path]["step"]), statistics.median(spent[path]["bullet"])
+            own = step - bullet
+            own_ref = own_ref or own
+            print(f"| {n} | {path} | {step * 1e6:.0f} | {bullet * 1e6:.0f} | {own * 1e6:.0f} | {own / own_ref:.2f} |")
+            sw.close()
+
+
 def runs(ns=(9,)) -> None:
     print(
         "| UAVs | sim s | wall s (world loop) | launcher wall s | real-time factor | order μ̄ | world max RSS MB | agent max RSS MB |"
@@ -74,5 +131,7 @@ if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "physics"
     if what == "physics":
         physics()
+    elif what == "kernels":
+        kernels(tuple(int(a) for a in sys.argv[2:]) or (9, 100))
     else:
         runs(tuple(int(a) for a in sys.argv[2:]) or (9,))

@@ -93,6 +93,11 @@ class Scene:
         force = -af.drag * np.asarray(air_velocity, dtype=float)
         force[on] += R[on, :, 2] * wrench[on, :1]
         torque = matvec(R, wrench[:, 1:]) * on[:, None]
+        self.push(force, torque, pos, on)
+
+    def push(self, force, torque, pos, on) -> None:
+        """One force (N, 3) [N] at each body's position (N, 3) [m] and, where ``on`` (N,), one
+        torque (N, 3) [N·m], world frame: the Bullet calls of :meth:`apply`."""
         force_l, torque_l, pos_l = force.tolist(), torque.tolist(), pos.tolist()
         cid, world = self.cid, p.WORLD_FRAME
         for i, b in enumerate(self.ids):

@@ -13,17 +13,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zswarm.config import TrackerParams
-from zswarm.geometry import matvec_t
+from zswarm.geometry import cos_sin, matvec_t
 from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
 from zswarm.world.avoidance import Avoidance
 from zswarm.world.bullet import Scene
 from zswarm.world.flightstack import (
+    _TAN_MAX_TILT,
     ConstrainedTracker,
     SE3Controller,
     SE3Gains,
     heading_of,
     quat_to_rot,
 )
+from zswarm.world.kernels import chosen_path, compiled_control, params
 from zswarm.world.terrain import Terrain
 
 
@@ -75,6 +77,17 @@ class Swarm:
         self.airborne = np.zeros(self.n, dtype=bool)
         self.crashes: list[Crash] = []
         self.wind = np.zeros(3)  # mean wind [m/s], world frame
+        #: the per-step path below the tracker: "numpy" (the reference) or "numba"
+        #: (world/kernels.py, the same bits), from ZSWARM_WORLD_KERNELS
+        self.kernels = chosen_path()
+        self._control = compiled_control() if self.kernels == "numba" else None
+        if self._control is not None:
+            self._p = params(self.af, self.gains, dt, _TAN_MAX_TILT)
+            self._inv = np.ascontiguousarray(self.af._inv_allocation, dtype=float)
+            self._alloc_t = np.ascontiguousarray(self.af.allocation().T, dtype=float)
+            self._rd_prev = np.zeros((self.n, 3, 3))
+            self._force = np.zeros((self.n, 3))
+            self._torque = np.zeros((self.n, 3))
         self.state = self._read()
 
     @property
@@ -96,24 +109,59 @@ class Swarm:
     def step(self, ground_height: np.ndarray | None = None) -> list[Crash]:
         """One physics step. ``ground_height`` (N,) [m] marks UAVs > 0.5 m above it airborne."""
         s = self.state
-        omega_body = matvec_t(s.R, self._omega_world)  # no BLAS: see zswarm.geometry
         if self.avoidance is not None:
             # a landing UAV's MPC tracker is not in charge: it neither publishes nor avoids
             self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed & ~self.landing)
         self.tracker.step(self.dt)
         tr = self.tracker
-        wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)
-        f_cmd = self.af.mix(wrench)
-        self.rpm = motor_step(self.rpm, thrust_to_rpm(f_cmd, self.af), self.dt, self.af)
-        thrust = rotor_thrust(self.rpm, self.af)
         powered = ~self.crashed & ~self.landed
-        self.scene.apply(s.position, s.R, thrust, s.velocity - self.wind, powered)
+        if self._control is not None:
+            self._compiled_step(s, powered)
+        else:
+            omega_body = matvec_t(s.R, self._omega_world)  # no BLAS: see zswarm.geometry
+            wrench = self.controller(s.position, s.velocity, s.R, omega_body, tr.p, tr.v, tr.a, tr.heading)
+            f_cmd = self.af.mix(wrench)
+            self.rpm = motor_step(self.rpm, thrust_to_rpm(f_cmd, self.af), self.dt, self.af)
+            thrust = rotor_thrust(self.rpm, self.af)
+            self.scene.apply(s.position, s.R, thrust, s.velocity - self.wind, powered)
         self.scene.step()
         self.steps += 1
         self.state = self._read()
         if ground_height is not None:
             self.airborne |= (self.state.position[:, 2] - ground_height) > 0.5
         return self._check_contacts()
+
+    def _compiled_step(self, s: SwarmState, powered: np.ndarray) -> None:
+        """The controller, mixer, motors and forces in one compiled call (world/kernels.py)."""
+        c, tr = self.controller, self.tracker
+        rpm = np.ascontiguousarray(self.rpm, dtype=float)
+        assert self._control is not None
+        self._control(
+            s.position,
+            s.velocity,
+            s.R,
+            self._omega_world,
+            tr.p,
+            tr.v,
+            tr.a,
+            *cos_sin(tr.heading),
+            powered,
+            np.asarray(self.wind, dtype=float),
+            c.z_integral,
+            c.xy_integral,
+            c.omega_d,
+            self._rd_prev,
+            c._R_d_prev is not None,
+            rpm,
+            self._force,
+            self._torque,
+            self._p,
+            self._inv,
+            self._alloc_t,
+        )
+        self.rpm = rpm
+        c._R_d_prev = self._rd_prev
+        self.scene.push(self._force, self._torque, s.position, powered)
 
     def _check_contacts(self) -> list[Crash]:
         pairs, ground = self.scene.contacts()

@@ -1,0 +1,82 @@
+"""The compiled per-step path (world/kernels.py) flies the same bits as the NumPy reference.
+
+Both paths fly the same seeded lockstep run in process (real PyBullet, the real world core
+and brains) and every UAV's true state at every tick must be equal bit for bit. The kernel's
+source also runs uncompiled, as Python floats, against the reference on a real swarm: that
+checks its arithmetic order wherever Numba is not installed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from zswarm.world import kernels
+from zswarm.world.kernels import ENV, KernelError, chosen_path
+from zswarm.world.swarm import Swarm
+from zswarm.world.terrain import generate_dunes
+
+from conftest import ROOT_DIR
+
+
+def test_the_path_is_numpy_unless_asked_and_a_wrong_name_is_an_error():
+    assert chosen_path({}) == "numpy"
+    assert chosen_path({ENV: ""}) == "numpy"
+    assert chosen_path({ENV: "Numba"}) == "numba"
+    with pytest.raises(KernelError, match=f"{ENV} must be one of numpy, numba, got 'c'"):
+        chosen_path({ENV: "c"})
+
+
+def _flight(monkeypatch, path: str, seconds: float = 12.0):
+    from zswarm.config import Scenario
+    from zswarm.launch.inprocess import run_inprocess
+
+    monkeypatch.setenv(ENV, path)
+    sc = Scenario.load(ROOT_DIR / "scenarios" / "desert-gnss.toml", agents=9, duration_s=4.0, hover_s=3.0, record=False)
+    rows: list[np.ndarray] = []
+
+    def on_tick(core, link, row):
+        st = core.swarm.state
+        assert core.swarm.kernels == path
+        rows.append(np.concatenate([st.position.ravel(), st.velocity.ravel(), st.R.ravel(), core.swarm.rpm.ravel()]))
+
+    run_inprocess(sc, None, until_s=seconds, on_tick=on_tick)
+    return np.stack(rows)
+
+
+@pytest.mark.integration
+def test_the_compiled_path_flies_the_reference_bit_for_bit(monkeypatch):
+    pytest.importorskip("numba", reason="the optional extra zswarm[kernels]")
+    ref = _flight(monkeypatch, "numpy")
+    compiled = _flight(monkeypatch, "numba")
+    assert ref.shape == compiled.shape and ref.shape[0] > 50
+    assert ref.tobytes() == compiled.tobytes(), f"first difference at tick {np.argmax((ref != compiled).any(axis=1))}"
+    assert np.ptp(ref[:, 2::3]) > 1.0  # the UAVs took off: the flight is not a rest state
+
+
+@pytest.mark.integration
+def test_the_kernels_source_matches_the_reference_step_by_step():
+    """Uncompiled (Python floats), the kernel drives one swarm and the NumPy path a twin."""
+    ter = generate_dunes(3, extent_m=60, resolution=1.0, max_height=2.0)
+    starts = np.array([[0.0, 0.0, 3.0], [6.0, 1.0, 3.5], [-4.0, 5.0, 4.0]])
+    ref, k = Swarm(ter, starts, np.array([0.0, 2.0, -2.5])), Swarm(ter, starts, np.array([0.0, 2.0, -2.5]))
+    try:
+        k._control = kernels.control_step
+        from zswarm.world.flightstack import _TAN_MAX_TILT
+
+        k._p = kernels.params(k.af, k.gains, k.dt, _TAN_MAX_TILT)
+        k._inv, k._alloc_t = k.af._inv_allocation, k.af.allocation().T.copy()
+        k._rd_prev, k._force, k._torque = np.zeros((3, 3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+        goals = np.array([[5.0, -3.0, 8.0], [0.0, 9.0, 6.0], [-9.0, -2.0, 5.0]])
+        for sw in (ref, k):
+            sw.set_goals(slice(None), goals, np.array([1.5, -3.0, 3.1]))
+            sw.wind = np.array([1.0, -0.5, 0.0])
+        for _ in range(300):
+            ref.step(np.zeros(3))
+            k.step(np.zeros(3))
+            for a, b in ((ref.state.position, k.state.position), (ref.state.R, k.state.R), (ref.rpm, k.rpm)):
+                assert a.tobytes() == b.tobytes()
+        assert np.abs(ref.state.position - starts).max() > 1.0
+    finally:
+        ref.close()
+        k.close()
