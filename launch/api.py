@@ -235,8 +235,11 @@ def ready(options: RunOptions) -> RunOptions:
     the extras they need checked (:func:`require_extras`), the run folder made (:func:`run_folder`:
     ``out``, new or empty, or emptied with ``overwrite``) and in ``out``. ScenarioError on bad
     input; OSError when the folder cannot be made."""
+    from zswarm.world.kernels import check as check_kernels
+
     sc = prepare(options.scenario)
     require_extras(*options.extras())
+    check_kernels()  # ZSWARM_WORLD_KERNELS, which the world reads from the environment it inherits
     return options.replace(scenario=sc, out=run_folder(options.out, sc, options.overwrite))
 
 

@@ -8,6 +8,10 @@ checks its arithmetic order wherever Numba is not installed.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -25,6 +29,34 @@ def test_the_path_is_numpy_unless_asked_and_a_wrong_name_is_an_error():
     assert chosen_path({ENV: "Numba"}) == "numba"
     with pytest.raises(KernelError, match=f"{ENV} must be one of numpy, numba, got 'c'"):
         chosen_path({ENV: "c"})
+
+
+@pytest.mark.integration
+def test_zswarm_run_refuses_an_unknown_path_in_one_line_before_anything_starts(tmp_path):
+    env = {**os.environ, ENV: "fortran"}
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "zswarm.cli.main",
+            "run",
+            "-n",
+            "2",
+            "--duration",
+            "1",
+            "--no-record",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert res.returncode == 2
+    assert "ZSWARM_WORLD_KERNELS must be one of numpy, numba, got 'fortran'" in res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) <= 2
+    assert not (tmp_path / "r" / "summary.json").exists()
 
 
 def _flight(monkeypatch, path: str, seconds: float = 12.0):

@@ -44,6 +44,17 @@ def chosen_path(env: dict | None = None) -> str:
     return value
 
 
+def check(env: dict | None = None) -> str:
+    """:func:`chosen_path`, and for "numba" that Numba is installed (without importing it):
+    what the launcher asks before it starts a world. KernelError otherwise."""
+    import importlib.util
+
+    path = chosen_path(env)
+    if path == "numba" and importlib.util.find_spec("numba") is None:
+        raise KernelError(f"{ENV}=numba needs Numba: pip install 'zswarm[kernels]'")
+    return path
+
+
 _control = None
 
 
