@@ -88,12 +88,13 @@ def test_the_compiled_path_flies_the_reference_bit_for_bit(monkeypatch):
 
 @pytest.mark.integration
 def test_the_kernels_source_matches_the_reference_step_by_step():
-    """Uncompiled (Python floats), the kernel drives one swarm and the NumPy path a twin."""
+    """Uncompiled (Python floats), the kernels drive one swarm and the NumPy path a twin."""
     ter = generate_dunes(3, extent_m=60, resolution=1.0, max_height=2.0)
     starts = np.array([[0.0, 0.0, 3.0], [6.0, 1.0, 3.5], [-4.0, 5.0, 4.0]])
     ref, k = Swarm(ter, starts, np.array([0.0, 2.0, -2.5])), Swarm(ter, starts, np.array([0.0, 2.0, -2.5]))
     try:
-        k._control = kernels.control_step
+        k._control, k._track = kernels.control_step, kernels.tracker_step
+        k._q = kernels.tracker_params(k.tracker.limits, k.dt)
         from zswarm.world.flightstack import _TAN_MAX_TILT
 
         k._p = kernels.params(k.af, k.gains, k.dt, _TAN_MAX_TILT)
@@ -103,10 +104,19 @@ def test_the_kernels_source_matches_the_reference_step_by_step():
         for sw in (ref, k):
             sw.set_goals(slice(None), goals, np.array([1.5, -3.0, 3.1]))
             sw.wind = np.array([1.0, -0.5, 0.0])
-        for _ in range(300):
+        for step in range(300):
+            if step == 100:  # the collision avoidance's slow-down and altitude floor, as it sets them
+                for sw in (ref, k):
+                    sw.tracker.speed_scale, sw.tracker.z_floor = np.array([0.25, 1.0, 0.6]), np.array([9.0, -np.inf, 2.0])
             ref.step(np.zeros(3))
             k.step(np.zeros(3))
-            for a, b in ((ref.state.position, k.state.position), (ref.state.R, k.state.R), (ref.rpm, k.rpm)):
+            for a, b in (
+                (ref.state.position, k.state.position),
+                (ref.state.R, k.state.R),
+                (ref.rpm, k.rpm),
+                (ref.tracker.p, k.tracker.p),
+                (ref.tracker.heading, k.tracker.heading),
+            ):
                 assert a.tobytes() == b.tobytes()
         assert np.abs(ref.state.position - starts).max() > 1.0
     finally:

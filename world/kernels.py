@@ -1,15 +1,19 @@
 """The world's per-step flight-stack work as compiled whole-swarm kernels (optional).
 
-One call per physics step does for every UAV what :class:`~zswarm.world.flightstack.SE3Controller`,
+Two calls per physics step do for every UAV what the NumPy flight stack does:
+:func:`tracker_step`, the MPC-like tracker's cascades
+(:meth:`~zswarm.world.flightstack.ConstrainedTracker.step`, response "mpc"), and
+:func:`control_step`, what :class:`~zswarm.world.flightstack.SE3Controller`,
 :meth:`~zswarm.world.airframe.Airframe.mix`, :func:`~zswarm.world.airframe.motor_step`,
 :func:`~zswarm.world.airframe.rotor_thrust` and the force/torque sums of
-:meth:`~zswarm.world.bullet.Scene.apply` do in NumPy: the integrals, Lee's SE(3) law, the
-desired rate fed forward, the mixer, the motor lag, the rotor thrusts and the one force
-and torque per body. The NumPy code stays the reference (and the path when Numba is not
-installed); this one repeats its arithmetic operation for operation, in the same order:
-the same IEEE products, sums, divisions and square roots, NaN kept where ``np.maximum``/``np.minimum``
-keep it. It is compiled with ``fastmath`` off (no reassociation, no FMA contraction), so
-the flight is the same bits (``tests/test_kernels.py`` flies both paths and compares).
+:meth:`~zswarm.world.bullet.Scene.apply` do: the integrals, Lee's SE(3) law, the desired
+rate fed forward, the mixer, the motor lag, the rotor thrusts and the one force and torque
+per body. The NumPy code stays the reference (and the path when Numba is not installed);
+these repeat its arithmetic operation for operation, in the same order: the same IEEE
+products, sums, divisions and square roots, NaN kept where ``np.maximum``/``np.minimum``
+keep it. They are compiled with ``fastmath`` off (no reassociation, no FMA contraction)
+and call no C library function, so the flight is the same bits on any x86-64 CPU
+(``tests/test_kernels.py`` flies both paths and compares).
 
 The path is chosen by the environment variable ``ZSWARM_WORLD_KERNELS``: ``numpy`` (the
 default) or ``numba``; ``numba`` without Numba installed is a one-line error. Numba
@@ -26,6 +30,7 @@ import numpy as np
 
 from zswarm.config.section import ScenarioError
 from zswarm.world.airframe import GRAVITY
+from zswarm.world.flightstack import CASCADE_DAMPING
 
 #: the environment variable that picks the world's per-step path
 ENV = "ZSWARM_WORLD_KERNELS"
@@ -55,22 +60,127 @@ def check(env: dict | None = None) -> str:
     return path
 
 
-_control = None
+_compiled: dict = {}
 
 
-def compiled_control():
-    """The compiled control kernel (compiled, or loaded from Numba's cache, on first use)."""
-    global _control
-    if _control is None:
+def _compile() -> dict:
+    """The compiled kernels by name (compiled, or loaded from Numba's cache, on first use)."""
+    if not _compiled:
         try:
             import numba  # pyright: ignore[reportMissingImports]  (the optional extra)
         except ImportError as e:
             raise KernelError(f"{ENV}=numba needs Numba: pip install 'zswarm[kernels]' ({e})") from None
         jit = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
-        # the helpers the kernel calls, compiled first so that the kernel calls them compiled
+        # the helpers the kernels call, compiled first so that the kernels call them compiled
         globals().update(_max=jit(_max), _min=jit(_min))
-        _control = jit(control_step)
-    return _control
+        globals().update(_clip=jit(_clip))
+        globals().update(_cascade=jit(_cascade))
+        _compiled.update(control=jit(control_step), tracker=jit(tracker_step))
+    return _compiled
+
+
+def compiled_control():
+    """The compiled :func:`control_step`."""
+    return _compile()["control"]
+
+
+def compiled_tracker():
+    """The compiled :func:`tracker_step`."""
+    return _compile()["tracker"]
+
+
+def _clip(x, k, cap):
+    """flightstack._clip_norm on the first ``k`` entries of ``x``, in place."""
+    if cap == math.inf:
+        return
+    sq = x[0] * x[0]
+    for j in range(1, k):
+        sq = sq + x[j] * x[j]
+    n = math.sqrt(sq)
+    if n > cap:
+        f = cap / _max(n, 1e-12)
+        for j in range(k):
+            x[j] = x[j] * f
+
+
+def _cascade(e, v, a, k, kp, kv, speed, accel, jerk, dt, v_out, a_out, work):
+    """flightstack.cascade_step for one UAV's ``k`` axes (1-D arrays), into ``v_out``, ``a_out``."""
+    vd, ad = work[0], work[1]
+    for j in range(k):
+        vd[j] = kp * e[j]
+    if accel != math.inf:
+        sq = e[0] * e[0]
+        for j in range(1, k):
+            sq = sq + e[j] * e[j]
+        stop = math.sqrt(accel * math.sqrt(sq))
+        sq = vd[0] * vd[0]
+        for j in range(1, k):
+            sq = sq + vd[j] * vd[j]
+        n = math.sqrt(sq)
+        if n > stop:
+            f = stop / _max(n, 1e-12)
+            for j in range(k):
+                vd[j] = vd[j] * f
+    _clip(vd, k, speed)
+    for j in range(k):
+        ad[j] = kv * (vd[j] - v[j])
+    _clip(ad, k, accel)
+    for j in range(k):
+        ad[j] = ad[j] - a[j]
+    _clip(ad, k, jerk * dt)
+    for j in range(k):
+        a_out[j] = a[j] + ad[j]
+        v_out[j] = v[j] + a_out[j] * dt
+
+
+def tracker_step(goal, p, v, a, dh, rate, rate_accel, speed, q, p_out, v_out, a_out, rate_out, rate_accel_out):
+    """ConstrainedTracker._step_mpc's cascades for every UAV, into the ``*_out`` arrays.
+
+    ``goal`` (N, 3): the goal in force; ``dh`` (N,): the wrapped heading error; ``speed``
+    (N,): the horizontal speed limit per UAV; ``q``: the scalars (:func:`tracker_params`).
+    The wrap of the new heading stays with the caller (NumPy's ``%``)."""
+    kp, kv, accel, jerk, vspeed, vaccel, vjerk = q[0], q[1], q[2], q[3], q[4], q[5], q[6]
+    hkp, hkv, hrate, haccel, hjerk, dt = q[7], q[8], q[9], q[10], q[11], q[12]
+    work = np.empty((2, 3))
+    e = np.empty(3)
+    h_e = np.empty(1)
+    h_v = np.empty(1)
+    h_a = np.empty(1)
+    h_vo = np.empty(1)
+    h_ao = np.empty(1)
+    for i in range(p.shape[0]):
+        for j in range(3):
+            e[j] = goal[i, j] - p[i, j]
+        _cascade(e, v[i], a[i], 2, kp, kv, speed[i], accel, jerk, dt, v_out[i], a_out[i], work)
+        _cascade(e[2:], v[i, 2:], a[i, 2:], 1, kp, kv, vspeed, vaccel, vjerk, dt, v_out[i, 2:], a_out[i, 2:], work)
+        for j in range(3):
+            p_out[i, j] = p[i, j] + v_out[i, j] * dt
+        h_e[0], h_v[0], h_a[0] = dh[i], rate[i], rate_accel[i]
+        _cascade(h_e, h_v, h_a, 1, hkp, hkv, hrate, haccel, hjerk, dt, h_vo, h_ao, work)
+        rate_out[i], rate_accel_out[i] = h_vo[0], h_ao[0]
+
+
+def tracker_params(lim, dt: float) -> np.ndarray:
+    """The scalars :func:`tracker_step` reads, in its order, from a TrackerParams."""
+    kp, hkp = lim.position_gain_per_s, lim.heading_gain_per_s
+    return np.array(
+        [
+            kp,
+            CASCADE_DAMPING * kp,
+            lim.accel_mps2,
+            lim.jerk_mps3,
+            lim.vertical_speed_mps,
+            lim.vertical_accel_mps2,
+            lim.vertical_jerk_mps3,
+            hkp,
+            CASCADE_DAMPING * hkp,
+            lim.heading_rate_radps,
+            lim.heading_accel_radps2,
+            lim.heading_jerk_radps3,
+            dt,
+        ],
+        dtype=float,
+    )
 
 
 def _max(a, b):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zswarm.config import TrackerParams
-from zswarm.geometry import cos_sin, matvec_t
+from zswarm.geometry import cos_sin, matvec_t, wrap_angle
 from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
 from zswarm.world.avoidance import Avoidance
 from zswarm.world.bullet import Scene
@@ -25,7 +25,7 @@ from zswarm.world.flightstack import (
     heading_of,
     quat_to_rot,
 )
-from zswarm.world.kernels import chosen_path, compiled_control, params
+from zswarm.world.kernels import chosen_path, compiled_control, compiled_tracker, params, tracker_params
 from zswarm.world.terrain import Terrain
 
 
@@ -81,6 +81,7 @@ class Swarm:
         #: (world/kernels.py, the same bits), from ZSWARM_WORLD_KERNELS
         self.kernels = chosen_path()
         self._control = compiled_control() if self.kernels == "numba" else None
+        self._track = compiled_tracker() if self.kernels == "numba" else None
         if self._control is not None:
             self._p = params(self.af, self.gains, dt, _TAN_MAX_TILT)
             self._inv = np.ascontiguousarray(self.af._inv_allocation, dtype=float)
@@ -88,6 +89,7 @@ class Swarm:
             self._rd_prev = np.zeros((self.n, 3, 3))
             self._force = np.zeros((self.n, 3))
             self._torque = np.zeros((self.n, 3))
+            self._q = tracker_params(self.tracker.limits, dt)
         self.state = self._read()
 
     @property
@@ -112,7 +114,10 @@ class Swarm:
         if self.avoidance is not None:
             # a landing UAV's MPC tracker is not in charge: it neither publishes nor avoids
             self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed & ~self.landing)
-        self.tracker.step(self.dt)
+        if self._track is not None and self.tracker.limits.response == "mpc":
+            self._compiled_track()
+        else:
+            self.tracker.step(self.dt)
         tr = self.tracker
         powered = ~self.crashed & ~self.landed
         if self._control is not None:
@@ -130,6 +135,35 @@ class Swarm:
         if ground_height is not None:
             self.airborne |= (self.state.position[:, 2] - ground_height) > 0.5
         return self._check_contacts()
+
+    def _compiled_track(self) -> None:
+        """The MPC-like tracker's cascades in one compiled call (world/kernels.py); the
+        heading's wraps stay NumPy's, as in ``ConstrainedTracker._step_mpc``."""
+        tr, n = self.tracker, self.n
+        speed = tr.limits.speed_mps
+        speeds = np.full(n, speed) if tr.speed_scale is None else speed * np.asarray(tr.speed_scale, dtype=float)
+        dh = wrap_angle(tr.goal_heading - tr.heading)
+        p, v, a = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        rate, rate_accel = np.empty(n), np.empty(n)
+        assert self._track is not None
+        self._track(
+            np.ascontiguousarray(tr.goal_in_force(), dtype=float),
+            np.ascontiguousarray(tr.p, dtype=float),
+            np.ascontiguousarray(tr.v, dtype=float),
+            np.ascontiguousarray(tr.a, dtype=float),
+            np.ascontiguousarray(dh, dtype=float),
+            np.ascontiguousarray(tr.heading_rate, dtype=float),
+            np.ascontiguousarray(tr.heading_accel, dtype=float),
+            speeds,
+            self._q,
+            p,
+            v,
+            a,
+            rate,
+            rate_accel,
+        )
+        tr.p, tr.v, tr.a, tr.heading_rate, tr.heading_accel = p, v, a, rate, rate_accel
+        tr.heading = wrap_angle(tr.heading + rate * self.dt)
 
     def _compiled_step(self, s: SwarmState, powered: np.ndarray) -> None:
         """The controller, mixer, motors and forces in one compiled call (world/kernels.py)."""
