@@ -3,6 +3,7 @@
     python bench/bench_swarm.py physics        # µs per physics step vs N, no networking
     python bench/bench_swarm.py run [N ...]    # zswarm run -n N --seed 1 (lockstep, 160 s)
     python bench/bench_swarm.py kernels [N ...]  # µs per step, NumPy against the compiled path (needs Numba)
+    python bench/bench_swarm.py flights [N ...]  # whole in-process flights (seed 6, 20 s), both paths alternating
 
 Prints a markdown table; copy it into bench/RESULTS.md with the machine it ran on.
 """
@@ -100,6 +101,50 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
             sw.close()
 
 
+def flights(ns=(9,), rounds=3) -> None:
+    """The default scenario (seed 6, 20 s of flocking, no record) flown with every brain in
+    process (``launch/inprocess.py``) on both paths, alternating, ``rounds`` times: the
+    flight loop's wall time and ``Swarm.step``'s share of it. Medians of the rounds; the
+    order μ̄ must be the same on both (the same bits)."""
+    import os
+    import statistics
+
+    from zswarm.config import Scenario
+    from zswarm.launch.inprocess import run_inprocess
+    from zswarm.world.kernels import ENV
+    from zswarm.world.swarm import Swarm
+
+    spent = {"step": 0.0, "n": 0}
+    inner = Swarm.step
+
+    def timed(self, *a, **k):
+        t = time.perf_counter()
+        out = inner(self, *a, **k)
+        spent["step"] += time.perf_counter() - t
+        spent["n"] += 1
+        return out
+
+    Swarm.step = timed  # type: ignore[method-assign]
+    print("| UAVs | path | flight loop s (median) | Swarm.step µs per step | loop vs numpy | Swarm.step vs numpy | order μ̄ |")
+    print("|---:|---|---:|---:|---:|---:|---:|")
+    for n in ns:
+        sc = Scenario.load(None, agents=n, seed=6, duration_s=20.0, record=False)
+        rows: dict[str, list] = {"numpy": [], "numba": []}
+        for _ in range(rounds):
+            for path in rows:
+                os.environ[ENV] = path
+                spent.update(step=0.0, n=0)
+                _, s = run_inprocess(sc)
+                rows[path].append((s.wall_time_s, spent["step"] / spent["n"], s.order_steady_state))
+        os.environ.pop(ENV, None)
+        ref = None
+        for path, r in rows.items():
+            loop, step = statistics.median(x[0] for x in r), statistics.median(x[1] for x in r)
+            ref = ref or (loop, step)
+            print(f"| {n} | {path} | {loop:.2f} | {step * 1e6:.0f} | {loop / ref[0]:.2f} | {step / ref[1]:.2f} | {r[0][2]:.6f} |")
+    Swarm.step = inner  # type: ignore[method-assign]
+
+
 def runs(ns=(9,)) -> None:
     print(
         "| UAVs | sim s | wall s (world loop) | launcher wall s | real-time factor | order μ̄ | world max RSS MB | agent max RSS MB |"
@@ -133,5 +178,7 @@ if __name__ == "__main__":
         physics()
     elif what == "kernels":
         kernels(tuple(int(a) for a in sys.argv[2:]) or (9, 100))
+    elif what == "flights":
+        flights(tuple(int(a) for a in sys.argv[2:]) or (9,))
     else:
         runs(tuple(int(a) for a in sys.argv[2:]) or (9,))

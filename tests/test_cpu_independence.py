@@ -7,7 +7,9 @@ difference grows into another flight). This machine emulates other CPUs: it flie
 same short runs with NumPy's dispatched features above its baseline switched off
 (``NPY_DISABLE_CPU_FEATURES``, the features queried from NumPy here, so the test means
 the same on any x86-64 machine) and with another OpenBLAS kernel (``OPENBLAS_CORETYPE``),
-and the true state of every UAV at every tick must be the same bits as with the defaults.
+and the true state of every UAV at every tick must be the same bits as with the defaults;
+so must the compiled flight stack (``ZSWARM_WORLD_KERNELS=numba``, where Numba is
+installed), compiled for this CPU and for the generic x86-64 (``NUMBA_CPU_NAME=generic``).
 Where a C compiler is at hand, a counter preloaded in front of NumPy's BLAS and LAPACK
 also shows that short flights call neither (a call that happens not to change the
 rounding here would be missed by the emulation alone).
@@ -16,6 +18,7 @@ rounding here would be missed by the emulation alone).
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import json
 import os
 import shutil
@@ -35,7 +38,7 @@ pytestmark = pytest.mark.integration
 FLY = ROOT_DIR / "tests" / "tools" / "fly_bits.py"
 SCENARIOS = ("desert-gnss", "desert-uvdar")
 #: set by the test for one environment each, removed from the default one
-KNOBS = ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE")
+KNOBS = ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "ZSWARM_WORLD_KERNELS", "NUMBA_CPU_NAME")
 
 
 def _umath():
@@ -84,6 +87,11 @@ def environments() -> dict[str, dict[str, str] | None]:
     # Prescott (reported as "Katmai"): SSE3 kernels, no FMA; runs on any x86-64
     other = "Nehalem" if core in ("Prescott", "Katmai") else "Prescott"
     envs[f"openblas-{other.lower()}"] = {"OPENBLAS_CORETYPE": other} if core is not None else None
+    # the compiled flight stack (world/kernels.py, the optional extra): compiled for this CPU,
+    # and for the generic x86-64 (no AVX, no FMA: what the oldest CPU would run)
+    numba = importlib.util.find_spec("numba") is not None
+    envs["numba-host"] = {"ZSWARM_WORLD_KERNELS": "numba"} if numba else None
+    envs["numba-generic"] = {"ZSWARM_WORLD_KERNELS": "numba", "NUMBA_CPU_NAME": "generic"} if numba else None
     return envs
 
 
@@ -133,11 +141,13 @@ def first_difference(a: Path, b: Path) -> str | None:
     return None
 
 
-@pytest.mark.parametrize("env", ["numpy-baseline", "numpy-avx2", "openblas"])
+@pytest.mark.parametrize("env", ["numpy-baseline", "numpy-avx2", "openblas", "numba-host", "numba-generic"])
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_a_seeded_flight_is_the_same_bits_on_another_cpu(flights, scenario, env):
     names = [e for e in environments() if e.startswith(env)]
     knobs = environments()[names[0]]
+    if knobs is None and env.startswith("numba"):
+        pytest.skip(f"{env}: Numba is not installed (the optional extra zswarm[kernels])")
     if knobs is None:
         pytest.skip(f"{env}: nothing to emulate on this CPU (dispatched features: {dispatched_features()})")
     ref, other = flights[(scenario, "default")], flights[(scenario, names[0])]
