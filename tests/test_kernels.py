@@ -122,3 +122,18 @@ def test_the_kernels_source_matches_the_reference_step_by_step():
     finally:
         ref.close()
         k.close()
+
+
+@pytest.mark.integration
+def test_an_agent_process_never_imports_numba_even_when_the_world_uses_it():
+    """The agent's entry modules, imported as an agent process imports them, with the world's
+    path variable set: neither Numba, llvmlite nor world/kernels.py is loaded."""
+    code = (
+        "import sys, zswarm.agent.__main__, zswarm.agent.node, zswarm.agent.brain\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'llvmlite') or m == 'zswarm.world.kernels'))"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, ENV: "numba"}, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"
