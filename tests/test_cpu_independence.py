@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT_DIR
+from conftest import ROOT_DIR, require
 
 pytestmark = pytest.mark.integration
 
@@ -147,7 +147,7 @@ def test_a_seeded_flight_is_the_same_bits_on_another_cpu(flights, scenario, env)
     names = [e for e in environments() if e.startswith(env)]
     knobs = environments()[names[0]]
     if knobs is None and env.startswith("numba"):
-        pytest.skip(f"{env}: Numba is not installed (the optional extra zswarm[kernels])")
+        require(f"{env} (the optional extra zswarm[kernels])", modules=("numba",))
     if knobs is None:
         pytest.skip(f"{env}: nothing to emulate on this CPU (dispatched features: {dispatched_features()})")
     ref, other = flights[(scenario, "default")], flights[(scenario, names[0])]

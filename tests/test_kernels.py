@@ -20,7 +20,7 @@ from zswarm.world.kernels import ENV, KernelError, chosen_path
 from zswarm.world.swarm import Swarm
 from zswarm.world.terrain import generate_dunes
 
-from conftest import ROOT_DIR
+from conftest import ROOT_DIR, require
 
 
 def test_the_path_is_numpy_unless_asked_and_a_wrong_name_is_an_error():
@@ -78,7 +78,7 @@ def _flight(monkeypatch, path: str, seconds: float = 12.0):
 
 @pytest.mark.integration
 def test_the_compiled_path_flies_the_reference_bit_for_bit(monkeypatch):
-    pytest.importorskip("numba", reason="the optional extra zswarm[kernels]")
+    require("the compiled path (the optional extra zswarm[kernels])", modules=("numba",))
     ref = _flight(monkeypatch, "numpy")
     compiled = _flight(monkeypatch, "numba")
     assert ref.shape == compiled.shape and ref.shape[0] > 50

@@ -75,6 +75,11 @@ def _compile() -> dict:
         globals().update(_max=jit(_max), _min=jit(_min))
         globals().update(_clip=jit(_clip))
         globals().update(_cascade=jit(_cascade))
+        globals().update(
+            _thrust_and_attitude=jit(_thrust_and_attitude),
+            _body_torques=jit(_body_torques),
+            _motors_and_wrench=jit(_motors_and_wrench),
+        )
         _compiled.update(control=jit(control_step), tracker=jit(tracker_step))
     return _compiled
 
@@ -231,12 +236,25 @@ def control_step(
     ``p`` holds the scalars (:func:`params`), ``inv`` the mixer's inverse allocation (4, 4),
     ``alloc_t`` the allocation's transpose (4, 4). Pure Python: runs as is (slowly) or
     compiled by :func:`compiled_control`."""
+    n = pos.shape[0]
+    f, b3d, b2d, b1d = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    Rd, M = np.empty((3, 3)), np.empty((3, 3))
+    wb, t1, t2 = np.empty(3), np.empty(3), np.empty(3)
+    wr, base, yaw = np.empty(4), np.empty(4), np.empty(4)
+    for i in range(n):
+        thrust = _thrust_and_attitude(
+            i, pos, vel, R, ref_p, ref_v, ref_a, cos_h, sin_h, z_integral, xy_integral, p, f, b3d, b2d, b1d, Rd
+        )
+        _body_torques(i, R, omega_world, omega_d, R_d_prev, has_prev, p, Rd, M, wb, t1, t2, wr, thrust)
+        _motors_and_wrench(i, vel, R, powered, wind, rpm, force, torque, p, inv, alloc_t, wr, base, yaw)
+
+
+def _thrust_and_attitude(i, pos, vel, R, ref_p, ref_v, ref_a, cos_h, sin_h, z_integral, xy_integral, p, f, b3d, b2d, b1d, Rd):
+    """UAV ``i``: the integrals, the SE(3) force (tilt-limited) and the desired attitude
+    ``Rd``; returns the collective thrust [N] along the body's z axis."""
     m, g_acc, drag, dt = p[0], p[1], p[2], p[3]
     kp, kv, ki_z, ki_xy, ki_xy_limit = p[4], p[5], p[6], p[7], p[8]
-    kr, kr_yaw, kw, kw_yaw = p[9], p[10], p[11], p[12]
-    j0, j1, j2 = p[13], p[14], p[15]
-    tan_tilt, lo, hi, kf, rpm_min, rpm_max, k_motor = p[16], p[17], p[18], p[19], p[20], p[21], p[22]
-    n = pos.shape[0]
+    tan_tilt = p[16]
     neg_kpm = -kp * m
     kvm = kv * m
     mg = m * g_acc
@@ -244,133 +262,136 @@ def control_step(
     floor_z = 0.2 * m * g_acc
     bound = ki_xy_limit / ki_xy if ki_xy > 0 else 0.0
     e3 = (0.0, 0.0, 1.0)
+    # --- SE3Controller.__call__: the integrals
+    z_integral[i] = _min(_max(z_integral[i] + (ref_p[i, 2] - pos[i, 2]) * dt, -0.5), 0.5)
+    ra0, ra1, ra2 = ref_a[i, 0], ref_a[i, 1], ref_a[i, 2]
+    if ki_xy > 0:
+        for k in range(2):
+            xy_integral[i, k] = _min(_max(xy_integral[i, k] + (ref_p[i, k] - pos[i, k]) * dt, -bound), bound)
+        ra0 = ra0 + ki_xy * xy_integral[i, 0]
+        ra1 = ra1 + ki_xy * xy_integral[i, 1]
+    ra = (ra0, ra1, ra2)
+    # --- se3_control
+    for k in range(3):
+        f[k] = (((neg_kpm * (pos[i, k] - ref_p[i, k]) - kvm * (vel[i, k] - ref_v[i, k])) + m * ra[k]) + mg * e3[k]) + drag * vel[
+            i, k
+        ]
+    f[2] = f[2] + kizm * z_integral[i]
+    f[2] = _max(f[2], floor_z)
+    horiz = math.sqrt(f[0] * f[0] + f[1] * f[1])
+    max_h = tan_tilt * f[2]
+    scale = max_h / _max(horiz, 1e-12) if horiz > max_h else 1.0
+    f[0] = f[0] * scale
+    f[1] = f[1] * scale
+    thrust = (f[0] * R[i, 0, 2] + f[1] * R[i, 1, 2]) + f[2] * R[i, 2, 2]
+    nf = math.sqrt((f[0] * f[0] + f[1] * f[1]) + f[2] * f[2])
+    for k in range(3):
+        b3d[k] = f[k] / nf
+    c_h = cos_h[i]
+    s_h = sin_h[i]
+    # _cross(b3_d, (c, s, 0))
+    b2d[0] = b3d[1] * 0.0 - b3d[2] * s_h
+    b2d[1] = b3d[2] * c_h - b3d[0] * 0.0
+    b2d[2] = b3d[0] * s_h - b3d[1] * c_h
+    n2 = math.sqrt((b2d[0] * b2d[0] + b2d[1] * b2d[1]) + b2d[2] * b2d[2])
+    for k in range(3):
+        b2d[k] = b2d[k] / n2
+    b1d[0] = b2d[1] * b3d[2] - b2d[2] * b3d[1]
+    b1d[1] = b2d[2] * b3d[0] - b2d[0] * b3d[2]
+    b1d[2] = b2d[0] * b3d[1] - b2d[1] * b3d[0]
+    for r in range(3):
+        Rd[r, 0] = b1d[r]
+        Rd[r, 1] = b2d[r]
+        Rd[r, 2] = b3d[r]
+    return thrust
+
+
+def _body_torques(i, R, omega_world, omega_d, R_d_prev, has_prev, p, Rd, M, wb, t1, t2, wr, thrust):
+    """UAV ``i``: the attitude and rate errors against ``Rd`` into the wrench ``wr`` (thrust
+    [N], torques [N·m], body frame); updates the fed-forward desired rate and ``R_d_prev``."""
+    dt = p[3]
+    kr, kr_yaw, kw, kw_yaw = p[9], p[10], p[11], p[12]
+    j0, j1, j2 = p[13], p[14], p[15]
     jj = (j0, j1, j2)
     kr3 = (-kr, -kr, -kr_yaw)
     kw3 = (kw, kw, kw_yaw)
-    f = np.empty(3)
-    b3d = np.empty(3)
-    b2d = np.empty(3)
-    b1d = np.empty(3)
-    Rd = np.empty((3, 3))
-    M = np.empty((3, 3))
-    wb = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    wr = np.empty(4)
-    base = np.empty(4)
-    yaw = np.empty(4)
-    for i in range(n):
-        # --- SE3Controller.__call__: the integrals
-        z_integral[i] = _min(_max(z_integral[i] + (ref_p[i, 2] - pos[i, 2]) * dt, -0.5), 0.5)
-        ra0, ra1, ra2 = ref_a[i, 0], ref_a[i, 1], ref_a[i, 2]
-        if ki_xy > 0:
-            for k in range(2):
-                xy_integral[i, k] = _min(_max(xy_integral[i, k] + (ref_p[i, k] - pos[i, k]) * dt, -bound), bound)
-            ra0 = ra0 + ki_xy * xy_integral[i, 0]
-            ra1 = ra1 + ki_xy * xy_integral[i, 1]
-        ra = (ra0, ra1, ra2)
-        # body rates: matvec_t(R, omega_world)
-        for c in range(3):
-            wb[c] = (R[i, 0, c] * omega_world[i, 0] + R[i, 1, c] * omega_world[i, 1]) + R[i, 2, c] * omega_world[i, 2]
-        # --- se3_control
-        for k in range(3):
-            f[k] = (
-                ((neg_kpm * (pos[i, k] - ref_p[i, k]) - kvm * (vel[i, k] - ref_v[i, k])) + m * ra[k]) + mg * e3[k]
-            ) + drag * vel[i, k]
-        f[2] = f[2] + kizm * z_integral[i]
-        f[2] = _max(f[2], floor_z)
-        horiz = math.sqrt(f[0] * f[0] + f[1] * f[1])
-        max_h = tan_tilt * f[2]
-        scale = max_h / _max(horiz, 1e-12) if horiz > max_h else 1.0
-        f[0] = f[0] * scale
-        f[1] = f[1] * scale
-        thrust = (f[0] * R[i, 0, 2] + f[1] * R[i, 1, 2]) + f[2] * R[i, 2, 2]
-        nf = math.sqrt((f[0] * f[0] + f[1] * f[1]) + f[2] * f[2])
-        for k in range(3):
-            b3d[k] = f[k] / nf
-        c_h = cos_h[i]
-        s_h = sin_h[i]
-        # _cross(b3_d, (c, s, 0))
-        b2d[0] = b3d[1] * 0.0 - b3d[2] * s_h
-        b2d[1] = b3d[2] * c_h - b3d[0] * 0.0
-        b2d[2] = b3d[0] * s_h - b3d[1] * c_h
-        n2 = math.sqrt((b2d[0] * b2d[0] + b2d[1] * b2d[1]) + b2d[2] * b2d[2])
-        for k in range(3):
-            b2d[k] = b2d[k] / n2
-        b1d[0] = b2d[1] * b3d[2] - b2d[2] * b3d[1]
-        b1d[1] = b2d[2] * b3d[0] - b2d[0] * b3d[2]
-        b1d[2] = b2d[0] * b3d[1] - b2d[1] * b3d[0]
-        for r in range(3):
-            Rd[r, 0] = b1d[r]
-            Rd[r, 1] = b2d[r]
-            Rd[r, 2] = b3d[r]
-        # M = R_dᵀ·R (matmul_t)
+    # body rates: matvec_t(R, omega_world)
+    for c in range(3):
+        wb[c] = (R[i, 0, c] * omega_world[i, 0] + R[i, 1, c] * omega_world[i, 1]) + R[i, 2, c] * omega_world[i, 2]
+    # M = R_dᵀ·R (matmul_t)
+    for a in range(3):
+        for b in range(3):
+            M[a, b] = (Rd[0, a] * R[i, 0, b] + Rd[1, a] * R[i, 1, b]) + Rd[2, a] * R[i, 2, b]
+    er0 = 0.5 * (M[2, 1] - M[1, 2])
+    er1 = 0.5 * (M[0, 2] - M[2, 0])
+    er2 = 0.5 * (M[1, 0] - M[0, 1])
+    er = (er0, er1, er2)
+    # e_w = ω − Rᵀ·(R_d·ω_d)
+    for a in range(3):
+        t1[a] = (Rd[a, 0] * omega_d[i, 0] + Rd[a, 1] * omega_d[i, 1]) + Rd[a, 2] * omega_d[i, 2]
+    for c in range(3):
+        t2[c] = (R[i, 0, c] * t1[0] + R[i, 1, c] * t1[1]) + R[i, 2, c] * t1[2]
+    wj0, wj1, wj2 = wb[0] * j0, wb[1] * j1, wb[2] * j2
+    gyro = (wb[1] * wj2 - wb[2] * wj1, wb[2] * wj0 - wb[0] * wj2, wb[0] * wj1 - wb[1] * wj0)
+    wr[0] = thrust
+    for k in range(3):
+        e_w = wb[k] - t2[k]
+        wr[k + 1] = (kr3[k] * jj[k] * er[k] - kw3[k] * jj[k] * e_w) + gyro[k]
+    # desired rate fed forward: vee(R_dᵀ·(R_d − R_d,prev)/dt)
+    if has_prev:
         for a in range(3):
             for b in range(3):
-                M[a, b] = (Rd[0, a] * R[i, 0, b] + Rd[1, a] * R[i, 1, b]) + Rd[2, a] * R[i, 2, b]
-        er0 = 0.5 * (M[2, 1] - M[1, 2])
-        er1 = 0.5 * (M[0, 2] - M[2, 0])
-        er2 = 0.5 * (M[1, 0] - M[0, 1])
-        er = (er0, er1, er2)
-        # e_w = ω − Rᵀ·(R_d·ω_d)
-        for a in range(3):
-            t1[a] = (Rd[a, 0] * omega_d[i, 0] + Rd[a, 1] * omega_d[i, 1]) + Rd[a, 2] * omega_d[i, 2]
-        for c in range(3):
-            t2[c] = (R[i, 0, c] * t1[0] + R[i, 1, c] * t1[1]) + R[i, 2, c] * t1[2]
-        wj0, wj1, wj2 = wb[0] * j0, wb[1] * j1, wb[2] * j2
-        gyro = (wb[1] * wj2 - wb[2] * wj1, wb[2] * wj0 - wb[0] * wj2, wb[0] * wj1 - wb[1] * wj0)
-        wr[0] = thrust
-        for k in range(3):
-            e_w = wb[k] - t2[k]
-            wr[k + 1] = (kr3[k] * jj[k] * er[k] - kw3[k] * jj[k] * e_w) + gyro[k]
-        # desired rate fed forward: vee(R_dᵀ·(R_d − R_d,prev)/dt)
-        if has_prev:
-            for a in range(3):
-                for b in range(3):
-                    t = (Rd[0, a] * (Rd[0, b] - R_d_prev[i, 0, b]) + Rd[1, a] * (Rd[1, b] - R_d_prev[i, 1, b])) + Rd[2, a] * (
-                        Rd[2, b] - R_d_prev[i, 2, b]
-                    )
-                    M[a, b] = t / dt
-            omega_d[i, 0] = _min(_max(0.5 * (M[2, 1] - M[1, 2]), -3.0), 3.0)
-            omega_d[i, 1] = _min(_max(0.5 * (M[0, 2] - M[2, 0]), -3.0), 3.0)
-            omega_d[i, 2] = _min(_max(0.5 * (M[1, 0] - M[0, 1]), -3.0), 3.0)
-        for a in range(3):
-            for b in range(3):
-                R_d_prev[i, a, b] = Rd[a, b]
-        # --- Airframe.mix
-        kmin = 0.0
-        for r in range(4):
-            base[r] = (wr[0] * inv[r, 0] + wr[1] * inv[r, 1]) + wr[2] * inv[r, 2]
-            yaw[r] = wr[3] * inv[r, 3]
-            if yaw[r] > 0:
-                room = (hi - base[r]) / yaw[r]
-            elif yaw[r] < 0:
-                room = (lo - base[r]) / yaw[r]
-            else:
-                room = math.inf
-            # room.min(): NaN wins, as in NumPy
-            if r == 0 or (kmin == kmin and (room != room or room < kmin)):
-                kmin = room
-        kk = _min(_max(kmin, 0.0), 1.0)
-        # --- motors: thrust_to_rpm, motor_step, rotor_thrust; the wrench at the centre of mass
-        for r in range(4):
-            f_cmd = _min(_max(base[r] + kk * yaw[r], lo), hi)
-            cmd = math.sqrt(_max(f_cmd, 0.0) / kf)
-            rpm[i, r] = rpm[i, r] + k_motor * (_min(_max(cmd, rpm_min), rpm_max) - rpm[i, r])
-        for c in range(4):
-            t = (kf * (rpm[i, 0] * rpm[i, 0])) * alloc_t[0, c]
-            for r in range(1, 4):
-                t = t + (kf * (rpm[i, r] * rpm[i, r])) * alloc_t[r, c]
-            wr[c] = t
-        on = powered[i]
-        for k in range(3):
-            fk = -drag * (vel[i, k] - wind[k])
-            if on:
-                fk = fk + R[i, k, 2] * wr[0]
-            force[i, k] = fk
-        for a in range(3):
-            tq = (R[i, a, 0] * wr[1] + R[i, a, 1] * wr[2]) + R[i, a, 2] * wr[3]
-            torque[i, a] = tq * (1.0 if on else 0.0)
+                t = (Rd[0, a] * (Rd[0, b] - R_d_prev[i, 0, b]) + Rd[1, a] * (Rd[1, b] - R_d_prev[i, 1, b])) + Rd[2, a] * (
+                    Rd[2, b] - R_d_prev[i, 2, b]
+                )
+                M[a, b] = t / dt
+        omega_d[i, 0] = _min(_max(0.5 * (M[2, 1] - M[1, 2]), -3.0), 3.0)
+        omega_d[i, 1] = _min(_max(0.5 * (M[0, 2] - M[2, 0]), -3.0), 3.0)
+        omega_d[i, 2] = _min(_max(0.5 * (M[1, 0] - M[0, 1]), -3.0), 3.0)
+    for a in range(3):
+        for b in range(3):
+            R_d_prev[i, a, b] = Rd[a, b]
+
+
+def _motors_and_wrench(i, vel, R, powered, wind, rpm, force, torque, p, inv, alloc_t, wr, base, yaw):
+    """UAV ``i``: the mixer (``Airframe.mix``), the motors' lag and the rotors' wrench, into
+    ``force`` [N] and ``torque`` [N·m], world frame (drag against the wind included)."""
+    drag = p[2]
+    lo, hi, kf, rpm_min, rpm_max, k_motor = p[17], p[18], p[19], p[20], p[21], p[22]
+    # --- Airframe.mix
+    kmin = 0.0
+    for r in range(4):
+        base[r] = (wr[0] * inv[r, 0] + wr[1] * inv[r, 1]) + wr[2] * inv[r, 2]
+        yaw[r] = wr[3] * inv[r, 3]
+        if yaw[r] > 0:
+            room = (hi - base[r]) / yaw[r]
+        elif yaw[r] < 0:
+            room = (lo - base[r]) / yaw[r]
+        else:
+            room = math.inf
+        # room.min(): NaN wins, as in NumPy
+        if r == 0 or (kmin == kmin and (room != room or room < kmin)):
+            kmin = room
+    kk = _min(_max(kmin, 0.0), 1.0)
+    # --- motors: thrust_to_rpm, motor_step, rotor_thrust; the wrench at the centre of mass
+    for r in range(4):
+        f_cmd = _min(_max(base[r] + kk * yaw[r], lo), hi)
+        cmd = math.sqrt(_max(f_cmd, 0.0) / kf)
+        rpm[i, r] = rpm[i, r] + k_motor * (_min(_max(cmd, rpm_min), rpm_max) - rpm[i, r])
+    for c in range(4):
+        t = (kf * (rpm[i, 0] * rpm[i, 0])) * alloc_t[0, c]
+        for r in range(1, 4):
+            t = t + (kf * (rpm[i, r] * rpm[i, r])) * alloc_t[r, c]
+        wr[c] = t
+    on = powered[i]
+    for k in range(3):
+        fk = -drag * (vel[i, k] - wind[k])
+        if on:
+            fk = fk + R[i, k, 2] * wr[0]
+        force[i, k] = fk
+    for a in range(3):
+        tq = (R[i, a, 0] * wr[1] + R[i, a, 1] * wr[2]) + R[i, a, 2] * wr[3]
+        torque[i, a] = tq * (1.0 if on else 0.0)
 
 
 def params(af, gains, dt: float, tan_tilt: float) -> np.ndarray:
