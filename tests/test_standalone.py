@@ -26,7 +26,10 @@ def _start(args, env, log):
 def test_router_world_and_agents_started_by_hand_from_the_environment(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     sc_path = tmp_path / "scenario.json"
-    res = zswarm("scenario", "-n", 3, "--duration", 6, "--hover", 1, "--no-record", "--run", "byhand1", "-o", sc_path)
+    res = zswarm(
+        "scenario", "-n", 3, "--duration", 6, "--hover", 1, "--no-record", "--run", "byhand1", "-o", sc_path,
+        "--set", "lockstep.startup_timeout_s=600",
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert json.loads(sc_path.read_text())["run_id"] == "byhand1"
     env = {**os.environ, "ZSWARM_CONNECT": endpoint, "ZSWARM_RUN": "byhand1"}
@@ -34,23 +37,25 @@ def test_router_world_and_agents_started_by_hand_from_the_environment(tmp_path):
     try:
         procs.append(_start(["router", "--listen", endpoint], env, tmp_path / "router.log"))
         out = tmp_path / "run"
-        # agents first, with no scenario at hand: they wait for the world to serve it
+        # two agents first, with no scenario at hand: they wait for the world to serve it
         beat = tmp_path / "agent-1.heartbeat"
         agents = [
-            _start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i), "ZSWARM_HEARTBEAT": str(beat)}, tmp_path / f"agent-{i}.log")
-            if i == 1
-            else _start(["agent"], {**env, "ZSWARM_AGENT_ID": str(i)}, tmp_path / f"agent-{i}.log")
-            for i in range(3)
+            _start(["agent"], {**env, "ZSWARM_AGENT_ID": "0"}, tmp_path / "agent-0.log"),
+            _start(["agent"], {**env, "ZSWARM_AGENT_ID": "1", "ZSWARM_HEARTBEAT": str(beat)}, tmp_path / "agent-1.log"),
         ]
         procs += agents
-        time.sleep(1.0)
+        # its heartbeat says it waits for its world (the probe takes that as healthy)
+        assert wait_for(lambda: beat.is_file() and beat.read_text() == "waiting for world\n", 60)
         world = _start(["world", "--scenario", str(sc_path), "--out", str(out)], env, tmp_path / "world.log")
         procs.append(world)
-        # each comes up (however long a loaded machine takes: the world was started just now)
+        # the world comes up and waits for agent 2, not started yet: nothing races the flight's end
+        assert wait_for(lambda: zswarm("health", "--role", "world", "--timeout", 10, env=env).returncode == 0, 180)
         assert wait_for(lambda: zswarm("health", "--id", 1, "--timeout", 10, env=env).returncode == 0, 120)
-        # its heartbeat says so once its world is there (the file is rewritten every 2 s)
-        assert wait_for(lambda: beat.is_file() and beat.read_text() == "flying\n", 10)
-        assert wait_for(lambda: zswarm("health", "--role", "world", "--timeout", 10, env=env).returncode == 0, 120)
+        # the agent's heartbeat says so once its world is there (the file is rewritten every 2 s)
+        assert wait_for(lambda: beat.is_file() and beat.read_text() == "flying\n", 60)
+        late = _start(["agent"], {**env, "ZSWARM_AGENT_ID": "2"}, tmp_path / "agent-2.log")
+        agents.append(late)
+        procs.append(late)
         assert zswarm("health", "--id", 7, "--timeout", 0.5, env=env).returncode == 1  # no such agent
         assert world.wait(timeout=180) == 0, (tmp_path / "world.log").read_text()[-2000:]
         for a in agents:
