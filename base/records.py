@@ -131,6 +131,7 @@ class Summary(Struct, kw_only=True, omit_defaults=True, forbid_unknown_fields=Tr
     reference_latency_p50_ms: float | None = None  # sensor frame published → reference received
     reference_latency_p99_ms: float | None = None
     world_cpu_s: float | None = None  # user + system CPU of the world process [s]
+    world_kernels: str | None = None  # the world's per-step path flown: numpy (the reference) or numba (ZSWARM_WORLD_KERNELS)
     controller: str | None = None  # the agents' controller, MODULE:CLASS or file.py:CLASS
     controller_errors: int | None = None  # control instants whose controller raised or gave a non-finite command (all agents)
     # ψ over the headings the UAVs move along (the virtual heading where the law keeps one,

@@ -24,8 +24,10 @@ Also in the same invocation (unless ``--no-extras``): where each agent's CPU goe
 control instant (``agent_instant_cpu_us``: receive, decode, hear, law, encode, send, and
 the whole process), lockstep again with ``control_latency_s = 0`` (the world waits at
 each instant, as before the latency was modelled: what the overlap buys), and start-up
-with ``--agents-start exec`` beside the default fork server. The issue-20 targets are
-checked against these numbers at the end.
+with ``--agents-start exec`` beside the default fork server, and lockstep at N = 9 and 100
+on the other world path (``--kernels``: every run flies ``ZSWARM_WORLD_KERNELS=numba``, the
+compiled per-step path, unless it says ``numpy``). Issue 30's targets are checked against
+these numbers at the end.
 
 Real-time factor = simulated seconds / wall seconds of the flight loop (the world loop;
 PyFlyt's step loop); "whole run" adds start-up and shutdown (launch → exit). Writes
@@ -38,6 +40,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import importlib.metadata as md
+import importlib.util
 import json
 import os
 import platform
@@ -49,7 +52,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from zswarm.results.reader import read_summary_dict
+from zswarm.results.reader import read_scenario, read_summary_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
@@ -91,7 +94,7 @@ sc = msgspec.structs.replace(from_json(Path(sys.argv[1]).read_bytes()), record=F
 t0 = time.perf_counter()
 core, s = run_inprocess(sc)
 print(json.dumps({"sim_s": s.sim_time_s, "loop_s": s.wall_time_s, "whole_s": time.perf_counter() - t0,
-                  "order": s.order_steady_state, "wall": s.wall_breakdown_s}))
+                  "order": s.order_steady_state, "wall": s.wall_breakdown_s, "physics_hz": sc.physics_hz}))
 """
 
 
@@ -100,7 +103,18 @@ def _median(xs):
     return statistics.median(xs) if xs else None
 
 
-def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path, extra: tuple[str, ...] = ()) -> dict:
+#: the world's per-step path every zswarm run of this invocation flies (--kernels)
+KERNELS = {"path": "numba"}
+
+
+def _env(kernels: str | None = None) -> dict:
+    """The environment of a zswarm process: ZSWARM_WORLD_KERNELS set to this invocation's path."""
+    return {**os.environ, "ZSWARM_WORLD_KERNELS": kernels or KERNELS["path"]}
+
+
+def zswarm_run(
+    n: int, pace: str, seed: int, duration: float, out: Path, extra: tuple[str, ...] = (), kernels: str | None = None
+) -> dict:
     """One ``zswarm run``; returns its summary plus the bench's own wall clock."""
     args = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--seed", str(seed), "--pace", pace]
     args += ["--duration", str(duration), "--hover", str(HOVER_S), "--no-record", "-q", "--out", str(out)]
@@ -108,28 +122,37 @@ def zswarm_run(n: int, pace: str, seed: int, duration: float, out: Path, extra: 
     args += ["--set", "lockstep.startup_timeout_s=900", "--set", "arena.polygon_m=[]", *extra]
     shutil.rmtree(out, ignore_errors=True)  # an earlier invocation's folder: never read its summary
     t0 = time.monotonic()
-    res = subprocess.run(args, capture_output=True, text=True)
+    res = subprocess.run(args, capture_output=True, text=True, env=_env(kernels))
     whole = time.monotonic() - t0
     if not (out / "summary.json").exists():
         return {"failed": (res.stderr or res.stdout).strip().splitlines()[-1:] or ["no summary"], "whole_s": whole}
     s = read_summary_dict(out / "summary.json")
     s["whole_s"] = whole
+    s["physics_hz"] = read_scenario(out / "scenario.json").physics_hz
     s["rc"] = res.returncode
     return s
 
 
 def inprocess(scenario_json: Path) -> dict:
-    res = subprocess.run([sys.executable, "-c", INPROCESS_SNIPPET, str(scenario_json)], capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-c", INPROCESS_SNIPPET, str(scenario_json)], capture_output=True, text=True, env=_env()
+    )
     if res.returncode != 0:
         return {"failed": res.stderr.strip().splitlines()[-1:]}
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def pyflyt(python: str, n: int, window: float) -> dict:
-    res = subprocess.run([python, "-c", PYFLYT_SNIPPET, str(n), str(window)], capture_output=True, text=True)
-    if res.returncode != 0:
-        return {"failed": res.stderr.strip().splitlines()[-1:]}
-    return json.loads(res.stdout.strip().splitlines()[-1])
+def pyflyt(python: str, n: int, window: float, reps: int = 3) -> dict:
+    """PyFlyt's Aviary over ``window`` s, ``reps`` times: the run of median step-loop time
+    (its ``loops`` lists all of them)."""
+    runs = []
+    for _ in range(reps):
+        res = subprocess.run([python, "-c", PYFLYT_SNIPPET, str(n), str(window)], capture_output=True, text=True)
+        if res.returncode != 0:
+            return {"failed": res.stderr.strip().splitlines()[-1:]}
+        runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    runs.sort(key=lambda r: r["loop_s"])
+    return {**runs[len(runs) // 2], "loops": [round(r["loop_s"], 2) for r in runs]}
 
 
 def row_of(runs: list[dict]) -> dict:
@@ -166,9 +189,20 @@ def row_of(runs: list[dict]) -> dict:
         complete=sum(1 for r in ok if r.get("complete")),
         behind=_median([r.get("realtime_behind_s") for r in ok]),
         records=min(len(r.get("agent_cpu_s") or {}) for r in ok),
+        kernels=sorted({str(r.get("world_kernels")) for r in ok}),
+        step_us=_median([_step_us(r) for r in ok]),
         instant={k: _median([(r.get("agent_instant_cpu_us") or {}).get(k) for r in ok]) for k in INSTANT_PARTS},
     )
     return out
+
+
+def _step_us(s: dict) -> float | None:
+    """The world's own work per physics step [µs]: ``wall_breakdown_s.physics_s`` (its loop
+    minus waiting for agents: physics, flight stack, sensing, radio, metrics) over the steps
+    flown (sim time × physics_hz)."""
+    own = (s.get("wall_breakdown_s") or s.get("wall") or {}).get("physics_s")
+    sim, hz = s.get("sim_time_s") or s.get("sim_s"), s.get("physics_hz")
+    return 1e6 * own / (sim * hz) if own and sim and hz else None
 
 
 #: the parts of ``agent_instant_cpu_us`` (zswarm.agent.costs.PARTS, and the whole process)
@@ -249,8 +283,9 @@ def limits_table(results: dict) -> list[str]:
     world (physics, flight stack, sensors, radio, metrics) against waiting for the agents'
     answers; beside it the same flight in process, where "waiting" is the brains' own work."""
     lines = [
-        "| pace | N | world loop s | world's own work s (share) | waiting for agents s (share) | in process: world s / brains s |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| pace | N | world loop s | world's own work s (share) | own work per physics step µs |"
+        " waiting for agents s (share) | in process: world s / brains s (µs per step) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for key in sorted(results, key=lambda k: (k.split(":")[0], int(k.split(":")[1]))):
         pace, n = key.split(":")
@@ -259,9 +294,11 @@ def limits_table(results: dict) -> list[str]:
             continue
         loop = row["physics"] + row["waiting"]
         w = ip.get("wall") or {}
-        inproc = f"{fmt(w.get('physics_s'))} / {fmt(w.get('waiting_for_agents_s'))}" if w else ""
+        ip_step = fmt(_step_us(ip), 0)
+        inproc = f"{fmt(w.get('physics_s'))} / {fmt(w.get('waiting_for_agents_s'))} ({ip_step})" if w else ""
         lines.append(
             f"| {pace} | {n} | {fmt(loop)} | {fmt(row['physics'])} ({fmt(row['physics'] / loop, pct=True)}) | "
+            f"{fmt(row.get('step_us'), 0)} | "
             f"{fmt(row['waiting'])} ({fmt(row['waiting'] / loop, pct=True)}) | {inproc} |"
         )
     return lines if len(lines) > 2 else []
@@ -277,6 +314,12 @@ def extras_lines(results: dict, extras: dict) -> list[str]:
                 f"- N = {n} lockstep with `control_latency_s = 0` (the world waits at each instant): real-time factor "
                 f"{row['rtf']:.2f} against {base['rtf']:.2f} with the default 0.01 s ({base['rtf'] / row['rtf']:.2f}×)."
             )
+        if kind in ("numpy", "numba") and row.get("rtf") and base.get("rtf"):
+            out.append(
+                f"- N = {n} lockstep with `ZSWARM_WORLD_KERNELS={kind}`: real-time factor {row['rtf']:.2f} against "
+                f"{base['rtf']:.2f} on this invocation's path; the world's own work {fmt(row.get('step_us'), 0)} µs per "
+                f"physics step against {fmt(base.get('step_us'), 0)}."
+            )
         if kind == "exec" and row.get("startup_s") is not None and base.get("startup_s") is not None:
             out.append(
                 f"- N = {n} start-up with `--agents-start exec`: {row['startup_s']:.1f} s against {base['startup_s']:.1f} s "
@@ -285,8 +328,14 @@ def extras_lines(results: dict, extras: dict) -> list[str]:
     return out
 
 
+#: issue 30's targets (bench/RESULTS.md, *Scale*): what each row checks
+AGENT_USS_MB = 20.0
+STEP_US_N9 = 300.0
+
+
 def targets(results: dict, extras: dict, pyflyt_rows: dict) -> list[str]:
-    """Issue 20's targets against this invocation's numbers."""
+    """Issue 30's targets against this invocation's numbers (a target this invocation did not
+    measure says so)."""
 
     def pf(n):
         p = pyflyt_rows.get(str(n))
@@ -295,35 +344,43 @@ def targets(results: dict, extras: dict, pyflyt_rows: dict) -> list[str]:
     def row(key):
         return results.get(key, {}).get("row", {})
 
+    def line(what: str, value, ok, show) -> str:
+        shown = show(value) if value is not None else "not measured"
+        return f"| {what} | {shown} | {'yes' if value is not None and ok(value) else 'no'} |"
+
     lines = ["| target | measured | met? |", "|---|---|---|"]
-    rt = row("realtime:300")
-    if rt.get("ok"):
-        checks = [
-            ("N = 300 real time: RTF ≥ 0.98", rt.get("rtf"), lambda v: v >= 0.98, lambda v: f"{v:.2f}"),
-            ("N = 300 real time: ≤ 1 % late instants", rt.get("late_frac"), lambda v: v <= 0.01, lambda v: fmt(v, pct=True)),
-            ("N = 300 real time: reference latency p99 ≤ 20 ms", rt.get("p99"), lambda v: v <= 20, lambda v: f"{v:.1f} ms"),
-            ("N = 300 real time: all 300 agents' records", rt.get("records"), lambda v: v >= 300, lambda v: f"{v} of 300"),
-        ]
-        for what, v, ok, show in checks:
-            lines.append(
-                f"| {what} | {show(v) if v is not None else 'not measured'} | {'yes' if v is not None and ok(v) else 'no'} |"
-            )
-    for n_z, n_p, goal in ((100, 100, 12.0), (9, 10, 10.0)):
+    for n_z, n_p, goal in ((9, 10, 10.0), (100, 100, 12.0)):
         z, p = row(f"lockstep:{n_z}").get("rtf"), pf(n_p)
-        if z and p:
-            ratio = z / p
-            lines.append(
-                f"| N = {n_z} lockstep ≥ {goal:.0f}× PyFlyt N = {n_p} | {z:.2f} / {p:.3f} = {ratio:.1f}× | {'yes' if ratio >= goal else 'no'} |"
-            )
-    ip = results.get("lockstep:100", {}).get("inprocess") or {}
-    z = row("lockstep:100")
-    if ip.get("loop_s") and z.get("loop_s"):
-        cost = z["loop_s"] / ip["loop_s"] - 1
-        lines.append(f"| process isolation ≤ 60 % at N = 100 | {100 * cost:.0f} % | {'yes' if cost <= 0.6 else 'no'} |")
-    st = row("lockstep:300")
-    if st.get("startup_s") is not None:
-        lines.append(f"| 300 agents up ≤ 15 s | {st['startup_s']:.1f} s | {'yes' if st['startup_s'] <= 15 else 'no'} |")
-    return lines if len(lines) > 2 else []
+        ratio = z / p if z and p else None
+        lines.append(
+            line(f"N = {n_z} lockstep ≥ {goal:.0f}× PyFlyt N = {n_p}", ratio, lambda v, g=goal: v >= g,
+                 lambda v, z=z, p=p: f"{z:.2f} / {p:.3f} = {v:.1f}×")
+        )  # fmt: skip
+    ip, z = results.get("lockstep:100", {}).get("inprocess") or {}, row("lockstep:100")
+    cost = z["loop_s"] / ip["loop_s"] - 1 if ip.get("loop_s") and z.get("loop_s") else None
+    lines.append(line("process isolation ≤ 60 % at N = 100", cost, lambda v: v <= 0.6, lambda v: f"{100 * v:.0f} %"))
+    rt = row("realtime:300")
+    lines += [
+        line("N = 300 real time: RTF ≥ 0.98", rt.get("rtf"), lambda v: v >= 0.98, lambda v: f"{v:.2f}"),
+        line("N = 300 real time: ≤ 1 % late instants", rt.get("late_frac"), lambda v: v <= 0.01, lambda v: fmt(v, pct=True)),
+        line("N = 300 real time: reference latency p99 ≤ 20 ms", rt.get("p99"), lambda v: v <= 20, lambda v: f"{v:.1f} ms"),
+        line("N = 300 real time: all 300 agents' records", rt.get("records"), lambda v: v >= 300, lambda v: f"{v} of 300"),
+    ]
+    for pace in ("realtime", "lockstep"):
+        up = row(f"{pace}:300").get("startup_s")
+        lines.append(line(f"300 agents up ≤ 15 s ({pace} run)", up, lambda v: v <= 15, lambda v: f"{v:.1f} s"))
+    ip300 = results.get("lockstep:300", {}).get("inprocess") or {}
+    rtf300 = ip300["sim_s"] / ip300["loop_s"] if ip300.get("loop_s") else None
+    lines.append(line("the world alone (every brain in process) at N = 300 ≥ 3× real time", rtf300, lambda v: v >= 3,
+                      lambda v: f"{v:.2f}×"))  # fmt: skip
+    ip9 = results.get("lockstep:9", {}).get("inprocess") or {}
+    for what, v in (("in process", _step_us(ip9)), ("world process, lockstep", row("lockstep:9").get("step_us"))):
+        lines.append(line(f"world own work per physics step at N = 9 ≤ 0.3 ms ({what})", v, lambda x: x <= STEP_US_N9,
+                          lambda x: f"{x / 1000:.3f} ms"))  # fmt: skip
+    uss = [row(k).get("uss_med") for k in results if row(k).get("uss_med") is not None]
+    lines.append(line("agent USS ≤ 20 MB (largest median over the rows)", max(uss) if uss else None,
+                      lambda v: v <= AGENT_USS_MB, lambda v: f"{v:.1f} MB"))  # fmt: skip
+    return lines
 
 
 def plot(results: dict, pyflyt_rows: dict, path: Path) -> bool:
@@ -404,12 +461,18 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="flocking seconds after the 2 s hover (default 20)")
     ap.add_argument("--pyflyt-ns", default="10,100", help="PyFlyt sizes (default 10,100)")
     ap.add_argument("--pyflyt-python", default=str(ROOT / "bench" / ".pyflyt" / "bin" / "python"))
+    ap.add_argument("--pyflyt-reps", type=int, default=3, help="PyFlyt runs per size (default 3; the median)")
     ap.add_argument("--no-pyflyt", action="store_true", help="skip PyFlyt")
+    ap.add_argument(
+        "--kernels", choices=("numpy", "numba"), default="numba" if importlib.util.find_spec("numba") else "numpy",
+        help="the world's per-step path of every run (ZSWARM_WORLD_KERNELS; default numba, the compiled one, where installed)",
+    )  # fmt: skip
     ap.add_argument("--no-inprocess", action="store_true", help="skip the in-process reference")
     ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "zswarm-scale", help="run folders and results")
     ap.add_argument("--no-write", action="store_true", help="print the table; do not touch bench/RESULTS.md")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
+    KERNELS["path"] = a.kernels
     t_start = time.monotonic()
     prov = provenance()  # the tree as it was measured, before this bench writes its own files
     results: dict = {}
@@ -443,8 +506,15 @@ def main() -> int:
             s = zswarm_run(n, "lockstep", 1, a.duration, a.out / f"latency0-n{n}", ("--set", "control_latency_s=0"))
             extras[f"latency0:{n}"] = row_of([s])
             print(f"lockstep N={n} control_latency_s=0: {extras[f'latency0:{n}'].get('rtf')}", flush=True)
-        # start-up by exec (a fresh interpreter per agent) against the fork server
-        for n in [n for n in ns if n >= 100]:
+        # the other world path (the NumPy reference when this invocation flies Numba): what compiling bought
+        other = "numpy" if KERNELS["path"] == "numba" else "numba"
+        for n in [n for n in ns if n in (9, 100)]:
+            s = zswarm_run(n, "lockstep", 1, a.duration, a.out / f"{other}-n{n}", kernels=other)
+            extras[f"{other}:{n}"] = row_of([s])
+            print(f"lockstep N={n} ZSWARM_WORLD_KERNELS={other}: {extras[f'{other}:{n}'].get('rtf')}", flush=True)
+        # start-up by exec (a fresh interpreter per agent) against the fork server (N = 100: at
+        # 300 it took 67 s in earlier invocations, a minute of bench for a known answer)
+        for n in [n for n in ns if n == 100]:
             s = zswarm_run(n, "lockstep", 1, 1.0, a.out / f"exec-n{n}", ("--agents-start", "exec"))
             extras[f"exec:{n}"] = row_of([s])
             print(f"exec start-up N={n}: {extras[f'exec:{n}'].get('startup_s')} s", flush=True)
@@ -455,14 +525,18 @@ def main() -> int:
     elif not Path(a.pyflyt_python).exists():
         note = f"skipped: no PyFlyt interpreter at {a.pyflyt_python} (see the docstring of bench/scale.py)."
     else:
-        note = f"{window:.0f} s simulated per size, `{Path(a.pyflyt_python).name} -c` with PyFlyt 0.29.0."
+        note = (
+            f"{window:.0f} s simulated per size, `{Path(a.pyflyt_python).name} -c` with PyFlyt 0.29.0, "
+            f"the median of {a.pyflyt_reps} runs (step-loop times of all: `loops` in results.json)."
+        )
         for n in (int(x) for x in a.pyflyt_ns.split(",")):
-            pyflyt_rows[str(n)] = pyflyt(a.pyflyt_python, n, window)
+            pyflyt_rows[str(n)] = pyflyt(a.pyflyt_python, n, window, a.pyflyt_reps)
             print(f"PyFlyt N={n}: {pyflyt_rows[str(n)]}", flush=True)
     (a.out / "results.json").write_text(json.dumps({"results": results, "extras": extras, "pyflyt": pyflyt_rows}, indent=1))
     cmd = "python bench/scale.py " + " ".join(_relative(a) for a in sys.argv[1:])
     lines = [
         f"Measured with `{cmd.strip()}`: {prov}. "
+        f"The world's per-step path `ZSWARM_WORLD_KERNELS={a.kernels}`. "
         f"Default scenario (GNSS + Wi-Fi, 3D) without the arena border (300 UAVs start wider than it), "
         f"{a.duration:.0f} s of flocking after a {HOVER_S:.0f} s hover, no recording; "
         f"medians of {a.reps} repetitions (seeds 1–{a.reps}). This invocation took {(time.monotonic() - t_start) / 60:.0f} minutes.",

@@ -1,5 +1,6 @@
 """The scale benchmark keeps working: its smoke version (N = 9, a few seconds, no PyFlyt)."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -37,3 +38,12 @@ def test_scale_bench_smoke(tmp_path):
     assert row["row"]["physics"] > 0 and row["row"]["waiting"] >= 0
     assert row["row"]["physics"] + row["row"]["waiting"] == pytest.approx(row["row"]["loop_s"], rel=0.05)
     assert row["inprocess"]["wall"]["physics_s"] > 0
+    # every run flew the compiled world path (the bench's default where Numba is installed, as in CI),
+    # the NumPy reference beside it; the world's own work per physics step measured on both
+    flown = "numba" if importlib.util.find_spec("numba") else "numpy"
+    assert row["row"]["kernels"] == [flown] and row["row"]["step_us"] > 0
+    other = {"numba": "numpy", "numpy": "numba"}[flown]
+    assert f"N = 9 lockstep with `ZSWARM_WORLD_KERNELS={other}`" in res.stdout or flown == "numpy"
+    # issue 30's targets, each measured or saying it was not
+    assert "| world own work per physics step at N = 9 ≤ 0.3 ms (in process) | " in res.stdout
+    assert "| N = 300 real time: RTF ≥ 0.98 | not measured | no |" in res.stdout

@@ -46,3 +46,5 @@ def test_the_world_summary_counts_the_gate_with_the_nodes_rejects_and_says_how_t
     arena = build_summary(sc, _flight(done=True, ended=("arena", 30.0), arena_exit_agents=[2], arena_exit_edge=1))
     assert (arena.ended_by, arena.arena_exit_agents, arena.arena_exit_edge, arena.complete) == ("arena", [2], 1, True)
     assert build_summary(sc, _flight(), wall_breakdown=False).wall_breakdown_s == {}
+    # the per-step path the world flew is the one it was given, and absent where nothing flew
+    assert build_summary(sc, _flight(), kernels="numba").world_kernels == "numba" and s.world_kernels is None

@@ -376,6 +376,7 @@ class WorldCore:
             rejected_by_kind=rejected_by_kind,
             wall_breakdown=wall_breakdown,
             max_rss_mb=max_rss_mb,
+            kernels=self.swarm.kernels,
         )
 
     def flight(self) -> Flight:

@@ -75,10 +75,12 @@ def build_summary(
     rejected_by_kind: dict[str, int] | None = None,
     wall_breakdown: bool = True,
     max_rss_mb: float = 0.0,
+    kernels: str | None = None,
 ) -> Summary:
     """The summary of a run of ``sc`` that measured ``flight`` (None: it flew no tick; not
     complete, ``ended_by`` ``stopped`` until the caller says how). ``wall_time_s``: the world's
-    wall time [s]; ``rejected_by_kind``: the node's decode rejects; ``max_rss_mb``: its memory."""
+    wall time [s]; ``rejected_by_kind``: the node's decode rejects; ``max_rss_mb``: its memory;
+    ``kernels``: the per-step path it flew (world/kernels.py)."""
     if flight is None:
         return Summary(**_settings(sc), **_nothing_flown(sc))
     rejected = {
@@ -101,6 +103,7 @@ def build_summary(
         real_time_factor=round(flight.t / wall_time_s, 3) if wall_time_s > 0 else None,
         wall_breakdown_s={k: round(v, 3) for k, v in flight.wall.items()} if wall_breakdown else {},
         world_max_rss_mb=max_rss_mb,
+        world_kernels=kernels,
         complete=flight.done,
     )
 
