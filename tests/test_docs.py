@@ -81,7 +81,8 @@ IMAGE_PATHS = {"/home/zswarm", "/root/.cache"}
 
 def test_no_file_names_a_path_of_the_machine_it_was_written_on():
     root = DOCS.parent
-    skip = {".git", ".venv", "build", "runs", "node_modules", "__pycache__"}
+    # .pyflyt: bench/scale.py's PyFlyt interpreter (git-ignored, made on this machine by its docstring's command)
+    skip = {".git", ".venv", ".pyflyt", "build", "runs", "node_modules", "__pycache__"}
     found = []
     for p in root.rglob("*"):
         if p.is_dir() or any(part in skip or part.endswith(".egg-info") for part in p.relative_to(root).parts):
