@@ -456,6 +456,26 @@ def _reads(node) -> bool:
     return False
 
 
+def _names_run_file(node) -> bool:
+    import ast
+
+    return any(isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.endswith(RUN_FILES) for c in ast.walk(node))
+
+
+def _header(node) -> list:
+    """A compound statement's own expressions, without its body: a with's items, a for's
+    target and iterable, an if's or while's test, a match's subject."""
+    import ast
+
+    if isinstance(node, (ast.With, ast.AsyncWith)):
+        return [i.context_expr for i in node.items]
+    if isinstance(node, (ast.For, ast.AsyncFor)):
+        return [node.target, node.iter]
+    if isinstance(node, (ast.If, ast.While)):
+        return [node.test]
+    return [node.subject] if isinstance(node, ast.Match) else []
+
+
 def test_every_run_folder_file_is_read_through_the_reader():
     """No statement outside results/reader.py both names a run-folder file and reads one
     (``json.loads((out / "summary.json").read_text())``, a CSV opened by hand): the
@@ -465,7 +485,8 @@ def test_every_run_folder_file_is_read_through_the_reader():
     from conftest import ROOT_DIR
 
     folders = ("base", "wire", "config", "sensors", "world", "agent", "results", "launch", "env", "compose", "cli")
-    compound = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.If, ast.For, ast.While, ast.With, ast.Try)
+    defs = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Try)
+    compound = (ast.If, ast.For, ast.AsyncFor, ast.While, ast.With, ast.AsyncWith, ast.Match)
     hits = []
     for folder in (*folders, "ros2", "bench", "examples"):
         for path in sorted((ROOT_DIR / folder).rglob("*.py")):
@@ -473,13 +494,13 @@ def test_every_run_folder_file_is_read_through_the_reader():
             if rel == "results/reader.py" or rel in OTHER_READERS:
                 continue
             for node in ast.walk(ast.parse(path.read_text())):
-                if not isinstance(node, ast.stmt) or isinstance(node, compound):
+                if not isinstance(node, ast.stmt) or isinstance(node, defs):
                     continue
-                names_file = any(
-                    isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.endswith(RUN_FILES)
-                    for c in ast.walk(node)
-                )
-                if names_file and _reads(node):
+                # a compound statement names the file in its header (``with open(run / "metrics.csv")``,
+                # ``for p in (run / "summary.json", ...)``) and reads it there or in its body; the
+                # simple statements of its body are visited on their own
+                header = _header(node) if isinstance(node, compound) else [node]
+                if any(_names_run_file(h) for h in header) and _reads(node if isinstance(node, compound) else header[0]):
                     hits.append(f"{rel}:{node.lineno}")
     assert not hits, f"run-folder files read beside results/reader.py: {hits}"
 
