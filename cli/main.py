@@ -299,7 +299,7 @@ def _ros2_options(ros2, domain, control, belief, connect, strict_publishers=Fals
 )
 def schema(output):
     """Print the JSON Schema of a scenario file (every setting, its default, unit and range)."""
-    from zswarm.config import schema as scenario_schema
+    from zswarm.sensors.registry import scenario_schema  # the scenario's, with each [sensors.<name>] spelled out
 
     text = json.dumps(scenario_schema(), indent=2, ensure_ascii=False) + "\n"
     if output is None:

@@ -10,7 +10,8 @@ frame order. From it:
 * :func:`decode_frame` / :func:`frame` — a sensor frame decoded or built with it;
 * :func:`build` — the models of a run (the world runs them: ``world/sensing.py``);
 * :func:`check` — a scenario's ``[sensors.<name>]`` tables: each names a sensor here and
-  decodes with its ``Params``.
+  decodes with its ``Params``; :func:`scenario_schema` — the scenario's JSON Schema with
+  those tables spelled out.
 
 The agent's ``Observation`` exposes every reading by name (``obs.reading("baro_altitude")``),
 and the learning env's observation (``zswarm.env.spaces``) appends the readings that its
@@ -31,7 +32,7 @@ from zswarm.sensors.sensor import Sensor
 from zswarm.wire.messages import FIX_VALID, Phase, SensorFrame, decode_sensors
 from zswarm.wire.readings import Layout
 
-__all__ = ["SENSORS", "build", "check", "decode_frame", "frame", "layout"]
+__all__ = ["SENSORS", "build", "check", "decode_frame", "frame", "layout", "scenario_schema"]
 
 #: Every own-state sensor, in the order of its readings in the sensor frame.
 SENSORS: tuple[type[Sensor], ...] = (GnssSensor, Rangefinder, Barometer)
@@ -74,3 +75,22 @@ def check(sc: Scenario) -> None:
             raise ScenarioError(f"unknown sensor 'sensors.{name}' ({hint}allowed: {', '.join(own) or 'none'})", f"sensors.{name}")
     for s in own.values():
         s.params_from(sc)
+
+
+def scenario_schema() -> dict:
+    """The scenario file's JSON Schema (``zswarm.config.schema``) with each ``[sensors.<name>]``
+    table spelled out by its sensor's ``Params`` (its fields, defaults, units and ranges), and
+    no other name allowed there: what ``zswarm schema`` prints and :func:`check` enforces."""
+    import msgspec
+
+    from zswarm.config import schema
+
+    s = schema()
+    own = [c for c in SENSORS if c.section is None and c.Params is not None]
+    tables, components = msgspec.json.schema_components([c.Params for c in own], ref_template="#/$defs/{name}")
+    s.setdefault("$defs", {}).update(components)
+    prop = s["$defs"]["Scenario"]["properties"]["sensors"]
+    prop.pop("additionalProperties", None)
+    prop["properties"] = {c.name: t for c, t in zip(own, tables, strict=True)}
+    prop["additionalProperties"] = False
+    return s

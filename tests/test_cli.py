@@ -111,6 +111,7 @@ def test_schema_command_prints_the_json_schema(tmp_path):
     s = json.loads(res.stdout)
     assert s["title"] == "zswarm scenario" and "Scenario" in s["$defs"]
     assert s["$defs"]["WifiParams"]["properties"]["loss"]["maximum"] == 1
+    assert s["$defs"]["Scenario"]["properties"]["sensors"]["properties"]["barometer"] == {"$ref": "#/$defs/BarometerParams"}
     assert zswarm("schema", "-o", tmp_path / "s.json").returncode == 0
     assert json.loads((tmp_path / "s.json").read_text()) == s
 

@@ -51,6 +51,22 @@ def test_every_shipped_scenario_validates_against_the_schema_and_resolves(path):
     jsonschema.validate(msgspec.json.decode(to_json(sc)), schema())
 
 
+def test_the_printed_schema_spells_out_each_sensor_table_as_the_registry_checks_it():
+    """`zswarm schema`'s [sensors.<name>] tables: the sensor's own fields, no other name."""
+    from zswarm.sensors.registry import check, scenario_schema
+
+    s = scenario_schema()
+    assert set(s["$defs"]["BarometerParams"]["properties"]) == {"noise_m", "bias_sigma_m", "bias_tau_s"}
+    for path in sorted(SCENARIOS.glob("*.toml")):
+        jsonschema.validate(load_file(path), s)
+    jsonschema.validate({"sensors": {"barometer": {"noise_m": 0.5}}}, s)
+    for bad in ({"sensors": {"baromter": {}}}, {"sensors": {"barometer": {"noise_m": -1}}}, {"sensors": {"barometer": {"x": 1}}}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, s)
+        with pytest.raises(ScenarioError):
+            check(resolve(bad))
+
+
 def test_the_schema_rejects_what_resolve_rejects():
     s = schema()
     for bad in ({"wifi": {"loss": 1.5}}, {"duraton_s": 3}, {"mode": "4d"}, {"faults": [{"t": 1, "action": "boom"}]}):
