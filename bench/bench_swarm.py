@@ -22,20 +22,34 @@ import numpy as np
 from zswarm.results.reader import read_summary_dict
 
 
-def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
+def _swarm(ter, n: int, path: str | None = None):
+    """A swarm of ``n`` UAVs hovering on a 6 m grid 5 m above the dunes ``ter``, each with a
+    goal 5 m ahead; ``path``: the per-step path (ZSWARM_WORLD_KERNELS), None: as set."""
+    import os
+
+    from zswarm.world.kernels import ENV
     from zswarm.world.swarm import Swarm
+    from zswarm.world.terrain import height_at
+
+    side = int(np.ceil(np.sqrt(n)))
+    xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 6.0
+    starts = np.column_stack([xy, height_at(ter, xy) + 5.0])
+    if path is not None:
+        os.environ[ENV] = path
+    sw = Swarm(ter, starts, np.zeros(n))
+    sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
+    sw.set_goals(slice(None), starts + [5.0, 0.0, 0.0], np.zeros(n))
+    return sw
+
+
+def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
     from zswarm.world.terrain import generate_dunes, height_at
 
     ter = generate_dunes(1)
     print("| UAVs | µs per physics step | µs per UAV-step | × real time at 100 Hz |")
     print("|---:|---:|---:|---:|")
     for n in ns:
-        side = int(np.ceil(np.sqrt(n)))
-        xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 6.0
-        starts = np.column_stack([xy, height_at(ter, xy) + 5.0])
-        sw = Swarm(ter, starts, np.zeros(n))
-        sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
-        sw.set_goals(slice(None), starts + [5.0, 0.0, 0.0], np.zeros(n))
+        sw = _swarm(ter, n)
         steps = int(seconds / sw.dt)
         t0 = time.perf_counter()
         for _ in range(steps):
@@ -53,30 +67,23 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
     import statistics
 
     from zswarm.world.kernels import ENV
-    from zswarm.world.swarm import Swarm
     from zswarm.world.terrain import generate_dunes, height_at
 
     ter = generate_dunes(1)
     print("| UAVs | path | µs per physics step | of it stepSimulation | world's own work µs | own work vs numpy |")
     print("|---:|---|---:|---:|---:|---:|")
     for n in ns:
-        side = int(np.ceil(np.sqrt(n)))
-        xy = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 6.0
-        starts = np.column_stack([xy, height_at(ter, xy) + 5.0])
         swarms, spent = {}, {}
         for path in ("numpy", "numba"):
-            os.environ[ENV] = path
-            sw = Swarm(ter, starts, np.zeros(n))
-            sw.rpm[:] = np.sqrt(sw.af.mass * 9.81 / 4 / sw.af.kf)
-            sw.set_goals(slice(None), starts + [5.0, 0.0, 0.0], np.zeros(n))
+            sw = _swarm(ter, n, path)
             t0 = time.perf_counter()
             sw.step(height_at(ter, sw.state.position[:, :2]))  # the first call compiles or loads the cache
             print(f"<!-- N = {n}, {path}: first step {time.perf_counter() - t0:.3f} s -->")
             swarms[path], spent[path] = sw, {"step": [], "bullet": []}
-        os.environ.pop(ENV, None)
         steps = int(seconds / 0.01)
         for _ in range(rounds):
             for path, sw in swarms.items():
+                os.environ[ENV] = path  # the height look-up follows the variable
                 bullet = [0.0]
                 inner = sw.scene.step
 
@@ -92,6 +99,7 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
                 spent[path]["step"].append((time.perf_counter() - t0) / steps)
                 spent[path]["bullet"].append(bullet[0] / steps)
                 sw.scene.step = inner
+        os.environ.pop(ENV, None)
         own_ref = None
         for path, sw in swarms.items():
             step, bullet = statistics.median(spent[path]["step"]), statistics.median(spent[path]["bullet"])

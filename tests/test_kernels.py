@@ -93,7 +93,8 @@ def test_the_kernels_source_matches_the_reference_step_by_step():
     starts = np.array([[0.0, 0.0, 3.0], [6.0, 1.0, 3.5], [-4.0, 5.0, 4.0]])
     ref, k = Swarm(ter, starts, np.array([0.0, 2.0, -2.5])), Swarm(ter, starts, np.array([0.0, 2.0, -2.5]))
     try:
-        k._control, k._track = kernels.control_step, kernels.tracker_step
+        k._control, k._track = kernels.control_step, kernels.track_step
+        k._split, k._avoid = kernels.split_state, kernels.avoidance_step
         k._q = kernels.tracker_params(k.tracker.limits, k.dt)
         from zswarm.world.flightstack import _TAN_MAX_TILT
 
@@ -137,3 +138,100 @@ def test_an_agent_process_never_imports_numba_even_when_the_world_uses_it():
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"
+
+
+def _kernel(how: str, name: str, source):
+    if how == "python":
+        return source
+    require("the compiled path (the optional extra zswarm[kernels])", modules=("numba",))
+    return kernels.compiled(name)
+
+
+@pytest.mark.parametrize("how", ["python", "numba"])
+def test_the_state_split_rotations_and_headings_are_numpys(how):
+    from zswarm.world.flightstack import heading_of, quat_to_rot
+
+    split = _kernel(how, "state", kernels.split_state)
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(200, 4))
+    q[:100] /= np.linalg.norm(q[:100], axis=1, keepdims=True)  # unit ones and others
+    q[100:110] = [[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -0.0, -1.0]] * 2 + [[0.0] * 4] * 2
+    raw = np.column_stack([rng.normal(size=(200, 3)) * 50, q, rng.normal(size=(200, 6))])
+    pos, quat, vel, omega, R, heading = split(raw)
+    for got, want in ((pos, raw[:, 0:3]), (quat, raw[:, 3:7]), (vel, raw[:, 7:10]), (omega, raw[:, 10:13])):
+        assert got.tobytes() == np.ascontiguousarray(want).tobytes()
+    assert R.tobytes() == quat_to_rot(raw[:, 3:7]).tobytes()
+    assert heading.tobytes() == heading_of(quat_to_rot(raw[:, 3:7])).tobytes()
+    assert np.ptp(heading) > 5.0
+
+
+@pytest.mark.parametrize("how", ["python", "numba"])
+def test_the_height_look_up_is_numpys(how, monkeypatch):
+    from zswarm.world import terrain as tm
+
+    monkeypatch.delenv(ENV, raising=False)
+    look = _kernel(how, "heights", kernels.heights_at)
+    ter = generate_dunes(4, extent_m=50, resolution=0.5, max_height=2.5)
+    rng = np.random.default_rng(3)
+    edge = 25.0
+    xy = np.concatenate(
+        [
+            rng.uniform(-30, 30, size=(500, 2)),  # inside and outside
+            [[edge, edge], [-edge, -edge], [edge, -edge], [0.0, 0.0], [0.25, 0.25], [0.5, 0.0], [edge + 1e-9, 0.0]],
+            [[np.nan, 0.0], [np.inf, 1.0], [-np.inf, -np.inf]],
+        ]
+    )
+    with np.errstate(invalid="ignore"):  # NumPy casts NaN and ±inf to integers, then drops them
+        want = tm.height_at(ter, xy)
+    got = np.empty(xy.shape[0])
+    look(ter.heights, ter.resolution, xy, got)
+    assert got.tobytes() == want.tobytes()
+    assert np.ptp(want) > 1.0 and (want == 0.0).sum() > 50
+    if how == "numba":  # height_at itself takes the compiled path when the variable asks for it
+        monkeypatch.setenv(ENV, "numba")
+        assert tm.height_at(ter, xy).tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("how", ["python", "numba"])
+def test_the_heading_wrap_is_numpys(how):
+    from zswarm.geometry import wrap_angle
+
+    wrap = _kernel(how, "wrap", kernels._wrap)
+    a = np.concatenate([np.linspace(-20, 20, 4001), [np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 0.0, -0.0, 1e-300, 7e5 + 0.1]])
+    got = np.array([wrap(float(x)) for x in a])
+    assert got.tobytes() == wrap_angle(a).tobytes()
+
+
+@pytest.mark.parametrize("how", ["python", "numba"])
+def test_the_avoidance_per_step_part_is_numpys(how):
+    from zswarm.config import TrackerParams
+    from zswarm.world.avoidance import Avoidance
+    from zswarm.world.flightstack import ConstrainedTracker
+
+    step = _kernel(how, "avoidance", kernels.avoidance_step)
+    rng = np.random.default_rng(11)
+    n = 40
+    lim = TrackerParams()
+    twins = []
+    for _ in range(2):
+        av = Avoidance(n, lim, 50.0, 0.0, 1)
+        av._next_check = 1e9  # the 10 Hz part (prediction and check) not due: the per-step part alone
+        tr = ConstrainedTracker(rng.normal(size=(n, 3)) * 0, np.zeros(n), lim)
+        twins.append((av, tr))
+    z = rng.uniform(0, 20, n)
+    floor = np.where(rng.random(n) < 0.3, -np.inf, z + rng.uniform(-15, 5, n))
+    yielding, slowing, slow = rng.random(n) < 0.3, rng.random(n) < 0.5, rng.uniform(0, 1, n)
+    goal_z = z + rng.uniform(-3, 3, n)
+    for av, tr in twins:
+        av.floor, av.yielding, av.slowing, av.slow = floor.copy(), yielding.copy(), slowing.copy(), slow.copy()
+        tr.p[:, 2], tr.goal[:, 2] = z, goal_z
+    flying = np.ones(n, dtype=bool)
+    for k in range(50):
+        twins[0][0].update(0.01 * k, 0.01, twins[0][1], flying)
+        twins[1][0].update(0.01 * k, 0.01, twins[1][1], flying, step)
+        (a, ta), (b, tb) = twins
+        assert a.floor.tobytes() == b.floor.tobytes()
+        assert ta.speed_scale.tobytes() == tb.speed_scale.tobytes()
+        assert tb.z_floor is b.floor
+    lifted = twins[0][1].speed_scale
+    assert (lifted < 1.0).any() and (lifted == 1.0).any() and np.isinf(twins[0][0].floor).sum() > np.isinf(floor).sum()

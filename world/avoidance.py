@@ -131,8 +131,10 @@ class Avoidance:
         self._next_check = 0.0
         self._near_i = self._near_j = np.zeros(0, dtype=np.intp)  # pairs (receiver, sender) to check
 
-    def update(self, t: float, dt: float, tracker, flying: np.ndarray) -> None:
-        """Before a tracker step at sim time ``t`` [s] of ``dt`` [s]; ``flying`` (N,) bool."""
+    def update(self, t: float, dt: float, tracker, flying: np.ndarray, kernel=None) -> None:
+        """Before a tracker step at sim time ``t`` [s] of ``dt`` [s]; ``flying`` (N,) bool.
+        ``kernel``: the compiled per-step part (world/kernels.py ``avoidance_step``, the same
+        bits as the NumPy lines below), or None."""
         if t + 1e-9 >= self._next_check:
             self._next_check += 1.0 / CHECK_HZ
             self.own = predict(tracker.p, tracker.v, tracker.goal_in_force(), self.lim)
@@ -140,6 +142,21 @@ class Avoidance:
                 self._next_pub += 1.0 / self.lim.avoidance_rate_hz
                 self._publish(t, flying)
             self._check(t, flying, tracker.goal[:, 2])
+        if kernel is not None:
+            scale = np.empty(self.n)
+            kernel(
+                self.floor,
+                self.yielding,
+                self.slowing,
+                self.slow,
+                tracker.p,
+                tracker.goal,
+                FLOOR_DECAY_MPS * dt,
+                SPEED_COEF,
+                scale,
+            )
+            tracker.z_floor, tracker.speed_scale = self.floor, scale
+            return
         # a floor the UAV no longer needs sinks back at 2 m/s; far below it is gone
         sink = ~self.yielding & np.isfinite(self.floor)
         if sink.any():

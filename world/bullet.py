@@ -2,8 +2,9 @@
 
 PyBullet runs in DIRECT mode (no GUI). The rotors' thrusts and reaction torques, summed
 into one force and one torque at the centre of mass, and the linear drag are applied each
-step. State reads and force writes are one call per body (Bullet has no batch API for
-them); everything between them is numpy over all UAVs.
+step. State reads are two calls per body and force writes one or two (PyBullet has no
+batch API for them: :meth:`Scene.read`, :meth:`Scene.push`); everything between them is
+numpy, or compiled (world/kernels.py), over all UAVs.
 """
 
 from __future__ import annotations
@@ -63,17 +64,23 @@ class Scene:
     def n(self) -> int:
         return len(self.ids)
 
+    def read(self) -> np.ndarray:
+        """Every body's state as one new array (N, 13): position [m], quaternion (x, y, z, w),
+        velocity [m/s], world rates [rad/s]. Two Bullet calls per body — PyBullet has no call
+        that reads several bodies (``getLinkStates`` reads the links of one body) nor one that
+        reads a base's pose and velocity together —, each body's row filled from them at once."""
+        cid, out = self.cid, np.empty((len(self.ids), 13))
+        pose, twist = p.getBasePositionAndOrientation, p.getBaseVelocity
+        for i, b in enumerate(self.ids):
+            x, q = pose(b, cid)
+            v, w = twist(b, cid)
+            out[i] = x + q + v + w
+        return out
+
     def state(self):
         """(positions (N,3) [m], quaternions (N,4) xyzw, velocities (N,3) [m/s], world rates (N,3) [rad/s])."""
-        cid, ids = self.cid, self.ids
-        pose = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in ids]
-        twist = [p.getBaseVelocity(b, physicsClientId=cid) for b in ids]
-        # one conversion per array, not four small assignments per body
-        pos = np.array([x for x, _ in pose], dtype=float).reshape(-1, 3)
-        quat = np.array([q for _, q in pose], dtype=float).reshape(-1, 4)
-        vel = np.array([v for v, _ in twist], dtype=float).reshape(-1, 3)
-        omega = np.array([w for _, w in twist], dtype=float).reshape(-1, 3)
-        return pos, quat, vel, omega
+        raw = self.read()
+        return raw[:, 0:3].copy(), raw[:, 3:7].copy(), raw[:, 7:10].copy(), raw[:, 10:13].copy()
 
     def apply(self, pos, R, thrusts, air_velocity, powered) -> None:
         """Apply rotor thrusts (N,4) [N], yaw torque and drag for one step; unpowered UAVs get drag only.
@@ -98,12 +105,15 @@ class Scene:
     def push(self, force, torque, pos, on) -> None:
         """One force (N, 3) [N] at each body's position (N, 3) [m] and, where ``on`` (N,), one
         torque (N, 3) [N·m], world frame: the Bullet calls of :meth:`apply`."""
-        force_l, torque_l, pos_l = force.tolist(), torque.tolist(), pos.tolist()
+        force_l, torque_l, pos_l, on_l = force.tolist(), torque.tolist(), pos.tolist(), np.asarray(on).tolist()
         cid, world = self.cid, p.WORLD_FRAME
+        push_force, push_torque = p.applyExternalForce, p.applyExternalTorque
+        # the fewest calls the model allows: a single force's torque about the centre of mass
+        # is perpendicular to it, so the rotors' yaw torque (along the thrust) needs its own
         for i, b in enumerate(self.ids):
-            p.applyExternalForce(b, -1, force_l[i], pos_l[i], world, physicsClientId=cid)
-            if on[i]:
-                p.applyExternalTorque(b, -1, torque_l[i], world, physicsClientId=cid)
+            push_force(b, -1, force_l[i], pos_l[i], world, cid)
+            if on_l[i]:
+                push_torque(b, -1, torque_l[i], world, cid)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.cid)

@@ -1,19 +1,27 @@
-"""The world's per-step flight-stack work as compiled whole-swarm kernels (optional).
+"""The world's per-step work as compiled whole-swarm kernels (optional).
 
-Two calls per physics step do for every UAV what the NumPy flight stack does:
-:func:`tracker_step`, the MPC-like tracker's cascades
-(:meth:`~zswarm.world.flightstack.ConstrainedTracker.step`, response "mpc"), and
+Per physics step, for every UAV at once, they do what the NumPy code does:
+:func:`split_state`, the bodies' state rows split into arrays with the rotation matrices
+and headings (:func:`~zswarm.world.flightstack.quat_to_rot`,
+:func:`~zswarm.world.flightstack.heading_of`); :func:`avoidance_step`, the collision
+avoidance's per-step part (:meth:`~zswarm.world.avoidance.Avoidance.update`'s floor decay
+and slow-down); :func:`track_step`, the whole MPC-like tracker step
+(:meth:`~zswarm.world.flightstack.ConstrainedTracker.step`, response "mpc": the floor, the
+slow-down, the cascades of :func:`tracker_step` and the heading's wraps); and
 :func:`control_step`, what :class:`~zswarm.world.flightstack.SE3Controller`,
 :meth:`~zswarm.world.airframe.Airframe.mix`, :func:`~zswarm.world.airframe.motor_step`,
 :func:`~zswarm.world.airframe.rotor_thrust` and the force/torque sums of
 :meth:`~zswarm.world.bullet.Scene.apply` do: the integrals, Lee's SE(3) law, the desired
 rate fed forward, the mixer, the motor lag, the rotor thrusts and the one force and torque
-per body. The NumPy code stays the reference (and the path when Numba is not installed);
+per body. :func:`heights_at` is :func:`~zswarm.world.terrain.height_at`, which takes it on
+this path. The NumPy code stays the reference (and the path when Numba is not installed);
 these repeat its arithmetic operation for operation, in the same order: the same IEEE
 products, sums, divisions and square roots, NaN kept where ``np.maximum``/``np.minimum``
 keep it. They are compiled with ``fastmath`` off (no reassociation, no FMA contraction)
-and call no C library function, so the flight is the same bits on any x86-64 CPU
-(``tests/test_kernels.py`` flies both paths and compares).
+and call no C library function but ``atan2`` (the one the reference calls through
+``math.atan2``, never fused with another) and the exact ``fmod`` of the heading's wrap, so
+the flight is the same bits on any x86-64 CPU (``tests/test_kernels.py`` flies both paths
+and compares).
 
 The path is chosen by the environment variable ``ZSWARM_WORLD_KERNELS``: ``numpy`` (the
 default) or ``numba``; ``numba`` without Numba installed is a one-line error. Numba
@@ -80,7 +88,16 @@ def _compile() -> dict:
             _body_torques=jit(_body_torques),
             _motors_and_wrench=jit(_motors_and_wrench),
         )
-        _compiled.update(control=jit(control_step), tracker=jit(tracker_step))
+        globals().update(tracker_step=jit(tracker_step), _wrap=jit(_wrap))
+        _compiled.update(
+            control=jit(control_step),
+            tracker=globals()["tracker_step"],
+            track=jit(track_step),
+            state=jit(split_state),
+            avoidance=jit(avoidance_step),
+            heights=jit(heights_at),
+            wrap=globals()["_wrap"],
+        )
     return _compiled
 
 
@@ -92,6 +109,13 @@ def compiled_control():
 def compiled_tracker():
     """The compiled :func:`tracker_step`."""
     return _compile()["tracker"]
+
+
+def compiled(name: str):
+    """A compiled kernel by name: "control", "tracker", "track" (:func:`track_step`),
+    "state" (:func:`split_state`), "avoidance" (:func:`avoidance_step`), "heights"
+    (:func:`heights_at`) or "wrap" (:func:`_wrap`, for the tests)."""
+    return _compile()[name]
 
 
 def _clip(x, k, cap):
@@ -163,6 +187,103 @@ def tracker_step(goal, p, v, a, dh, rate, rate_accel, speed, q, p_out, v_out, a_
         h_e[0], h_v[0], h_a[0] = dh[i], rate[i], rate_accel[i]
         _cascade(h_e, h_v, h_a, 1, hkp, hkv, hrate, haccel, hjerk, dt, h_vo, h_ao, work)
         rate_out[i], rate_accel_out[i] = h_vo[0], h_ao[0]
+
+
+def _wrap(a):
+    """zswarm.geometry.wrap_angle for one float: (a + π) mod 2π − π, the modulo as NumPy's
+    and Python's (fmod, exact, then the divisor's sign)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def track_step(goal, z_floor, speed_scale, goal_heading, heading, p, v, a, rate, rate_accel, speed, q):
+    """The whole MPC-like tracker step (``ConstrainedTracker._step_mpc``) for every UAV:
+    the goal lifted to the avoidance's floor (``goal_in_force``; ``z_floor`` empty: none),
+    the horizontal speed limit ``speed`` [m/s] scaled by ``speed_scale`` (empty: none), the
+    wrapped heading error, :func:`tracker_step`'s cascades and the new wrapped heading.
+    Returns new arrays (p, v, a, heading_rate, heading_accel, heading)."""
+    n = p.shape[0]
+    g = np.empty((n, 3))
+    speeds = np.empty(n)
+    dh = np.empty(n)
+    for i in range(n):
+        g[i, 0], g[i, 1], g[i, 2] = goal[i, 0], goal[i, 1], goal[i, 2]
+        if z_floor.shape[0] > 0:
+            g[i, 2] = _max(goal[i, 2], z_floor[i])
+        speeds[i] = speed * speed_scale[i] if speed_scale.shape[0] > 0 else speed
+        dh[i] = _wrap(goal_heading[i] - heading[i])
+    p_out, v_out, a_out = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    rate_out, rate_accel_out, heading_out = np.empty(n), np.empty(n), np.empty(n)
+    tracker_step(g, p, v, a, dh, rate, rate_accel, speeds, q, p_out, v_out, a_out, rate_out, rate_accel_out)
+    dt = q[12]
+    for i in range(n):
+        heading_out[i] = _wrap(heading[i] + rate_out[i] * dt)
+    return p_out, v_out, a_out, rate_out, rate_accel_out, heading_out
+
+
+def split_state(raw):
+    """Scene.read's rows (N, 13: position, quaternion x y z w, velocity, world rates) as
+    new arrays (position, quaternion, velocity, rates, R (N, 3, 3), heading (N,)): what
+    ``flightstack.quat_to_rot`` and ``heading_of`` compute (``atan2`` the C library's)."""
+    n = raw.shape[0]
+    pos, quat, vel, omega = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+    R, heading = np.empty((n, 3, 3)), np.empty(n)
+    for i in range(n):
+        for k in range(3):
+            pos[i, k] = raw[i, k]
+            vel[i, k] = raw[i, 7 + k]
+            omega[i, k] = raw[i, 10 + k]
+        for k in range(4):
+            quat[i, k] = raw[i, 3 + k]
+        x, y, z, w = raw[i, 3], raw[i, 4], raw[i, 5], raw[i, 6]
+        R[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        R[i, 0, 1] = 2 * (x * y - z * w)
+        R[i, 0, 2] = 2 * (x * z + y * w)
+        R[i, 1, 0] = 2 * (x * y + z * w)
+        R[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        R[i, 1, 2] = 2 * (y * z - x * w)
+        R[i, 2, 0] = 2 * (x * z - y * w)
+        R[i, 2, 1] = 2 * (y * z + x * w)
+        R[i, 2, 2] = 1 - 2 * (x * x + y * y)
+        heading[i] = math.atan2(R[i, 1, 0], R[i, 0, 0])
+    return pos, quat, vel, omega, R, heading
+
+
+def avoidance_step(floor, yielding, slowing, slow, ref_p, goal, decay, coef, speed_scale):
+    """``Avoidance.update``'s per-step part for every UAV, in place: a floor nobody needs
+    (not ``yielding``, finite) sinks by ``decay`` [m] and is gone 10 m below the reference's
+    altitude (``ref_p`` (N, 3)); ``speed_scale`` (N,) is ``coef`` over the desired altitude
+    (``goal`` (N, 3)), else the held slow-down ``slow`` where ``slowing``, else 1."""
+    for i in range(floor.shape[0]):
+        f = floor[i]
+        if not yielding[i] and math.isfinite(f):
+            f = f - decay
+            if f < ref_p[i, 2] - 10.0:
+                f = -math.inf
+            floor[i] = f
+        scale = coef * slow[i] + (1.0 - slow[i]) if slowing[i] else 1.0
+        speed_scale[i] = coef if f > goal[i, 2] else scale
+
+
+def heights_at(h, resolution, xy, out):
+    """``terrain.height_at`` for points ``xy`` (m, 2) [m] on the heightfield ``h`` (n, n),
+    into ``out`` (m,): the same two triangles per cell, 0 outside the field."""
+    n = h.shape[0]
+    half = (n - 1) / 2
+    for k in range(xy.shape[0]):
+        fc = xy[k, 0] / resolution + half
+        fr = xy[k, 1] / resolution + half
+        if not (fc >= 0 and fc <= n - 1 and fr >= 0 and fr <= n - 1):
+            out[k] = 0.0
+            continue
+        c0 = min(max(int(math.floor(fc)), 0), n - 2)
+        r0 = min(max(int(math.floor(fr)), 0), n - 2)
+        u = _min(_max(fc - c0, 0.0), 1.0)
+        v = _min(_max(fr - r0, 0.0), 1.0)
+        h00, h01, h10, h11 = h[r0, c0], h[r0, c0 + 1], h[r0 + 1, c0], h[r0 + 1, c0 + 1]
+        if u + v <= 1.0:
+            out[k] = h00 + u * (h01 - h00) + v * (h10 - h00)
+        else:
+            out[k] = h11 + (1.0 - u) * (h10 - h11) + (1.0 - v) * (h01 - h11)
 
 
 def tracker_params(lim, dt: float) -> np.ndarray:

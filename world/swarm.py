@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zswarm.config import TrackerParams
-from zswarm.geometry import cos_sin, matvec_t, wrap_angle
+from zswarm.geometry import cos_sin, matvec_t
 from zswarm.world.airframe import Airframe, motor_step, rotor_thrust, thrust_to_rpm
 from zswarm.world.avoidance import Avoidance
 from zswarm.world.bullet import Scene
@@ -25,7 +25,7 @@ from zswarm.world.flightstack import (
     heading_of,
     quat_to_rot,
 )
-from zswarm.world.kernels import chosen_path, compiled_control, compiled_tracker, params, tracker_params
+from zswarm.world.kernels import chosen_path, compiled, params, tracker_params
 from zswarm.world.terrain import Terrain
 
 
@@ -80,8 +80,14 @@ class Swarm:
         #: the per-step path below the tracker: "numpy" (the reference) or "numba"
         #: (world/kernels.py, the same bits), from ZSWARM_WORLD_KERNELS
         self.kernels = chosen_path()
-        self._control = compiled_control() if self.kernels == "numba" else None
-        self._track = compiled_tracker() if self.kernels == "numba" else None
+        numba = self.kernels == "numba"
+        self._control = compiled("control") if numba else None
+        self._track = compiled("track") if numba else None
+        #: the state's split, rotation matrices and headings (kernels.split_state), and the
+        #: avoidance's per-step part (kernels.avoidance_step), or None: NumPy's
+        self._split = compiled("state") if numba else None
+        self._avoid = compiled("avoidance") if numba else None
+        self._none = np.zeros(0)  # "no floor", "no slow-down" for the tracker kernel
         if self._control is not None:
             self._p = params(self.af, self.gains, dt, _TAN_MAX_TILT)
             self._inv = np.ascontiguousarray(self.af._inv_allocation, dtype=float)
@@ -98,11 +104,16 @@ class Swarm:
         return self.steps * self.dt
 
     def _read(self) -> SwarmState:
-        pos, quat, vel, _omega = self.scene.state()
-        R = quat_to_rot(quat)
-        self._omega_world = _omega
+        raw = self.scene.read()  # (N, 13): every body's state in one pass over Bullet's calls
+        if self._split is not None:
+            pos, quat, vel, omega, R, heading = self._split(raw)
+        else:
+            pos, quat, vel, omega = raw[:, 0:3].copy(), raw[:, 3:7].copy(), raw[:, 7:10].copy(), raw[:, 10:13].copy()
+            R = quat_to_rot(quat)
+            heading = heading_of(R)
+        self._omega_world = omega
         self.quaternion = quat  # (N, 4) x, y, z, w: the ground truth's orientation, as Bullet has it
-        return SwarmState(pos, vel, heading_of(R), R)
+        return SwarmState(pos, vel, heading, R)
 
     def set_goals(self, index, positions, headings) -> None:
         """New flight-stack references for UAVs ``index``: positions [m], headings [rad]."""
@@ -113,7 +124,9 @@ class Swarm:
         s = self.state
         if self.avoidance is not None:
             # a landing UAV's MPC tracker is not in charge: it neither publishes nor avoids
-            self.avoidance.update(self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed & ~self.landing)
+            self.avoidance.update(
+                self.t, self.dt, self.tracker, self.airborne & ~self.crashed & ~self.landed & ~self.landing, self._avoid
+            )
         if self._track is not None and self.tracker.limits.response == "mpc":
             self._compiled_track()
         else:
@@ -137,33 +150,25 @@ class Swarm:
         return self._check_contacts()
 
     def _compiled_track(self) -> None:
-        """The MPC-like tracker's cascades in one compiled call (world/kernels.py); the
-        heading's wraps stay NumPy's, as in ``ConstrainedTracker._step_mpc``."""
-        tr, n = self.tracker, self.n
-        speed = tr.limits.speed_mps
-        speeds = np.full(n, speed) if tr.speed_scale is None else speed * np.asarray(tr.speed_scale, dtype=float)
-        dh = wrap_angle(tr.goal_heading - tr.heading)
-        p, v, a = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        rate, rate_accel = np.empty(n), np.empty(n)
+        """The MPC-like tracker's whole step in one compiled call (world/kernels.py
+        ``track_step``): the floor, the slow-down, the cascades and the heading's wraps."""
+        tr = self.tracker
+        none = self._none
         assert self._track is not None
-        self._track(
-            np.ascontiguousarray(tr.goal_in_force(), dtype=float),
-            np.ascontiguousarray(tr.p, dtype=float),
-            np.ascontiguousarray(tr.v, dtype=float),
-            np.ascontiguousarray(tr.a, dtype=float),
-            np.ascontiguousarray(dh, dtype=float),
-            np.ascontiguousarray(tr.heading_rate, dtype=float),
-            np.ascontiguousarray(tr.heading_accel, dtype=float),
-            speeds,
+        tr.p, tr.v, tr.a, tr.heading_rate, tr.heading_accel, tr.heading = self._track(
+            tr.goal,
+            none if tr.z_floor is None else tr.z_floor,
+            none if tr.speed_scale is None else tr.speed_scale,
+            tr.goal_heading,
+            tr.heading,
+            tr.p,
+            tr.v,
+            tr.a,
+            tr.heading_rate,
+            tr.heading_accel,
+            float(tr.limits.speed_mps),
             self._q,
-            p,
-            v,
-            a,
-            rate,
-            rate_accel,
         )
-        tr.p, tr.v, tr.a, tr.heading_rate, tr.heading_accel = p, v, a, rate, rate_accel
-        tr.heading = wrap_angle(tr.heading + rate * self.dt)
 
     def _compiled_step(self, s: SwarmState, powered: np.ndarray) -> None:
         """The controller, mixer, motors and forces in one compiled call (world/kernels.py)."""

@@ -10,6 +10,7 @@ so it matches a downward ray cast.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +74,20 @@ def generate_dunes(seed: int, extent_m: float = 400.0, resolution: float = 1.0, 
     return Terrain(heights=z, resolution=float(resolution))
 
 
+_heights_kernel: dict = {}
+
+
+def _compiled_heights():
+    """The compiled look-up when ZSWARM_WORLD_KERNELS asks for the compiled path, else None
+    (remembered per value of the variable; world/kernels.py is imported only for "numba")."""
+    value = os.environ.get("ZSWARM_WORLD_KERNELS")
+    if value not in _heights_kernel:
+        from zswarm.world import kernels
+
+        _heights_kernel[value] = kernels.compiled("heights") if kernels.chosen_path() == "numba" else None
+    return _heights_kernel[value]
+
+
 def height_at(terrain: Terrain, xy) -> np.ndarray:
     """Terrain height [m] under world points ``xy`` (m, 2) [m]; 0 outside the field.
 
@@ -80,6 +95,11 @@ def height_at(terrain: Terrain, xy) -> np.ndarray:
     (r+1, c); this interpolates on those two triangles (checked against ray casts).
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    kernel = _compiled_heights()
+    if kernel is not None:  # the same bits, compiled (world/kernels.py heights_at)
+        out = np.empty(xy.shape[0])
+        kernel(terrain.heights, float(terrain.resolution), np.ascontiguousarray(xy), out)
+        return out
     h = terrain.heights
     n = terrain.size
     half = (n - 1) / 2
