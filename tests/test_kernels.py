@@ -94,7 +94,8 @@ def test_the_kernels_source_matches_the_reference_step_by_step():
     ref, k = Swarm(ter, starts, np.array([0.0, 2.0, -2.5])), Swarm(ter, starts, np.array([0.0, 2.0, -2.5]))
     try:
         k._control, k._track = kernels.control_step, kernels.track_step
-        k._split, k._avoid = kernels.split_state, kernels.avoidance_step
+        k._split = kernels.split_state
+        k._avoid = {"step": kernels.avoidance_step, "predict": kernels.predict_paths, "check": kernels.check_pairs}
         k._q = kernels.tracker_params(k.tracker.limits, k.dt)
         from zswarm.world.flightstack import _TAN_MAX_TILT
 
@@ -208,7 +209,7 @@ def test_the_avoidance_per_step_part_is_numpys(how):
     from zswarm.world.avoidance import Avoidance
     from zswarm.world.flightstack import ConstrainedTracker
 
-    step = _kernel(how, "avoidance", kernels.avoidance_step)
+    step = {"step": _kernel(how, "avoidance", kernels.avoidance_step), "predict": _kernel(how, "predict", kernels.predict_paths)}
     rng = np.random.default_rng(11)
     n = 40
     lim = TrackerParams()
@@ -235,3 +236,42 @@ def test_the_avoidance_per_step_part_is_numpys(how):
         assert tb.z_floor is b.floor
     lifted = twins[0][1].speed_scale
     assert (lifted < 1.0).any() and (lifted == 1.0).any() and np.isinf(twins[0][0].floor).sum() > np.isinf(floor).sum()
+
+
+@pytest.mark.parametrize("how", ["python", "numba"])
+def test_the_avoidance_prediction_and_check_are_numpys(how):
+    """Twelve UAVs crossing in a small square, with radio loss: the compiled prediction and
+    check against the NumPy ones, step by step, while both sides climb and slow down."""
+    from zswarm.config import TrackerParams
+    from zswarm.world.avoidance import Avoidance
+    from zswarm.world.flightstack import ConstrainedTracker
+
+    parts = {
+        "step": _kernel(how, "avoidance", kernels.avoidance_step),
+        "predict": _kernel(how, "predict", kernels.predict_paths),
+        "check": _kernel(how, "check", kernels.check_pairs),
+    }
+    rng = np.random.default_rng(5)
+    n, lim = 12, TrackerParams()
+    start = np.column_stack([rng.uniform(-8, 8, (n, 2)), rng.uniform(4, 6, n)])
+    goal = np.column_stack([-start[:, :2], start[:, 2] + rng.uniform(-0.5, 0.5, n)])
+    twins = []
+    for _ in range(2):
+        av = Avoidance(n, lim, 30.0, 0.2, 9)
+        tr = ConstrainedTracker(start, np.zeros(n), lim)
+        tr.set_goal(slice(None), goal, np.zeros(n))
+        twins.append((av, tr))
+    flying = np.ones(n, dtype=bool)
+    flying[3] = False
+    for k in range(600):
+        twins[0][0].update(0.01 * k, 0.01, twins[0][1], flying)
+        twins[1][0].update(0.01 * k, 0.01, twins[1][1], flying, parts)
+        (a, ta), (b, tb) = twins
+        for name in ("own", "floor", "yielding", "slowing", "slow", "slow_t"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), (k, name)
+        assert a.climbs == b.climbs
+        assert ta.speed_scale.tobytes() == tb.speed_scale.tobytes() and ta.z_floor.tobytes() == tb.z_floor.tobytes()
+        ta.step(0.01)
+        tb.step(0.01)
+        assert ta.p.tobytes() == tb.p.tobytes()
+    assert twins[0][0].climbs > 0 and twins[0][0].slow.max() > 0.5

@@ -130,21 +130,64 @@ class Avoidance:
         self._next_pub = 0.0
         self._next_check = 0.0
         self._near_i = self._near_j = np.zeros(0, dtype=np.intp)  # pairs (receiver, sender) to check
+        # predict()'s constants for the compiled prediction: ω, the points' times, exp(−ω·t)
+        # as NumPy computes it there, the speed limits
+        w = 2.0 * lim.position_gain_per_s
+        decay = np.exp(-w * _T[None, :, None]).ravel()
+        self._predict_args = (w, _T.copy(), decay, float(lim.speed_mps), float(lim.vertical_speed_mps))
+        # _check()'s scalars for the compiled check, in kernels.check_pairs' order
+        self._check_args = np.array(
+            [
+                lim.avoidance_timeout_s,
+                lim.avoidance_radius_m,
+                lim.avoidance_altitude_threshold_m,
+                INFLATION_M,
+                lim.avoidance_correction_m,
+                START_CLIMBING,
+                SLOW_FULLY,
+                SLOW_START,
+                SLOW_HOLD_S,
+            ],
+            dtype=float,
+        )
 
-    def update(self, t: float, dt: float, tracker, flying: np.ndarray, kernel=None) -> None:
+    def update(self, t: float, dt: float, tracker, flying: np.ndarray, kernels=None) -> None:
         """Before a tracker step at sim time ``t`` [s] of ``dt`` [s]; ``flying`` (N,) bool.
-        ``kernel``: the compiled per-step part (world/kernels.py ``avoidance_step``, the same
-        bits as the NumPy lines below), or None."""
+        ``kernels``: {"predict": world/kernels.py ``predict_paths``, "step":
+        ``avoidance_step``}, compiled (the same bits as the NumPy code), or None."""
         if t + 1e-9 >= self._next_check:
             self._next_check += 1.0 / CHECK_HZ
-            self.own = predict(tracker.p, tracker.v, tracker.goal_in_force(), self.lim)
+            if kernels is None:
+                self.own = predict(tracker.p, tracker.v, tracker.goal_in_force(), self.lim)
+            else:
+                self.own = kernels["predict"](tracker.p, tracker.v, tracker.goal_in_force(), *self._predict_args)
             if t + 1e-9 >= self._next_pub:
                 self._next_pub += 1.0 / self.lim.avoidance_rate_hz
                 self._publish(t, flying)
-            self._check(t, flying, tracker.goal[:, 2])
-        if kernel is not None:
+            if kernels is None:
+                self._check(t, flying, tracker.goal[:, 2])
+            else:
+                self.climbs += kernels["check"](
+                    t,
+                    self._near_i,
+                    self._near_j,
+                    self.rx_t,
+                    self.rx_slot,
+                    self.own,
+                    self.pubs,
+                    self.pub_reach,
+                    flying,
+                    tracker.goal[:, 2].copy(),
+                    self._check_args,
+                    self.floor,
+                    self.yielding,
+                    self.slowing,
+                    self.slow,
+                    self.slow_t,
+                )
+        if kernels is not None:
             scale = np.empty(self.n)
-            kernel(
+            kernels["step"](
                 self.floor,
                 self.yielding,
                 self.slowing,

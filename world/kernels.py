@@ -97,6 +97,8 @@ def _compile() -> dict:
             avoidance=jit(avoidance_step),
             heights=jit(heights_at),
             wrap=globals()["_wrap"],
+            predict=jit(predict_paths),
+            check=jit(check_pairs),
         )
     return _compiled
 
@@ -113,7 +115,8 @@ def compiled_tracker():
 
 def compiled(name: str):
     """A compiled kernel by name: "control", "tracker", "track" (:func:`track_step`),
-    "state" (:func:`split_state`), "avoidance" (:func:`avoidance_step`), "heights"
+    "state" (:func:`split_state`), "avoidance" (:func:`avoidance_step`), "predict"
+    (:func:`predict_paths`), "check" (:func:`check_pairs`), "heights"
     (:func:`heights_at`) or "wrap" (:func:`_wrap`, for the tests)."""
     return _compile()[name]
 
@@ -262,6 +265,96 @@ def avoidance_step(floor, yielding, slowing, slow, ref_p, goal, decay, coef, spe
             floor[i] = f
         scale = coef * slow[i] + (1.0 - slow[i]) if slowing[i] else 1.0
         speed_scale[i] = coef if f > goal[i, 2] else scale
+
+
+def predict_paths(p, v, goal, w, t, decay, speed, vspeed):
+    """``avoidance.predict`` for every UAV: (N, H, 3) [m], the tracker's unlimited response
+    from ``p, v`` (N, 3) towards ``goal`` (N, 3) at the points ``t`` (H,) [s] ahead, with
+    ``decay`` (H,) = exp(−w·t) from NumPy (the caller's), capped at the horizontal ``speed``
+    and the vertical ``vspeed`` [m/s] times t."""
+    n, h = p.shape[0], t.shape[0]
+    out = np.empty((n, h, 3))
+    d = np.empty(3)
+    for i in range(n):
+        e0, e1, e2 = p[i, 0] - goal[i, 0], p[i, 1] - goal[i, 1], p[i, 2] - goal[i, 2]
+        s0, s1, s2 = v[i, 0] + w * e0, v[i, 1] + w * e1, v[i, 2] + w * e2
+        for k in range(h):
+            tk, ek = t[k], decay[k]
+            d[0] = -e0 + (e0 + s0 * tk) * ek
+            d[1] = -e1 + (e1 + s1 * tk) * ek
+            d[2] = -e2 + (e2 + s2 * tk) * ek
+            cap = speed * tk
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1])
+            if norm > cap:
+                f = cap / _max(norm, 1e-12)
+                d[0], d[1] = d[0] * f, d[1] * f
+            vcap = vspeed * tk
+            d[2] = _min(_max(d[2], -vcap), vcap)
+            for c in range(3):
+                out[i, k, c] = p[i, c] + d[c]
+    return out
+
+
+def check_pairs(
+    t, near_i, near_j, rx_t, rx_slot, own, pubs, pub_reach, flying, desired_z, q, floor, yielding, slowing, slow, slow_t
+):
+    """``Avoidance._check`` for the pairs (receiver ``near_i``, sender ``near_j``): updates
+    ``floor``, ``yielding``, ``slowing``, ``slow`` and ``slow_t`` (N,) in place and returns
+    the climbs begun. ``q``: timeout [s], radius [m], altitude threshold [m], inflation
+    [m], correction [m], the last climbing point, slow fully, slow start, hold [s]."""
+    n, h = own.shape[0], own.shape[1]
+    timeout, radius, thr, infl, corr = q[0], q[1], q[2], q[3], q[4]
+    climb_pts, fully, start, hold = int(q[5]), q[6], q[7], q[8]
+    r_in, thr_in = radius + infl, thr + infl
+    reach = np.empty(n)
+    for a in range(n):
+        m = 0.0
+        for k in range(1, h):
+            dx, dy = own[a, k, 0] - own[a, 0, 0], own[a, k, 1] - own[a, 0, 1]
+            m = _max(m, math.sqrt(dx * dx + dy * dy))
+        reach[a] = m
+    new_floor = np.full(n, -math.inf)
+    new_yield = np.zeros(n, dtype=np.bool_)
+    first = np.full(n, h)
+    for m in range(near_i.shape[0]):
+        i, j = near_i[m], near_j[m]
+        if not ((t - rx_t[i, j]) < timeout and flying[i]):
+            continue
+        s = rx_slot[i, j]
+        dx, dy = own[i, 0, 0] - pubs[j, s, 0, 0], own[i, 0, 1] - pubs[j, s, 0, 1]
+        if not math.sqrt(dx * dx + dy * dy) < r_in + reach[i] + pub_reach[j, s]:
+            continue
+        slow_at, lift, yields = h, -math.inf, False
+        for k in range(h):
+            dx, dy = own[i, k, 0] - pubs[j, s, k, 0], own[i, k, 1] - pubs[j, s, k, 1]
+            dz = abs(own[i, k, 2] - pubs[j, s, k, 2])
+            d2 = dx * dx + dy * dy
+            if slow_at == h and d2 < r_in * r_in and dz < thr_in:
+                slow_at = k
+            if j < i and d2 < radius * radius and dz < thr:
+                yields = True
+                if k <= climb_pts:
+                    lift = _max(lift, pubs[j, s, k, 2] + corr)
+        if slow_at < h:  # a conflict needs the inflated one
+            first[i] = min(first[i], slow_at)
+            new_yield[i] = new_yield[i] or yields
+            new_floor[i] = _max(new_floor[i], lift)
+    climbs = 0
+    for a in range(n):
+        if new_floor[a] > desired_z[a] and not (floor[a] > desired_z[a]):
+            climbs += 1
+        floor[a] = _max(floor[a], new_floor[a])
+        yielding[a] = new_yield[a]
+        slowing[a] = first[a] < h
+        fa = first[a] if slowing[a] else -1
+        g = 1.0 - (fa - fully) / (start - fully)
+        f = 1.0 if fa <= fully else g * g
+        f = f if (fa >= 0 and fa <= start) else 0.0
+        if slowing[a] and f > slow[a]:
+            slow[a], slow_t[a] = f, t
+        if slowing[a] and (t - slow_t[a]) > hold:
+            slow[a] = f
+    return climbs
 
 
 def heights_at(h, resolution, xy, out):

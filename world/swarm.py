@@ -28,6 +28,9 @@ from zswarm.world.flightstack import (
 from zswarm.world.kernels import chosen_path, compiled, params, tracker_params
 from zswarm.world.terrain import Terrain
 
+#: the collision avoidance's compiled parts (Avoidance.update's names → world/kernels.py's)
+_AVOIDANCE = {"step": "avoidance", "predict": "predict", "check": "check"}
+
 
 @dataclass
 class Crash:
@@ -86,7 +89,7 @@ class Swarm:
         #: the state's split, rotation matrices and headings (kernels.split_state), and the
         #: avoidance's per-step part (kernels.avoidance_step), or None: NumPy's
         self._split = compiled("state") if numba else None
-        self._avoid = compiled("avoidance") if numba else None
+        self._avoid = {name: compiled(k) for name, k in _AVOIDANCE.items()} if numba else None
         self._none = np.zeros(0)  # "no floor", "no slow-down" for the tracker kernel
         if self._control is not None:
             self._p = params(self.af, self.gains, dt, _TAN_MAX_TILT)
