@@ -62,7 +62,8 @@ def physics(ns=(9, 50, 100, 300), seconds=5.0) -> None:
 def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
     """The two per-step paths (ZSWARM_WORLD_KERNELS) side by side in this process: a swarm
     each, stepped in alternating blocks of ``seconds`` simulated, ``rounds`` times; the
-    world's own work is the step minus Bullet's ``stepSimulation``. Medians of the rounds."""
+    world's own work is the step minus Bullet's ``stepSimulation``, in wall time and in this
+    thread's CPU time (which a loaded machine disturbs less). Medians of the rounds."""
     import os
     import statistics
 
@@ -70,8 +71,11 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
     from zswarm.world.terrain import generate_dunes, height_at
 
     ter = generate_dunes(1)
-    print("| UAVs | path | µs per physics step | of it stepSimulation | world's own work µs | own work vs numpy |")
-    print("|---:|---|---:|---:|---:|---:|")
+    print(
+        "| UAVs | path | µs per physics step | of it stepSimulation | world's own work µs | own work vs numpy "
+        "| own work, thread CPU µs |"
+    )
+    print("|---:|---|---:|---:|---:|---:|---:|")
     for n in ns:
         swarms, spent = {}, {}
         for path in ("numpy", "numba"):
@@ -79,25 +83,27 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
             t0 = time.perf_counter()
             sw.step(height_at(ter, sw.state.position[:, :2]))  # the first call compiles or loads the cache
             print(f"<!-- N = {n}, {path}: first step {time.perf_counter() - t0:.3f} s -->")
-            swarms[path], spent[path] = sw, {"step": [], "bullet": []}
+            swarms[path], spent[path] = sw, {"step": [], "bullet": [], "cpu": []}
         steps = int(seconds / 0.01)
         for _ in range(rounds):
             for path, sw in swarms.items():
                 os.environ[ENV] = path  # the height look-up follows the variable
-                bullet = [0.0]
+                bullet = [0.0, 0.0]
                 inner = sw.scene.step
 
                 def timed(inner=inner, bullet=bullet):
-                    t = time.perf_counter()
+                    t, c = time.perf_counter(), time.thread_time()
                     inner()
                     bullet[0] += time.perf_counter() - t
+                    bullet[1] += time.thread_time() - c
 
                 sw.scene.step = timed
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 for _ in range(steps):
                     sw.step(height_at(ter, sw.state.position[:, :2]))
                 spent[path]["step"].append((time.perf_counter() - t0) / steps)
                 spent[path]["bullet"].append(bullet[0] / steps)
+                spent[path]["cpu"].append((time.thread_time() - c0 - bullet[1]) / steps)
                 sw.scene.step = inner
         os.environ.pop(ENV, None)
         own_ref = None
@@ -105,7 +111,10 @@ def kernels(ns=(9, 100), seconds=3.0, rounds=5) -> None:
             step, bullet = statistics.median(spent[path]["step"]), statistics.median(spent[path]["bullet"])
             own = step - bullet
             own_ref = own_ref or own
-            print(f"| {n} | {path} | {step * 1e6:.0f} | {bullet * 1e6:.0f} | {own * 1e6:.0f} | {own / own_ref:.2f} |")
+            cpu = statistics.median(spent[path]["cpu"])
+            print(
+                f"| {n} | {path} | {step * 1e6:.0f} | {bullet * 1e6:.0f} | {own * 1e6:.0f} | {own / own_ref:.2f} | {cpu * 1e6:.0f} |"
+            )
             sw.close()
 
 

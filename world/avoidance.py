@@ -153,8 +153,9 @@ class Avoidance:
 
     def update(self, t: float, dt: float, tracker, flying: np.ndarray, kernels=None) -> None:
         """Before a tracker step at sim time ``t`` [s] of ``dt`` [s]; ``flying`` (N,) bool.
-        ``kernels``: {"predict": world/kernels.py ``predict_paths``, "step":
-        ``avoidance_step``}, compiled (the same bits as the NumPy code), or None."""
+        ``kernels``: {"predict": world/kernels.py ``predict_paths``, "check":
+        ``check_pairs``, "step": ``avoidance_step``}, compiled (the same bits as
+        :func:`predict`, :meth:`_check` and the NumPy lines below), or None."""
         if t + 1e-9 >= self._next_check:
             self._next_check += 1.0 / CHECK_HZ
             if kernels is None:

@@ -87,7 +87,7 @@ class Swarm:
         self._control = compiled("control") if numba else None
         self._track = compiled("track") if numba else None
         #: the state's split, rotation matrices and headings (kernels.split_state), and the
-        #: avoidance's per-step part (kernels.avoidance_step), or None: NumPy's
+        #: avoidance's prediction, check and per-step part (_AVOIDANCE), or None: NumPy's
         self._split = compiled("state") if numba else None
         self._avoid = {name: compiled(k) for name, k in _AVOIDANCE.items()} if numba else None
         self._none = np.zeros(0)  # "no floor", "no slow-down" for the tracker kernel
