@@ -1,19 +1,27 @@
-"""The world's per-step flight-stack work as compiled whole-swarm kernels (optional).
+"""The world's per-step work as compiled whole-swarm kernels (optional).
 
-Two calls per physics step do for every UAV what the NumPy flight stack does:
-:func:`tracker_step`, the MPC-like tracker's cascades
-(:meth:`~zswarm.world.flightstack.ConstrainedTracker.step`, response "mpc"), and
+Per physics step, for every UAV at once, they do what the NumPy code does:
+:func:`split_state`, the bodies' state rows split into arrays with the rotation matrices
+and headings (:func:`~zswarm.world.flightstack.quat_to_rot`,
+:func:`~zswarm.world.flightstack.heading_of`); :func:`avoidance_step`, the collision
+avoidance's per-step part (:meth:`~zswarm.world.avoidance.Avoidance.update`'s floor decay
+and slow-down); :func:`track_step`, the whole MPC-like tracker step
+(:meth:`~zswarm.world.flightstack.ConstrainedTracker.step`, response "mpc": the floor, the
+slow-down, the cascades of :func:`tracker_step` and the heading's wraps); and
 :func:`control_step`, what :class:`~zswarm.world.flightstack.SE3Controller`,
 :meth:`~zswarm.world.airframe.Airframe.mix`, :func:`~zswarm.world.airframe.motor_step`,
 :func:`~zswarm.world.airframe.rotor_thrust` and the force/torque sums of
 :meth:`~zswarm.world.bullet.Scene.apply` do: the integrals, Lee's SE(3) law, the desired
 rate fed forward, the mixer, the motor lag, the rotor thrusts and the one force and torque
-per body. The NumPy code stays the reference (and the path when Numba is not installed);
+per body. :func:`heights_at` is :func:`~zswarm.world.terrain.height_at`, which takes it on
+this path. The NumPy code stays the reference (and the path when Numba is not installed);
 these repeat its arithmetic operation for operation, in the same order: the same IEEE
 products, sums, divisions and square roots, NaN kept where ``np.maximum``/``np.minimum``
 keep it. They are compiled with ``fastmath`` off (no reassociation, no FMA contraction)
-and call no C library function, so the flight is the same bits on any x86-64 CPU
-(``tests/test_kernels.py`` flies both paths and compares).
+and call no C library function but ``atan2`` (the one the reference calls through
+``math.atan2``, never fused with another) and the exact ``fmod`` of the heading's wrap, so
+the flight is the same bits on any x86-64 CPU (``tests/test_kernels.py`` flies both paths
+and compares).
 
 The path is chosen by the environment variable ``ZSWARM_WORLD_KERNELS``: ``numpy`` (the
 default) or ``numba``; ``numba`` without Numba installed is a one-line error. Numba
@@ -80,7 +88,18 @@ def _compile() -> dict:
             _body_torques=jit(_body_torques),
             _motors_and_wrench=jit(_motors_and_wrench),
         )
-        _compiled.update(control=jit(control_step), tracker=jit(tracker_step))
+        globals().update(tracker_step=jit(tracker_step), _wrap=jit(_wrap))
+        _compiled.update(
+            control=jit(control_step),
+            tracker=globals()["tracker_step"],
+            track=jit(track_step),
+            state=jit(split_state),
+            avoidance=jit(avoidance_step),
+            heights=jit(heights_at),
+            wrap=globals()["_wrap"],
+            predict=jit(predict_paths),
+            check=jit(check_pairs),
+        )
     return _compiled
 
 
@@ -92,6 +111,14 @@ def compiled_control():
 def compiled_tracker():
     """The compiled :func:`tracker_step`."""
     return _compile()["tracker"]
+
+
+def compiled(name: str):
+    """A compiled kernel by name: "control", "tracker", "track" (:func:`track_step`),
+    "state" (:func:`split_state`), "avoidance" (:func:`avoidance_step`), "predict"
+    (:func:`predict_paths`), "check" (:func:`check_pairs`), "heights"
+    (:func:`heights_at`) or "wrap" (:func:`_wrap`, for the tests)."""
+    return _compile()[name]
 
 
 def _clip(x, k, cap):
@@ -163,6 +190,193 @@ def tracker_step(goal, p, v, a, dh, rate, rate_accel, speed, q, p_out, v_out, a_
         h_e[0], h_v[0], h_a[0] = dh[i], rate[i], rate_accel[i]
         _cascade(h_e, h_v, h_a, 1, hkp, hkv, hrate, haccel, hjerk, dt, h_vo, h_ao, work)
         rate_out[i], rate_accel_out[i] = h_vo[0], h_ao[0]
+
+
+def _wrap(a):
+    """zswarm.geometry.wrap_angle for one float: (a + π) mod 2π − π, the modulo as NumPy's
+    and Python's (fmod, exact, then the divisor's sign)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def track_step(goal, z_floor, speed_scale, goal_heading, heading, p, v, a, rate, rate_accel, speed, q):
+    """The whole MPC-like tracker step (``ConstrainedTracker._step_mpc``) for every UAV:
+    the goal lifted to the avoidance's floor (``goal_in_force``; ``z_floor`` empty: none),
+    the horizontal speed limit ``speed`` [m/s] scaled by ``speed_scale`` (empty: none), the
+    wrapped heading error, :func:`tracker_step`'s cascades and the new wrapped heading.
+    Returns new arrays (p, v, a, heading_rate, heading_accel, heading)."""
+    n = p.shape[0]
+    g = np.empty((n, 3))
+    speeds = np.empty(n)
+    dh = np.empty(n)
+    for i in range(n):
+        g[i, 0], g[i, 1], g[i, 2] = goal[i, 0], goal[i, 1], goal[i, 2]
+        if z_floor.shape[0] > 0:
+            g[i, 2] = _max(goal[i, 2], z_floor[i])
+        speeds[i] = speed * speed_scale[i] if speed_scale.shape[0] > 0 else speed
+        dh[i] = _wrap(goal_heading[i] - heading[i])
+    p_out, v_out, a_out = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    rate_out, rate_accel_out, heading_out = np.empty(n), np.empty(n), np.empty(n)
+    tracker_step(g, p, v, a, dh, rate, rate_accel, speeds, q, p_out, v_out, a_out, rate_out, rate_accel_out)
+    dt = q[12]
+    for i in range(n):
+        heading_out[i] = _wrap(heading[i] + rate_out[i] * dt)
+    return p_out, v_out, a_out, rate_out, rate_accel_out, heading_out
+
+
+def split_state(raw):
+    """Scene.read's rows (N, 13: position, quaternion x y z w, velocity, world rates) as
+    new arrays (position, quaternion, velocity, rates, R (N, 3, 3), heading (N,)): what
+    ``flightstack.quat_to_rot`` and ``heading_of`` compute (``atan2`` the C library's)."""
+    n = raw.shape[0]
+    pos, quat, vel, omega = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+    R, heading = np.empty((n, 3, 3)), np.empty(n)
+    for i in range(n):
+        for k in range(3):
+            pos[i, k] = raw[i, k]
+            vel[i, k] = raw[i, 7 + k]
+            omega[i, k] = raw[i, 10 + k]
+        for k in range(4):
+            quat[i, k] = raw[i, 3 + k]
+        x, y, z, w = raw[i, 3], raw[i, 4], raw[i, 5], raw[i, 6]
+        R[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        R[i, 0, 1] = 2 * (x * y - z * w)
+        R[i, 0, 2] = 2 * (x * z + y * w)
+        R[i, 1, 0] = 2 * (x * y + z * w)
+        R[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        R[i, 1, 2] = 2 * (y * z - x * w)
+        R[i, 2, 0] = 2 * (x * z - y * w)
+        R[i, 2, 1] = 2 * (y * z + x * w)
+        R[i, 2, 2] = 1 - 2 * (x * x + y * y)
+        heading[i] = math.atan2(R[i, 1, 0], R[i, 0, 0])
+    return pos, quat, vel, omega, R, heading
+
+
+def avoidance_step(floor, yielding, slowing, slow, ref_p, goal, decay, coef, speed_scale):
+    """``Avoidance.update``'s per-step part for every UAV, in place: a floor nobody needs
+    (not ``yielding``, finite) sinks by ``decay`` [m] and is gone 10 m below the reference's
+    altitude (``ref_p`` (N, 3)); ``speed_scale`` (N,) is ``coef`` over the desired altitude
+    (``goal`` (N, 3)), else the held slow-down ``slow`` where ``slowing``, else 1."""
+    for i in range(floor.shape[0]):
+        f = floor[i]
+        if not yielding[i] and math.isfinite(f):
+            f = f - decay
+            if f < ref_p[i, 2] - 10.0:
+                f = -math.inf
+            floor[i] = f
+        scale = coef * slow[i] + (1.0 - slow[i]) if slowing[i] else 1.0
+        speed_scale[i] = coef if f > goal[i, 2] else scale
+
+
+def predict_paths(p, v, goal, w, t, decay, speed, vspeed):
+    """``avoidance.predict`` for every UAV: (N, H, 3) [m], the tracker's unlimited response
+    from ``p, v`` (N, 3) towards ``goal`` (N, 3) at the points ``t`` (H,) [s] ahead, with
+    ``decay`` (H,) = exp(−w·t) from NumPy (the caller's), capped at the horizontal ``speed``
+    and the vertical ``vspeed`` [m/s] times t."""
+    n, h = p.shape[0], t.shape[0]
+    out = np.empty((n, h, 3))
+    d = np.empty(3)
+    for i in range(n):
+        e0, e1, e2 = p[i, 0] - goal[i, 0], p[i, 1] - goal[i, 1], p[i, 2] - goal[i, 2]
+        s0, s1, s2 = v[i, 0] + w * e0, v[i, 1] + w * e1, v[i, 2] + w * e2
+        for k in range(h):
+            tk, ek = t[k], decay[k]
+            d[0] = -e0 + (e0 + s0 * tk) * ek
+            d[1] = -e1 + (e1 + s1 * tk) * ek
+            d[2] = -e2 + (e2 + s2 * tk) * ek
+            cap = speed * tk
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1])
+            if norm > cap:
+                f = cap / _max(norm, 1e-12)
+                d[0], d[1] = d[0] * f, d[1] * f
+            vcap = vspeed * tk
+            d[2] = _min(_max(d[2], -vcap), vcap)
+            for c in range(3):
+                out[i, k, c] = p[i, c] + d[c]
+    return out
+
+
+def check_pairs(
+    t, near_i, near_j, rx_t, rx_slot, own, pubs, pub_reach, flying, desired_z, q, floor, yielding, slowing, slow, slow_t
+):
+    """``Avoidance._check`` for the pairs (receiver ``near_i``, sender ``near_j``): updates
+    ``floor``, ``yielding``, ``slowing``, ``slow`` and ``slow_t`` (N,) in place and returns
+    the climbs begun. ``q``: timeout [s], radius [m], altitude threshold [m], inflation
+    [m], correction [m], the last climbing point, slow fully, slow start, hold [s]."""
+    n, h = own.shape[0], own.shape[1]
+    timeout, radius, thr, infl, corr = q[0], q[1], q[2], q[3], q[4]
+    climb_pts, fully, start, hold = int(q[5]), q[6], q[7], q[8]
+    r_in, thr_in = radius + infl, thr + infl
+    reach = np.empty(n)
+    for a in range(n):
+        m = 0.0
+        for k in range(1, h):
+            dx, dy = own[a, k, 0] - own[a, 0, 0], own[a, k, 1] - own[a, 0, 1]
+            m = _max(m, math.sqrt(dx * dx + dy * dy))
+        reach[a] = m
+    new_floor = np.full(n, -math.inf)
+    new_yield = np.zeros(n, dtype=np.bool_)
+    first = np.full(n, h)
+    for m in range(near_i.shape[0]):
+        i, j = near_i[m], near_j[m]
+        if not ((t - rx_t[i, j]) < timeout and flying[i]):
+            continue
+        s = rx_slot[i, j]
+        dx, dy = own[i, 0, 0] - pubs[j, s, 0, 0], own[i, 0, 1] - pubs[j, s, 0, 1]
+        if not math.sqrt(dx * dx + dy * dy) < r_in + reach[i] + pub_reach[j, s]:
+            continue
+        slow_at, lift, yields = h, -math.inf, False
+        for k in range(h):
+            dx, dy = own[i, k, 0] - pubs[j, s, k, 0], own[i, k, 1] - pubs[j, s, k, 1]
+            dz = abs(own[i, k, 2] - pubs[j, s, k, 2])
+            d2 = dx * dx + dy * dy
+            if slow_at == h and d2 < r_in * r_in and dz < thr_in:
+                slow_at = k
+            if j < i and d2 < radius * radius and dz < thr:
+                yields = True
+                if k <= climb_pts:
+                    lift = _max(lift, pubs[j, s, k, 2] + corr)
+        if slow_at < h:  # a conflict needs the inflated one
+            first[i] = min(first[i], slow_at)
+            new_yield[i] = new_yield[i] or yields
+            new_floor[i] = _max(new_floor[i], lift)
+    climbs = 0
+    for a in range(n):
+        if new_floor[a] > desired_z[a] and not (floor[a] > desired_z[a]):
+            climbs += 1
+        floor[a] = _max(floor[a], new_floor[a])
+        yielding[a] = new_yield[a]
+        slowing[a] = first[a] < h
+        fa = first[a] if slowing[a] else -1
+        g = 1.0 - (fa - fully) / (start - fully)
+        f = 1.0 if fa <= fully else g * g
+        f = f if (fa >= 0 and fa <= start) else 0.0
+        if slowing[a] and f > slow[a]:
+            slow[a], slow_t[a] = f, t
+        if slowing[a] and (t - slow_t[a]) > hold:
+            slow[a] = f
+    return climbs
+
+
+def heights_at(h, resolution, xy, out):
+    """``terrain.height_at`` for points ``xy`` (m, 2) [m] on the heightfield ``h`` (n, n),
+    into ``out`` (m,): the same two triangles per cell, 0 outside the field."""
+    n = h.shape[0]
+    half = (n - 1) / 2
+    for k in range(xy.shape[0]):
+        fc = xy[k, 0] / resolution + half
+        fr = xy[k, 1] / resolution + half
+        if not (fc >= 0 and fc <= n - 1 and fr >= 0 and fr <= n - 1):
+            out[k] = 0.0
+            continue
+        c0 = min(max(int(math.floor(fc)), 0), n - 2)
+        r0 = min(max(int(math.floor(fr)), 0), n - 2)
+        u = _min(_max(fc - c0, 0.0), 1.0)
+        v = _min(_max(fr - r0, 0.0), 1.0)
+        h00, h01, h10, h11 = h[r0, c0], h[r0, c0 + 1], h[r0 + 1, c0], h[r0 + 1, c0 + 1]
+        if u + v <= 1.0:
+            out[k] = h00 + u * (h01 - h00) + v * (h10 - h00)
+        else:
+            out[k] = h11 + (1.0 - u) * (h10 - h11) + (1.0 - v) * (h01 - h11)
 
 
 def tracker_params(lim, dt: float) -> np.ndarray:
