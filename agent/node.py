@@ -46,7 +46,7 @@ from zswarm.wire.messages import (
     decode_radio,
 )
 from zswarm.wire.rejects import Rejects
-from zswarm.wire.session import Endpoints, endpoint_list, open_client
+from zswarm.wire.session import Endpoints, endpoint_list, one_runtime_thread, open_client
 
 log = logging.getLogger("zswarm.agent")
 
@@ -61,6 +61,11 @@ ROUTER_GRACE_S = 120.0
 RADIO_LEASE_MS = 10000
 #: How long an agent waits for the world to appear at all [s].
 WORLD_STARTUP_S = 180.0
+#: How often the main thread looks at the world and the router while the callbacks fly
+#: [s]. Each look wakes the process (it was 0.2 s: 5 wake-ups a second, ~10 % of an
+#: agent's CPU at N = 100); the run's end (``done``) ends the wait at once, a SIGTERM
+#: within this period.
+WATCH_PERIOD_S = 1.0
 #: How long an end-of-run frame waits for the world's token to go (the world withdraws it
 #: before it sends them) before the frame counts as forged (``sensors_done``) [s].
 DONE_CONFIRM_S = 5.0
@@ -345,7 +350,7 @@ class _Watch:
         self.router_lost_at: float | None = None
 
     def run(self, stop: threading.Event, done: threading.Event) -> int:
-        while not stop.is_set() and not done.wait(0.2):
+        while not stop.is_set() and not done.wait(WATCH_PERIOD_S):
             rc = self.step(time.monotonic())
             if rc is not None:
                 return rc
@@ -509,6 +514,7 @@ def main(
     it has a scenario: ``waiting for world`` for its wait (``scenario_timeout``, or
     WORLD_STARTUP_S with a scenario at hand) plus one connect, then ``flying``."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stdout)
+    one_runtime_thread()  # before the first session (the scenario's fetch, or the flight's)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -25,10 +25,36 @@ def _base_config(mode: str, lease_ms: int = LEASE_MS) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(lease_ms))
+    # no shared memory: zswarm never allocates a Zenoh SHM buffer, and a transport that
+    # negotiates SHM (Zenoh 1.10's default) starts a hand-off task that wakes the process's
+    # net thread every 100 ms, for nothing: perf on an agent at N = 100 put 19 % of the
+    # process's CPU on that thread; without it an agent instant cost ~25 % less CPU
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 
 Endpoints = str | Sequence[str]
+
+#: Zenoh's runtime threads, read by Zenoh once per process, at its first session (RON)
+ZENOH_RUNTIME_ENV = "ZENOH_RUNTIME"
+#: An agent's: one worker thread for all five of Zenoh's runtimes (by default app, acc,
+#: net and tx have one each and rx two: six threads that wake each other per message). An
+#: agent's session carries a few small messages per control instant; its callbacks run in
+#: a Python thread of their own (zenoh-python's default), never on this one.
+ONE_THREAD_RUNTIME = (
+    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app))"
+)
+
+
+def one_runtime_thread() -> bool:
+    """Before this process's first Zenoh session: Zenoh's runtime on one thread
+    (:data:`ONE_THREAD_RUNTIME`), unless ``ZENOH_RUNTIME`` is set already (the user's
+    choice is kept). True if it set it."""
+    if os.environ.get(ZENOH_RUNTIME_ENV):
+        return False
+    os.environ[ZENOH_RUNTIME_ENV] = ONE_THREAD_RUNTIME
+    return True
+
 
 #: Environment variables every zswarm process reads when its flag is not given.
 ENV_CONNECT, ENV_LISTEN, ENV_RUN, ENV_AGENT_ID = "ZSWARM_CONNECT", "ZSWARM_LISTEN", "ZSWARM_RUN", "ZSWARM_AGENT_ID"
