@@ -44,6 +44,20 @@ from zswarm.launch.processes import die_with_parent
 PR_SET_NAME = 15
 
 
+def warm() -> float:
+    """Decode a default scenario once, as each agent decodes its own: msgspec's type
+    information and the sections' bounds (``config.section``) are built on the first decode
+    (≈ 45-60 ms of CPU, every agent's largest start-up cost after its imports) and kept in
+    module caches, which the forked children share. Starts no thread. Its CPU time [s]."""
+    from zswarm.config import from_json, resolve, to_json
+    from zswarm.sensors import registry
+
+    c0 = time.process_time()
+    from_json(to_json(resolve({})))
+    registry.layout()
+    return time.process_time() - c0
+
+
 def runtime_threads() -> int:
     """Threads of this process now (the OS's count, not Python's): 1 before a safe fork."""
     try:
@@ -115,7 +129,10 @@ def _log(text: str) -> None:
 
 def main() -> int:
     die_with_parent()
-    _log(f"ready, the agent's code imported in {time.process_time():.2f} s of CPU")
+    warm_s = warm()
+    _log(
+        f"ready, the agent's code imported in {time.process_time() - warm_s:.2f} s of CPU, a scenario decoded in {warm_s * 1e3:.0f} ms"
+    )
     forked = 0
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     children: set[int] = set()
