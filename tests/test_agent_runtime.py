@@ -82,3 +82,23 @@ def test_an_agent_runs_zenoh_on_one_thread_unless_told_otherwise(tmp_path):
             if p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
+
+
+@pytest.mark.integration
+def test_the_fork_server_decodes_a_scenario_before_it_forks():
+    """What each forked agent's first scenario decode would build (the sections' bounds,
+    cached per class) is built in the fork server, by :func:`warm`, with no thread started."""
+    import subprocess as sp
+
+    code = (
+        "import os\n"
+        "from zswarm.launch import zygote\n"
+        "from zswarm.config import section\n"
+        "before = len(os.listdir('/proc/self/task'))\n"
+        "assert not section._LIMITS\n"
+        "zygote.warm()\n"
+        "assert len(section._LIMITS) > 10, len(section._LIMITS)\n"
+        "assert len(os.listdir('/proc/self/task')) == before\n"
+    )
+    res = sp.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
