@@ -19,6 +19,36 @@ def test_dunes_are_seeded_and_bounded():
     assert np.all(generate_dunes(1, extent_m=50, max_height=0).heights == 0)
 
 
+def test_dunes_are_kept_in_a_cache_file_that_gives_the_same_bits(tmp_path, monkeypatch):
+    """The heights computed once come back from the cache file bit for bit; a broken or
+    foreign file is computed afresh, an unwritable cache folder only costs the time."""
+    from zswarm.world import terrain
+
+    monkeypatch.setenv(terrain.ENV_CACHE, str(tmp_path / "cache"))
+    args = (11, 60.0, 1.0, 2.5)
+    fresh = terrain._dunes(11, 61, 1.0, 2.5)
+    terrain.generate_dunes.cache_clear()
+    first = terrain.generate_dunes(*args)
+    path = terrain._cache_file(*args)
+    assert path is not None and path.is_file() and path.parent == tmp_path / "cache"
+    assert first.heights.tobytes() == fresh.tobytes() and not first.heights.flags.writeable
+    terrain.generate_dunes.cache_clear()
+    assert terrain.generate_dunes(*args).heights.tobytes() == fresh.tobytes()  # read back
+    for broken in (b"not a numpy file", None):
+        if broken is None:
+            np.save(path, np.ones((3, 3)))  # a file of another shape under the name
+        else:
+            path.write_bytes(broken)
+        terrain.generate_dunes.cache_clear()
+        assert terrain.generate_dunes(*args).heights.tobytes() == fresh.tobytes()
+    assert terrain._cache_file(12, *args[1:]) != path  # another seed, another file
+    (tmp_path / "ro").write_text("a file where the cache folder would be")
+    monkeypatch.setenv(terrain.ENV_CACHE, str(tmp_path / "ro"))
+    terrain.generate_dunes.cache_clear()
+    assert terrain.generate_dunes(*args).heights.tobytes() == fresh.tobytes()
+    terrain.generate_dunes.cache_clear()
+
+
 def test_default_terrain_meets_the_size_contract():
     t = generate_dunes(1)
     assert t.extent_m >= 400 and t.resolution <= 1.0 and t.max_height <= 2.5 + 1e-9

@@ -9,9 +9,12 @@ so it matches a downward ray cast.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -43,15 +46,76 @@ class Terrain:
         return float(self.heights.max())
 
 
+#: where computed heightfields are kept between processes: ``ZSWARM_CACHE_DIR``, else
+#: ``$XDG_CACHE_HOME/zswarm``, else ``~/.cache/zswarm``
+ENV_CACHE = "ZSWARM_CACHE_DIR"
+
+
+def _cache_file(seed: int, extent_m: float, resolution: float, max_height: float) -> Path | None:
+    """The cache file of these dunes: named by a hash of the arguments, this module's source
+    and numpy's version (what the heights depend on), so any change computes them afresh."""
+    root = os.environ.get(ENV_CACHE) or os.path.join(os.environ.get("XDG_CACHE_HOME") or "~/.cache", "zswarm")
+    try:
+        src = Path(__file__).read_bytes()
+    except OSError:
+        return None
+    key = hashlib.sha256(repr((seed, extent_m, resolution, max_height, np.__version__)).encode() + src).hexdigest()
+    return Path(root).expanduser() / f"dunes-{key[:32]}.npy"
+
+
+@lru_cache(maxsize=4)
 def generate_dunes(seed: int, extent_m: float = 400.0, resolution: float = 1.0, max_height: float = 2.5) -> Terrain:
     """A seeded field of dunes: ridges of a few wavelengths (15–80 m) with random
     orientations and phases, shaped asymmetrically like wind-blown dunes, plus small
-    ripples; rescaled to [0, max_height] [m]. ``max_height`` 0 gives flat ground."""
+    ripples; rescaled to [0, max_height] [m]. ``max_height`` 0 gives flat ground.
+
+    The heights take ≈ 1 s to compute at the default 1 m (four million ``math.sin``, for the
+    same bits on every CPU), so they are kept: in the process (the learning env's episodes)
+    and in a cache file (:func:`_cache_file`; the same bits, read back exactly; a file that
+    cannot be read or written is computed afresh). Their array is read-only."""
     if extent_m <= 0 or resolution <= 0 or resolution > extent_m:
         raise ValueError("terrain extent and resolution must be > 0")
     if max_height < 0:
         raise ValueError("dune height must be >= 0")
     n = int(round(extent_m / resolution)) + 1
+    path = _cache_file(seed, extent_m, resolution, max_height)
+    z = _cached(path, n)
+    if z is None:
+        z = _dunes(seed, n, resolution, max_height)
+        _store(path, z)
+    z.flags.writeable = False
+    return Terrain(heights=z, resolution=float(resolution))
+
+
+def _cached(path: Path | None, n: int) -> np.ndarray | None:
+    """The heights in ``path``, or None (no file, unreadable, or not an (n, n) finite array)."""
+    if path is None or not path.is_file():
+        return None
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError):
+        return None
+    ok = z.shape == (n, n) and z.dtype == np.float64 and bool(np.isfinite(z).all()) and float(z.min()) >= 0
+    return np.array(z) if ok else None
+
+
+def _store(path: Path | None, z: np.ndarray) -> None:
+    """Keep ``z`` in ``path`` (written beside it, then renamed: a reader never sees half a file);
+    a cache that cannot be written (a read-only root file system) is left out."""
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, z, allow_pickle=False)
+        os.replace(tmp, path)
+    except OSError:
+        return
+
+
+def _dunes(seed: int, n: int, resolution: float, max_height: float) -> np.ndarray:
+    """The heights [m] of :func:`generate_dunes`, computed."""
     rng = np.random.default_rng(seed)
     coords = (np.arange(n) - (n - 1) / 2) * resolution
     x, y = np.meshgrid(coords, coords)  # x varies along columns, y along rows
@@ -70,8 +134,7 @@ def generate_dunes(seed: int, extent_m: float = 400.0, resolution: float = 1.0, 
     z += 0.04 * rng.standard_normal((n, n))  # ripples
     z -= z.min()
     top = z.max()
-    z = z * (max_height / top) if top > 0 and max_height > 0 else np.zeros_like(z)
-    return Terrain(heights=z, resolution=float(resolution))
+    return z * (max_height / top) if top > 0 and max_height > 0 else np.zeros_like(z)
 
 
 _heights_kernel: dict = {}
