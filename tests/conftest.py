@@ -38,6 +38,14 @@ _SESSION_TAG = f"{os.getpid()}-{uuid.uuid4().hex[:12]}"
 os.environ[TAG] = _SESSION_TAG  # module- and session-scoped fixtures start their processes with this one
 _test_number = itertools.count(1)
 
+#: for a test that is not about the terrain: the same 400 m square of dunes sampled every 4 m
+#: (101² heights) instead of every 1 m (401²). The world builds the fine one in seconds (its
+#: heights one ``math.sin`` at a time, then Bullet's heightfield), most of a short run's start-up;
+#: the coarse one in a tenth of a second. The extent, the arena and the reference gate are the same.
+#: ``COARSE_TERRAIN`` as ``zswarm run`` flags, ``COARSE_TERRAIN_SET`` for ``Scenario.load``/``replace``.
+COARSE_TERRAIN = ("--set", "terrain.resolution_m=4")
+COARSE_TERRAIN_SET = {"terrain.resolution_m": 4.0}
+
 
 def zswarm(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
     """Run the real CLI in a child process."""

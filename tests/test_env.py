@@ -29,6 +29,7 @@ from zswarm.env.rewards import RewardState, flocking_reward  # noqa: E402
 from zswarm.geometry import heading_to_world, world_to_heading  # noqa: E402
 
 from conftest import (  # noqa: E402
+    COARSE_TERRAIN_SET,
     ROOT_DIR,
     processes_mentioning,  # noqa: E402
     wait_for,
@@ -36,7 +37,8 @@ from conftest import (  # noqa: E402
 
 
 def _scenario(n: int = 3, duration: float = 8.0, **kw) -> Scenario:
-    return Scenario.load(None, agents=n, duration_s=duration, hover_s=1.0, seed=2, **kw)
+    """The env's flights are not about the terrain: each reset builds a world, on the coarse one."""
+    return Scenario.load(None, agents=n, duration_s=duration, hover_s=1.0, seed=2, **COARSE_TERRAIN_SET, **kw)
 
 
 def _obs(position=(1.0, 2.0, 3.0), heading=0.0, neighbours=((4.0, 0.0, 0.0), (-1.0, 1.0, 0.0)), velocity=(0.5, 0.0, 0.0)):
@@ -436,7 +438,7 @@ _HOLDER = textwrap.dedent(
     from zswarm.env import SwarmParallelEnv
     from zswarm.env.parallel import _process_tree
 
-    env = SwarmParallelEnv(Scenario.load(None, agents=3, hover_s=1.0, duration_s=60.0), in_process=False)
+    env = SwarmParallelEnv(Scenario.load(None, agents=3, hover_s=1.0, duration_s=60.0, **{"terrain.resolution_m": 4.0}), in_process=False)
     env.reset(seed=1)
     env.step({a: [0.0, 0.0, 0.0, 0.0] for a in env.agents})
     print(json.dumps({"tree": _process_tree(os.getpid()), "dir": str(env._run.dir)}), flush=True)
