@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import processes_mentioning, read_summary, wait_flocking, wait_for, zswarm
+from conftest import COARSE_TERRAIN, processes_mentioning, read_summary, wait_flocking, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -41,7 +41,7 @@ def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
         "t=27 gnss-jump agent=0 dx=3 duration=2",
         "t=30 gust speed=6 direction_deg=90 duration=3",
     ]
-    args = ["run", "-n", 4, "--duration", 36, "--hover", 2, "--tick-timeout", 1, "--out", run_dir, "-q"]
+    args = ["run", "-n", 4, "--duration", 36, "--hover", 2, "--tick-timeout", 1, "--out", run_dir, "-q", *COARSE_TERRAIN]
     for f in faults:
         args += ["--fault", f]
     res = zswarm(*args)
@@ -90,7 +90,10 @@ def test_agent_faults_and_radio_faults_in_one_flight(run_dir):
 
 def test_router_restart_agents_reconnect(run_dir):
     # back in ~2.5 s of sim time (16.6 s here): flocking to 30.8 s leaves 14 s to fly on after it
-    res = zswarm("run", "-n", 3, "--duration", 24, "--hover", 2, "--fault", "t=14 router-restart down=2", "--out", run_dir, "-q")
+    res = zswarm(
+        "run", "-n", 3, "--duration", 24, "--hover", 2, "--fault", "t=14 router-restart down=2", "--out", run_dir, "-q",
+        *COARSE_TERRAIN,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["complete"]
@@ -126,6 +129,7 @@ def test_uvdar_camera_failure_blinds_one_agent(run_dir):
         "--out",
         run_dir,
         "-q",
+        *COARSE_TERRAIN,
     )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
@@ -181,12 +185,13 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
             "--pace",
             "realtime",
             "--duration",
-            "14",
+            "10",  # the payloads are all sent within a few seconds of flocking
             "--hover",
             "1",
             "--out",
             str(run_dir),
             "-q",
+            *COARSE_TERRAIN,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -266,7 +271,8 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
 
 def test_kill_9_of_the_router_is_reported_and_leaves_no_orphans(run_dir):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), "-q"],
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), "-q"]
+        + list(COARSE_TERRAIN),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -2,7 +2,7 @@
 
 import pytest
 
-from conftest import read_summary, zswarm
+from conftest import COARSE_TERRAIN, read_summary, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -29,6 +29,7 @@ def test_lockstep_run_with_30_percent_loss_and_200_ms_delay(run_dir):
         "--out",
         run_dir,
         "-q",
+        *COARSE_TERRAIN,
     )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
@@ -40,7 +41,7 @@ def test_lockstep_run_with_30_percent_loss_and_200_ms_delay(run_dir):
 
 
 def test_uvdar_only_run_uses_no_radio(run_dir):
-    res = zswarm("run", "-n", 4, "--sensing", "uvdar", "--duration", 15, "--hover", 2, "--out", run_dir, "-q")
+    res = zswarm("run", "-n", 4, "--sensing", "uvdar", "--duration", 15, "--hover", 2, "--out", run_dir, "-q", *COARSE_TERRAIN)
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["sensing"] == "uvdar" and s["mode"] == "2d"  # 2D by default, as in the authors' code
@@ -64,6 +65,7 @@ def test_a_partition_splits_the_radio(run_dir):
         "--out",
         run_dir,
         "-q",
+        *COARSE_TERRAIN,
     )
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
@@ -95,7 +97,10 @@ def test_bad_scenario_files_are_one_line_exit_2(tmp_path, text, needle):
 
 def test_cli_flags_override_the_file_and_seeds_make_a_table(tmp_path):
     out = tmp_path / "multi"
-    res = zswarm("run", SCENARIOS / "desert-gnss.toml", "-n", 3, "--duration", 4, "--hover", 1, "--seeds", 2, "--out", out, "-q")
+    res = zswarm(
+        "run", SCENARIOS / "desert-gnss.toml", "-n", 3, "--duration", 4, "--hover", 1, "--seeds", 2, "--out", out, "-q",
+        *COARSE_TERRAIN,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert "order μ̄" in res.stdout
     s1, s2 = read_summary(out / "seed-1"), read_summary(out / "seed-2")

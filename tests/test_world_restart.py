@@ -18,7 +18,7 @@ from zswarm.launch.processes import free_port
 from zswarm.results.wait import WORLD_LOST_S
 from zswarm.world.node import EXIT_ALREADY_FLOWN
 
-from conftest import read_summary, wait_for, zswarm
+from conftest import COARSE_TERRAIN, read_summary, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +46,8 @@ def _rows(path):
 def _swarm(tmp_path, run, n, *flags):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     sc_path = tmp_path / "scenario.json"
-    res = zswarm("scenario", "-n", n, "--hover", 1, "--no-record", "--run", run, *flags, "-o", sc_path)
+    # not about the terrain: the coarse one (the world and each report build it)
+    res = zswarm("scenario", "-n", n, "--hover", 1, "--no-record", "--run", run, *COARSE_TERRAIN, *flags, "-o", sc_path)
     assert res.returncode == 0, res.stderr
     env = {**os.environ, "ZSWARM_CONNECT": endpoint, "ZSWARM_RUN": run}
     world_args = ["world", "--scenario", str(sc_path), "--out", str(tmp_path / "run")]
