@@ -8,7 +8,7 @@ import pytest
 
 import zswarm
 
-from conftest import ROOT_DIR, read_summary
+from conftest import COARSE_TERRAIN_SET, ROOT_DIR, read_summary
 from conftest import zswarm as zswarm_cli
 
 pytestmark = pytest.mark.integration
@@ -17,7 +17,9 @@ GNSS = ROOT_DIR / "scenarios" / "desert-gnss.toml"
 
 
 def tiny(**more):
-    return zswarm.Scenario.load(GNSS).replace(**{"agents": 3, "duration_s": 4.0, "hover_s": 1.0, "record": False, **more})
+    """A short flight of the file's, on the coarse terrain (these runs are not about it)."""
+    base = {"agents": 3, "duration_s": 4.0, "hover_s": 1.0, "record": False, **COARSE_TERRAIN_SET}
+    return zswarm.Scenario.load(GNSS).replace(**{**base, **more})
 
 
 def test_run_from_python_writes_the_run_folder_and_returns_its_metrics(tmp_path, capfd):

@@ -13,7 +13,7 @@ import zenoh
 from zswarm.wire.messages import Reference
 from zswarm.wire.session import client_config
 
-from conftest import read_summary, require, wait_flocking
+from conftest import COARSE_TERRAIN, read_summary, require, wait_flocking
 
 pytestmark = pytest.mark.integration
 
@@ -37,7 +37,7 @@ def _start_run(run_dir, n: int, duration: float, *flags: str) -> subprocess.Pope
     """A short real-time ``zswarm run`` with ``flags``, left running."""
     return subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", "run", "-n", str(n), "--pace", "realtime", "--duration", str(duration)]
-        + ["--hover", "1", "--no-record", *flags, "--out", str(run_dir), "-q"],
+        + ["--hover", "1", "--no-record", *COARSE_TERRAIN, *flags, "--out", str(run_dir), "-q"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

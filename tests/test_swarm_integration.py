@@ -15,7 +15,7 @@ import pytest
 
 from zswarm import records
 
-from conftest import child_pids, cmdline, processes_mentioning, read_summary, wait_for, zswarm
+from conftest import COARSE_TERRAIN, child_pids, cmdline, processes_mentioning, read_summary, wait_for, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -106,7 +106,7 @@ def test_same_seed_twice_gives_the_same_summary(tmp_path):
     summaries = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        res = zswarm("run", "-n", 3, "--seed", 5, "--duration", 8, "--hover", 2, *ALL_MODELS, "--out", out, "-q")
+        res = zswarm("run", "-n", 3, "--seed", 5, "--duration", 8, "--hover", 2, *ALL_MODELS, *COARSE_TERRAIN, "--out", out, "-q")
         assert res.returncode == 0, res.stderr
         summaries.append({k: v for k, v in read_summary(out).items() if k not in WALL_CLOCK_KEYS})
     assert summaries[0] == summaries[1]
@@ -127,7 +127,9 @@ def test_same_seed_twice_gives_the_same_summary(tmp_path):
 
 
 def test_2d_mode_holds_a_common_altitude(run_dir):
-    res = zswarm("run", "-n", 3, "--mode", "2d", "--duration", 10, "--hover", 2, "--d-des", 4, "--out", run_dir, "-q")
+    res = zswarm(
+        "run", "-n", 3, "--mode", "2d", "--duration", 10, "--hover", 2, "--d-des", 4, "--out", run_dir, "-q", *COARSE_TERRAIN
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     s = read_summary(run_dir)
     assert s["mode"] == "2d" and s["complete"]
@@ -154,7 +156,7 @@ def stalled_realtime_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("behind") / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--pace", "realtime", "--duration", "8", "--hover", "1",
-         "--no-record", "--out", str(run_dir)],
+         "--no-record", "--out", str(run_dir), *COARSE_TERRAIN],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -192,7 +194,8 @@ def _survivors(run_dir) -> list[int]:
 
 def _start_run(run_dir, *extra):
     return subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), *map(str, extra)],
+        [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "3", "--duration", "120", "--out", str(run_dir), *map(str, extra)]
+        + list(COARSE_TERRAIN),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -265,7 +268,9 @@ def test_a_real_time_run_that_falls_behind_says_so(stalled_realtime_run):
 def test_the_summary_waits_for_every_one_of_fifty_agents(run_dir):
     """N = 50 on two cores: every agent's record is in the summary (the launcher waits for
     them with a grace that grows with N), none had to be stopped."""
-    res = zswarm("run", "-n", 50, "--duration", 2, "--hover", 1, "--no-record", "--out", run_dir, "-q", timeout=600)
+    res = zswarm(
+        "run", "-n", 50, "--duration", 2, "--hover", 1, "--no-record", "--out", run_dir, "-q", *COARSE_TERRAIN, timeout=600
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     s = read_summary(run_dir)
     assert s["complete"] and s["agents"] == 50
@@ -290,7 +295,7 @@ def test_an_agent_that_leaves_no_record_makes_the_run_incomplete(run_dir, tmp_pa
     )
     res = zswarm(
         "run", "-n", 3, "--pace", "realtime", "--duration", 3, "--hover", 1, "--no-record",
-        "--controller", f"{law}:Stopper", "--out", run_dir, timeout=300,
+        "--controller", f"{law}:Stopper", "--out", run_dir, *COARSE_TERRAIN, timeout=300,
     )  # fmt: skip
     assert res.returncode == 1
     s = read_summary(run_dir)
@@ -309,7 +314,7 @@ def test_forked_agents_fly_what_execd_agents_fly(tmp_path):
         out = tmp_path / mode
         proc = subprocess.Popen(
             [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "4", "--seed", "3", "--duration", "6", "--hover", "1",
-             "--no-record", "--agents-start", mode, "--out", str(out), "-q"],
+             "--no-record", "--agents-start", mode, "--out", str(out), "-q", *COARSE_TERRAIN],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         if mode == "fork":
