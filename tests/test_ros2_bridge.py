@@ -34,7 +34,7 @@ from zswarm.wire.messages import (  # noqa: E402
     decode_truth,
 )
 
-from conftest import require  # noqa: E402
+from conftest import COARSE_TERRAIN, require  # noqa: E402
 
 ZID = "1f2e3d4c5b6a79880123456789abcdef"
 TOPIC = "/uav0/cmd_reference"
@@ -291,7 +291,7 @@ def ros2_run(tmp_path: Path):
         out = tmp_path / "run"
         cmd = [sys.executable, "-m", "zswarm.cli.main", "run", "-n", "2", "--seed", "2", "--pace", "realtime"]
         cmd += ["--duration", str(duration), "--hover", "1", "--no-record", "-q", "--out", str(out)]
-        cmd += ["--ros2", "--ros2-control", "0", *extra]
+        cmd += ["--ros2", "--ros2-control", "0", *COARSE_TERRAIN, *extra]  # not about the terrain
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(proc)
         deadline = time.monotonic() + 60
@@ -550,8 +550,10 @@ def _step_onsets(ros2_run, out: Path, steps: int = 6) -> dict:
     each step, the wall time from its first command to the first odometry (as received) that
     shows UAV 0 ``ONSET_M`` closer to the new target, and the run's summary. No wind: the UAV
     holds its position within millimetres between steps."""
-    holds = [STEP_HOLD_S + 0.2 * k / steps for k in range(steps + 1)]  # 0.2 s: the control period
-    proc, sc, node = ros2_run("--set", "wind.speed=0", "--set", "wind.gust_intensity=0", duration=8.0 + sum(holds))
+    holds = [STEP_HOLD_S + 0.2 * k / steps for k in range(steps)]  # 0.2 s: the control period
+    # the stream starts at 4 s of sim time and ends as its last step starts, after every hold
+    # but that step's: flocking (from 5.6 s) for the holds and 4 s more leaves over 5 s to spare
+    proc, sc, node = ros2_run("--set", "wind.speed=0", "--set", "wind.gust_intensity=0", duration=4.0 + sum(holds))
     assert node is not None
     lags: list[float] = []
     home = None
