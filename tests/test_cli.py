@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT_DIR, read_summary, zswarm
+from conftest import COARSE_TERRAIN, ROOT_DIR, read_summary, zswarm
 
 pytestmark = pytest.mark.integration
 
@@ -133,6 +133,7 @@ def test_set_reaches_scenario_json(tmp_path):
         "uvdar.max_range=10",
         "--set",
         "flocking.lambda=2",
+        *COARSE_TERRAIN,
         "--out",
         out,
         "-q",
@@ -140,6 +141,7 @@ def test_set_reaches_scenario_json(tmp_path):
     assert res.returncode == 0, res.stderr
     sc = json.loads((out / "scenario.json").read_text())
     assert sc["wifi"]["loss"] == 0.2 and sc["uvdar"]["max_range"] == 10 and sc["flocking"]["lam"] == 2
+    assert sc["terrain"]["resolution_m"] == 4.0
     assert sc["flocking"]["d_lim"] == 12.0
     s = json.loads((out / "summary.json").read_text())
     assert 0.1 < s["radio_loss_measured"] < 0.35  # the loss took effect
@@ -205,7 +207,8 @@ def _progress_on_a_terminal(args: list[str], columns: int) -> str:
 
 def test_progress_bar_on_a_terminal_fits_80_columns_and_says_what_ends_the_run(tmp_path):
     out = tmp_path / "run"
-    text = _progress_on_a_terminal(["run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out)], 120)
+    run = ["run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", *COARSE_TERRAIN, "--out", str(out)]
+    text = _progress_on_a_terminal(run, 120)
     bars = [p for line in text.split("\n") for p in line.split("\r") if p.startswith("sim ")]
     assert bars and max(len(b) for b in bars) <= 80
     # a border can end the run before its longest time: no share, no time left, the rule instead
@@ -226,7 +229,9 @@ def _sim(line: str) -> float:
 
 def test_progress_off_a_terminal_is_a_line_every_10_percent_of_the_longest_time(tmp_path):
     out = tmp_path / "run"
-    lines = _progress_lines(zswarm("run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--out", str(out)))
+    lines = _progress_lines(
+        zswarm("run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", *COARSE_TERRAIN, "--out", str(out))
+    )
     s = read_summary(out)
     # every row of metrics.csv is read (not only the last at each poll): each 10 % gets its line,
     # then the end's, which says how the run ended; with a border, no share and no time left
@@ -241,8 +246,9 @@ def test_progress_off_a_terminal_is_a_line_every_10_percent_of_the_longest_time(
 def test_progress_without_a_border_shows_the_share_and_the_time_left(tmp_path):
     out = tmp_path / "run"
     r = zswarm(
-        "run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--set", "arena.polygon_m=[]", "--out", str(out)
-    )
+        "run", "-n", "2", "--duration", "6", "--hover", "1", "--no-record", "--set", "arena.polygon_m=[]", *COARSE_TERRAIN,
+        "--out", str(out),
+    )  # fmt: skip
     lines = _progress_lines(r)
     assert [int(line.split()[1]) for line in lines[:-1]] == list(range(10, 100, 10)), lines
     assert all(" of " in line and "until the border" not in line for line in lines), lines
@@ -251,7 +257,7 @@ def test_progress_without_a_border_shows_the_share_and_the_time_left(tmp_path):
 
 def test_a_closed_stdout_does_not_stop_the_run(tmp_path):
     out = tmp_path / "run"
-    cmd = f"{sys.executable} -m zswarm.cli.main run -n 2 --duration 4 --hover 1 --no-record --out {out} | head -n 1"
+    cmd = f"{sys.executable} -m zswarm.cli.main run -n 2 --duration 4 --hover 1 --no-record {' '.join(COARSE_TERRAIN)} --out {out} | head -n 1"
     r = subprocess.run(["bash", "-c", f"set -o pipefail; {cmd}"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr  # the launcher's own exit code, through pipefail
     assert len(r.stdout.splitlines()) == 1
@@ -261,7 +267,7 @@ def test_a_closed_stdout_does_not_stop_the_run(tmp_path):
 
 # --- run folders, scenario files, missing extras (issue 31) ------------------------------------
 
-TINY = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "-q"]
+TINY = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "-q", *COARSE_TERRAIN]
 
 
 def _one_line_error(r) -> str:
@@ -303,7 +309,7 @@ def test_zswarm_run_flies_the_scenario_json_zswarm_scenario_wrote(tmp_path):
     import json
 
     toml = ROOT_DIR / "scenarios" / "desert-gnss.toml"
-    flags = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "--seed", "3"]
+    flags = ["-n", "2", "--duration", "2", "--hover", "1", "--no-record", "--seed", "3", *COARSE_TERRAIN]
     r = zswarm("scenario", toml, *flags, "--run", "abc", "-o", tmp_path / "x.json")
     assert r.returncode == 0, r.stderr
     for name, args in (("from-toml", [toml, *flags]), ("from-json", [tmp_path / "x.json"])):
@@ -375,7 +381,9 @@ def test_a_missing_extra_is_named_before_the_flight(tmp_path, hidden, flag, extr
 
 def test_without_rerun_a_run_says_up_front_that_it_records_nothing(tmp_path):
     out = tmp_path / "run"
-    r = zswarm("run", "-n", "2", "--duration", "2", "--hover", "1", "-q", "--out", out, env=_hiding(tmp_path, "rerun"))
+    r = zswarm(
+        "run", "-n", "2", "--duration", "2", "--hover", "1", "-q", *COARSE_TERRAIN, "--out", out, env=_hiding(tmp_path, "rerun")
+    )
     assert r.returncode == 0, r.stderr
     assert "warning: rerun-sdk is not installed: no recording.rrd (pip install 'zswarm[record]'" in r.stderr.splitlines()[0]
     assert read_summary(out)["complete"] and not (out / "recording.rrd").exists()
