@@ -185,7 +185,7 @@ def test_fuzz_every_subscribed_key_during_a_live_run(run_dir):
             "--pace",
             "realtime",
             "--duration",
-            "10",  # the payloads are all sent within a few seconds of flocking
+            "14",
             "--hover",
             "1",
             "--out",
