@@ -16,13 +16,14 @@ from pathlib import Path
 
 import pytest
 
-from conftest import processes_mentioning, read_summary, require, wait_flocking, wait_for, zswarm
+from conftest import COARSE_TERRAIN, processes_mentioning, read_summary, require, wait_flocking, wait_for, zswarm
 
 # real runs, all but the last few (records.write on a full tmpfs, the bad --out): started processes
 pytestmark = pytest.mark.integration
 
 #: two agents, lockstep, a flight far longer than any test waits: it ends only the way the test ends it
-RUN = ["run", "-n", "2", "--duration", "300", "--hover", "1", "--no-record"]
+#: (on the coarse terrain: no ending is about the terrain, and the world starts in a tenth of the time)
+RUN = ["run", "-n", "2", "--duration", "300", "--hover", "1", "--no-record", *COARSE_TERRAIN]
 
 
 def _default_sigint() -> None:

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import read_summary, wait_flocking
+from conftest import COARSE_TERRAIN, read_summary, wait_flocking
 
 pytestmark = pytest.mark.integration
 
@@ -23,7 +23,7 @@ N = 5
 
 
 def _start(out, *extra) -> subprocess.Popen:
-    args = ["run", "-n", str(N), "--hover", "1", "--no-record", "--out", str(out), "-q", *map(str, extra)]
+    args = ["run", "-n", str(N), "--hover", "1", "--no-record", "--out", str(out), "-q", *COARSE_TERRAIN, *map(str, extra)]
     return subprocess.Popen(
         [sys.executable, "-m", "zswarm.cli.main", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
