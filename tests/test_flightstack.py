@@ -229,3 +229,32 @@ def test_a_steady_wind_offset_is_integrated_away(hovering):
     off_early = np.abs(early[-1][0][:, 0] - [0.0, 10.0]).max()
     off_late = np.abs(late[-1][0][:, 0] - [0.0, 10.0]).max()
     assert off_early > 0.05 and off_late < 0.3 * off_early
+
+
+@pytest.mark.parametrize("path", ["numpy", "numba"])
+def test_a_wreck_comes_to_rest_on_the_terrain_and_the_flying_uav_is_untouched(path, monkeypatch):
+    """A UAV crashed at 12 m falls unpowered onto the dunes and stays on them (it used to
+    tunnel through Bullet's heightfield and fall for ever); the other UAV's flight is the
+    same bits as in a swarm where nothing crashed."""
+    from zswarm.world.kernels import ENV
+    from zswarm.world.terrain import height_at
+
+    if path == "numba":
+        pytest.importorskip("numba")
+    monkeypatch.setenv(ENV, path)
+    ter = generate_dunes(1, 100.0, 1.0, 2.5)
+    starts = np.array([[0.0, 0.0, 12.0], [20.0, 0.0, 12.0]])
+    runs = []
+    for crash in (True, False):
+        sw = Swarm(ter, starts, np.zeros(2))
+        sw.airborne[:] = True
+        sw.crashed[0] = crash
+        clear = []
+        for _ in range(600):  # 6 s: the fall takes ≈ 1.5 s
+            sw.step(height_at(ter, sw.state.position[:, :2]))
+            clear.append(sw.state.position[0, 2] - height_at(ter, sw.state.position[:1, :2])[0])
+        runs.append((sw.state.position[1].tobytes(), clear, np.linalg.norm(sw.state.velocity[0])))
+    (other, clear, speed), (other_ref, _, _) = runs
+    assert min(clear) > -0.05 and clear[-1] < 0.5 and speed < 0.05  # on the ground, at rest
+    assert clear[100] < 11.0  # it did fall
+    assert other == other_ref

@@ -118,6 +118,13 @@ class Scene:
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.cid)
 
+    def place(self, i: int, position) -> None:
+        """Put body ``i`` at ``position`` (3,) [m], its orientation kept, at rest."""
+        b = self.ids[i]
+        _, quat = p.getBasePositionAndOrientation(b, physicsClientId=self.cid)
+        p.resetBasePositionAndOrientation(b, [float(v) for v in position], quat, physicsClientId=self.cid)
+        p.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.cid)
+
     def contacts(self):
         """Contacts this step: (UAV–UAV pairs as (i, j) with i < j, UAVs touching the terrain)."""
         pairs, ground = set(), set()

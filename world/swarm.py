@@ -26,7 +26,7 @@ from zswarm.world.flightstack import (
     quat_to_rot,
 )
 from zswarm.world.kernels import chosen_path, compiled, params, tracker_params
-from zswarm.world.terrain import Terrain
+from zswarm.world.terrain import Terrain, height_at
 
 #: the collision avoidance's compiled parts (Avoidance.update's names → world/kernels.py's)
 _AVOIDANCE = {"step": "avoidance", "predict": "predict", "check": "check"}
@@ -67,6 +67,7 @@ class Swarm:
         self.steps = 0
         starts = np.asarray(starts, dtype=float)
         self.scene = Scene(terrain, self.af, starts, headings, dt)
+        self.terrain = terrain
         self.n = starts.shape[0]
         self.tracker = ConstrainedTracker(starts, np.asarray(headings, dtype=float), limits or TrackerParams())
         self.rpm = np.full((self.n, 4), self.af.rpm_min)
@@ -148,9 +149,26 @@ class Swarm:
         self.scene.step()
         self.steps += 1
         self.state = self._read()
+        if self.crashed.any():
+            self._rest_wrecks()
         if ground_height is not None:
             self.airborne |= (self.state.position[:, 2] - ground_height) > 0.5
         return self._check_contacts()
+
+    def _rest_wrecks(self) -> None:
+        """A wreck whose centre went below the terrain comes to rest on it. A crashed UAV falls
+        unpowered, from 10 m at ≈ 14 m/s, 14 cm a step, and Bullet's heightfield (triangles
+        with no thickness, no continuous collision) let it through: it fell for ever. Only
+        crashed UAVs are moved, so a flight without a crash is the same bits."""
+        idx = np.flatnonzero(self.crashed)
+        pos = self.state.position[idx]
+        ground = height_at(self.terrain, pos[:, :2])
+        under = pos[:, 2] < ground
+        if not under.any():
+            return
+        for i, xy, g in zip(idx[under], pos[under, :2], ground[under], strict=True):
+            self.scene.place(int(i), (xy[0], xy[1], g + self.af.half_extents[2]))
+        self.state = self._read()
 
     def _compiled_track(self) -> None:
         """The MPC-like tracker's whole step in one compiled call (world/kernels.py
