@@ -18,7 +18,10 @@ from __future__ import annotations
 import enum
 import math
 import struct
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import cast, overload
 
 import numpy as np
 
@@ -28,6 +31,10 @@ SCHEMA_VERSION = 5
 MAGIC = b"ZS"
 
 _HEADER = struct.Struct("<2sBBiId")
+#: The header as a packed NumPy record (the same bytes as ``_HEADER``): a batch of messages
+#: is encoded as one array of it, each message's bytes a slice of one buffer.
+HEADER_DTYPE = np.dtype([("magic", "S2"), ("version", "u1"), ("kind", "u1"), ("agent", "<i4"), ("tick", "<u4"), ("t", "<f8")])
+assert HEADER_DTYPE.itemsize == _HEADER.size
 
 #: Positions beyond this magnitude [m] are rejected as garbage (the terrain is ~400 m).
 MAX_ABS_POSITION_M = 1.0e5
@@ -264,6 +271,109 @@ def decode_sensors(buf: bytes, layout: Layout) -> SensorFrame:
     return SensorFrame(agent, tick, t, Phase(phase), readings, flags)
 
 
+@lru_cache(maxsize=8)
+def frame_dtype(layout: Layout) -> np.dtype:
+    """A whole encoded sensor frame of ``layout`` as one packed NumPy record: header, phase,
+    flags, readings (the bytes :meth:`SensorFrame.encode` writes)."""
+    return np.dtype([("head", HEADER_DTYPE), ("phase", "u1"), ("flags", "u1"), ("readings", layout.dtype)])
+
+
+#: a blank sensor frame's bytes and record per layout, by identity (hashing a Layout hashes
+#: every reading): the header's constants set; a batch starts as copies of it
+_BLANK: dict[int, tuple[Layout, bytes, np.dtype]] = {}
+
+
+def _blank(layout: Layout) -> tuple[bytes, np.dtype]:
+    entry = _BLANK.get(id(layout))
+    if entry is None or entry[0] is not layout:
+        rec = np.zeros(1, dtype=frame_dtype(layout))
+        rec["head"]["magic"], rec["head"]["version"], rec["head"]["kind"] = MAGIC, SCHEMA_VERSION, int(Kind.SENSORS)
+        entry = _BLANK[id(layout)] = (layout, rec.tobytes(), rec.dtype)
+    return entry[1], entry[2]
+
+
+class SensorFrames(Sequence[SensorFrame]):
+    """The sensor frames of one control instant (tick ``tick``, sim time ``t`` [s]) of
+    ``agents``, as one :func:`frame_dtype` array. Its ``records`` column holds the readings
+    (given as a filled :meth:`Layout.records` array, one row per agent, or filled in place),
+    ``phases`` and ``flags`` likewise. :meth:`payloads` encodes every frame in one pass (one
+    buffer, each agent's bytes a slice: the bytes :meth:`SensorFrame.encode` gives); a frame
+    is built as a :class:`SensorFrame` only when it is read (``frames[k]``, iteration)."""
+
+    def __init__(
+        self,
+        layout: Layout,
+        agents: Sequence[int],
+        tick: int,
+        t: float,
+        phases: Sequence[int] | np.ndarray | None = None,
+        flags: Sequence[int] | np.ndarray | int | None = None,
+        records: np.ndarray | None = None,
+    ):
+        n = len(agents)
+        self.layout, self.tick, self.t = layout, int(tick), float(t)
+        self.agents = [int(i) for i in agents]
+        blank, dtype = _blank(layout)
+        self.array = a = np.frombuffer(bytearray(blank * n), dtype=dtype)
+        head = a["head"]
+        head["agent"], head["tick"], head["t"] = self.agents, self.tick, self.t
+        if phases is not None:
+            a["phase"] = phases
+        if flags is not None:
+            a["flags"] = flags
+        if records is not None:
+            a["readings"] = records
+        self._raw: bytes | None = None
+        self._frames: list[SensorFrame | None] = [None] * n
+
+    @property
+    def records(self) -> np.ndarray:
+        """(n,) the readings, a view (a :meth:`Layout.records` row per agent): fill before encoding."""
+        return self.array["readings"]
+
+    @property
+    def phases(self) -> np.ndarray:
+        """(n,) u1: each frame's :class:`Phase`, a view."""
+        return self.array["phase"]
+
+    @property
+    def flags(self) -> np.ndarray:
+        """(n,) u1: each frame's flags (:data:`FIX_VALID`, :data:`RADIO_SLOT`), a view."""
+        return self.array["flags"]
+
+    def _buffer(self) -> bytes:
+        if self._raw is None:
+            self._raw = self.array.tobytes()
+        return self._raw
+
+    def payloads(self) -> list[bytes]:
+        """Each frame's encoded bytes, in order, from one buffer."""
+        raw, k = self._buffer(), self.array.itemsize
+        return [raw[j : j + k] for j in range(0, len(raw), k)]
+
+    def __len__(self) -> int:
+        return len(self.agents)
+
+    def __iter__(self) -> Iterator[SensorFrame]:
+        if None in self._frames:
+            raw, k, at, size = self._buffer(), self.array.itemsize, _HEADER.size + _SENS_HEAD.size, self.layout.itemsize
+            for j, (phase, flags) in enumerate(zip(self.array["phase"].tolist(), self.array["flags"].tolist())):
+                if self._frames[j] is None:
+                    readings = Readings(self.layout, raw[j * k + at : j * k + at + size])
+                    self._frames[j] = SensorFrame(self.agents[j], self.tick, self.t, Phase(phase), readings, flags)
+        return iter(cast("list[SensorFrame]", self._frames))
+
+    @overload
+    def __getitem__(self, k: int) -> SensorFrame: ...
+    @overload
+    def __getitem__(self, k: slice) -> list[SensorFrame]: ...
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return list(self)[k]
+        f = self._frames[k]
+        return f if f is not None else list(self)[k]
+
+
 # --- radio delivery: what one agent's radio received ------------------------------------
 
 _RX_COUNT = struct.Struct("<H")
@@ -334,6 +444,29 @@ class RadioDelivery:
 
     def encode(self) -> bytes:
         return _encode_records(Kind.RADIO_RX, self.agent, self.tick, self.t, self.packets, RX_DTYPE)
+
+
+#: A radio delivery's header and record count, packed in one call.
+_RX_HEAD = struct.Struct("<2sBBiIdH")
+
+
+class RadioDeliveries(list[RadioDelivery]):
+    """The radio deliveries of one control instant; ``rows``: each one's received records
+    (:func:`rx_row` bytes, joined), kept so that :meth:`payloads` encodes each as its header
+    and those bytes (no per-delivery array round trip): the bytes :meth:`RadioDelivery.encode`
+    gives."""
+
+    def __init__(self, deliveries: Sequence[RadioDelivery], rows: Sequence[bytes]):
+        super().__init__(deliveries)
+        self.rows = list(rows)
+
+    def payloads(self) -> list[bytes]:
+        """Each delivery's encoded bytes, in order."""
+        head, kind = _RX_HEAD.pack, int(Kind.RADIO_RX)
+        return [
+            head(MAGIC, SCHEMA_VERSION, kind, d.agent, d.tick, d.t, len(row) // RX_DTYPE.itemsize) + row
+            for d, row in zip(self, self.rows)
+        ]
 
 
 def decode_delivery(buf: bytes) -> RadioDelivery:
