@@ -61,7 +61,7 @@ import threading
 import time
 import weakref
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -207,7 +207,7 @@ class _PolicyLink:
                 self.brains[f.agent] = self._brain(f.agent)
         return np.array([i not in self.dead for i in range(len(self.brains))], dtype=bool)
 
-    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+    def send(self, frames: Sequence[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
         self.snapshot = self.snap()  # the state at the instant: the end of the tick before (the truth's)
         for rx in radio or ():
             if rx.agent not in self.dead:

@@ -10,6 +10,7 @@ costs, and the fast seam for tests: agents can be silenced or declared dead.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import msgspec
@@ -40,7 +41,7 @@ class InProcessLink:
     def alive(self) -> np.ndarray:
         return np.array([i not in self.dead for i in range(self.n)], dtype=bool)
 
-    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+    def send(self, frames: Sequence[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
         for rx in radio or ():
             if rx.agent not in self.dead and rx.agent not in self.mute:
                 self.brains[rx.agent].hear(rx.packets)

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -94,7 +94,7 @@ class AgentLink(Protocol):
         """(n,) bool: whose liveliness token is visible now."""
         ...
 
-    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+    def send(self, frames: Sequence[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
         """The frames of the agents at this instant, with their radio deliveries or UVDAR tracks."""
         ...
 
@@ -355,7 +355,7 @@ class WorldCore:
         """Every UAV's true state after the tick just done (its metrics row ``metrics``)."""
         return outputs.truth(self.swarm, self.tick_count, self.t, metrics)
 
-    def final_frames(self) -> list[SensorFrame]:
+    def final_frames(self) -> Sequence[SensorFrame]:
         """The end-of-run frame for every agent (phase DONE): they may exit."""
         return self.sensors.done_frames(self.tick_count, self.t, self.swarm)
 

@@ -19,7 +19,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from zswarm.sensors.medium import Medium
-from zswarm.wire.messages import Phase, RadioDelivery, RadioPacket, Reference, SensorFrame, rx_records
+from zswarm.wire.messages import (
+    FIX_VALID,
+    RX_DTYPE,
+    Phase,
+    RadioDeliveries,
+    RadioDelivery,
+    RadioPacket,
+    Reference,
+)
 from zswarm.world.failsafe import Supervisor
 from zswarm.world.intake import Intake
 from zswarm.world.runlog import AgeHistogram
@@ -61,6 +69,7 @@ class Exchange:
         self._held: list[tuple[int, Reference | RadioPacket]] = []  # realtime: arrived, latency not yet passed
         self._rx: list[list[bytes]] = [[] for _ in range(n)]  # delivered records (rx_row), not yet handed to the agent
         self._heard = np.full((n, n), -np.inf)  # fix time of the newest packet i holds from j [s]
+        self._others = ~np.eye(n, dtype=bool)  # row i: every agent but i
         self.ages = AgeHistogram()  # the age of every neighbour's data at every control instant
         # for the recorder: what the agents were told, and who heard whom this tick
         self.believed = np.full((n, 3), np.nan)
@@ -78,22 +87,28 @@ class Exchange:
         t_now = sw.t
         phase = self.phase()
         slots = [self.radio_slots and self.schedule.radio_slot(i, k) for i in due]
-        frames = self.sensors.read(due, k, t_now, sw, [self.failsafe.phase_of(i, phase, bool(sw.crashed[i])) for i in due], slots)
-        for f in frames:
-            self.believed[f.agent] = f.position if f.fix_valid else np.nan
-            self._count_instant(f)
+        phases = [self.failsafe.phase_of(i, phase, bool(sw.crashed[i])) for i in due]
+        frames = self.sensors.read(due, k, t_now, sw, phases, slots)
+        # the fix each agent is told, and its instant counted: per agent, in plain Python (an
+        # instant has a few agents: a NumPy call per agent-field costs more than the loop)
+        fixes = frames.records["position"].tolist()
+        valid = [bool(fl & FIX_VALID) for fl in frames.flags.tolist()]
+        for i, p, fix, ok in zip(due, phases, fixes, valid):
+            self.believed[i] = fix if ok else np.nan
+            self._count_instant(i, p, k)
         radio = self._radio_for(due, k, t_now) if self.radio_on else None
         link.send(frames, radio, self.uvdar.detections(due, k, t_now, sw) if self.uvdar_on else None)
         if link.lockstep:
-            self._pending.append((g + self.latency_steps, k, due, {f.agent for f in frames if f.radio_slot and f.fix_valid}))
+            on_air = {i for i, ok, slot in zip(due, valid, slots) if ok and slot}
+            self._pending.append((g + self.latency_steps, k, due, on_air))
 
-    def _count_instant(self, f: SensorFrame) -> None:
-        """Count agent ``f.agent``'s flocking instant, and whether its last one went without a reference."""
-        i = f.agent
+    def _count_instant(self, i: int, phase: Phase, k: int) -> None:
+        """Count agent ``i``'s flocking instant (told ``phase`` in tick ``k``), and whether its
+        last one went without a reference."""
         if self._flock_tick[i] >= 0 and self.intake.heard_tick[i] < self._flock_tick[i]:
             self.missed_instants[i] += 1
-        if f.phase == Phase.FLOCK and not self.intake.external[i]:
-            self._flock_tick[i] = f.tick
+        if phase == Phase.FLOCK and not self.intake.external[i]:
+            self._flock_tick[i] = k
             self.flock_instants[i] += 1
         else:
             self._flock_tick[i] = -1
@@ -111,20 +126,23 @@ class Exchange:
             for ref in sorted(refs, key=lambda r: r.sender):
                 self._apply(ref)
 
-    def _radio_for(self, due: list[int], k: int, t_now: float) -> list[RadioDelivery]:
-        """What the radios of ``due`` received since their last instant (the medium delivers in sim time)."""
+    def _radio_for(self, due: list[int], k: int, t_now: float) -> RadioDeliveries:
+        """What the radios of ``due`` received since their last instant (the medium delivers in
+        sim time); each delivery's received records kept as one buffer, encoded as they are."""
         for receiver, recs in self.medium.deliver(t_now).items():
             self._rx[receiver].extend(recs)
-        out = []
+        out, rows = [], []
         for i in due:
-            rx = rx_records(self._rx[i])
+            row = b"".join(self._rx[i])
             self._rx[i] = []
+            rx = np.frombuffer(row, dtype=RX_DTYPE)
             if len(rx):
                 np.maximum.at(self._heard[i], rx["sender"], rx["t"])
-                self.links += [(i, int(j)) for j in np.unique(rx["sender"])]
-            self.ages.add(t_now - np.delete(self._heard[i], i))
+                self.links += [(i, j) for j in np.unique(rx["sender"]).tolist()]
+            self.ages.add(t_now - self._heard[i][self._others[i]])
             out.append(RadioDelivery(i, k, t_now, rx))
-        return out
+            rows.append(row)
+        return RadioDeliveries(out, rows)
 
     def take_arrivals(self, link: AgentLink, g: int) -> None:
         """realtime, after a physics step, before step ``g``: take what arrived whose latency has

@@ -23,6 +23,7 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import msgspec
@@ -37,10 +38,12 @@ from zswarm.wire import keys
 from zswarm.wire.messages import (
     DecodeError,
     Detections,
+    RadioDeliveries,
     RadioDelivery,
     RadioPacket,
     Reference,
     SensorFrame,
+    SensorFrames,
     decode_radio,
     decode_reference,
 )
@@ -191,16 +194,21 @@ class ZenohLink:
         now = self.live.snapshot()
         return np.array([i in now for i in range(self.n)], dtype=bool)
 
-    def send(self, frames: list[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
-        # the radio delivery (or UVDAR tracks) first: the agent answers once it has both
-        for rx in radio or ():
-            self.rx_pubs[rx.agent].put(rx.encode())
+    def send(self, frames: Sequence[SensorFrame], radio: list[RadioDelivery] | None, detections: list[Detections] | None) -> None:
+        # the radio delivery (or UVDAR tracks) first: the agent answers once it has both;
+        # a batch is encoded in one pass, each message's bytes put as they are (one put per
+        # message and key: zenoh-python 1.x has no batched put, its transport batches)
+        if radio:
+            rx_bytes = radio.payloads() if isinstance(radio, RadioDeliveries) else [rx.encode() for rx in radio]
+            for rx, payload in zip(radio, rx_bytes):
+                self.rx_pubs[rx.agent].put(payload)
         for det in detections or ():
             self.uv_pubs[det.agent].put(det.encode())
-        for frame in frames:
-            self.guard.frame_sent(frame.agent, frame.tick, frame.t)
-            self.sensor_pubs[frame.agent].put(frame.encode())
-            self.clock.sent(frame.agent, frame.tick, time.monotonic())
+        pubs, guard, clock = self.sensor_pubs, self.guard, self.clock
+        for (i, tick, t), payload in _frame_payloads(frames):
+            guard.frame_sent(i, tick, t)
+            pubs[i].put(payload)
+            clock.sent(i, tick, time.monotonic())
 
     def _take(self, kind: str, msg, t_arrived: float, waiting_tick: int | None = None) -> bool:
         """Admit an answer taken from the inbox (False: refused and counted)."""
@@ -213,9 +221,9 @@ class ZenohLink:
             self.clock.received(msg.sender, msg.tick, t_arrived)
         return True
 
-    def send_final(self, frames: list[SensorFrame]) -> None:
-        for pub, frame in zip(self.sensor_pubs, frames):
-            pub.put(frame.encode())
+    def send_final(self, frames: Sequence[SensorFrame]) -> None:
+        for (i, _, _), payload in _frame_payloads(frames):
+            self.sensor_pubs[i].put(payload)
 
     def _await_anybody(self, tick: int) -> None:
         # nobody alive (the router is down, say): wait, bounded, for someone to come back
@@ -308,6 +316,14 @@ class ZenohLink:
                 sim_t / max(time.monotonic() - self.t0, 1e-9),
             )
             self._warn_behind_s *= 2.0
+
+
+def _frame_payloads(frames: Sequence[SensorFrame]) -> Iterator[tuple[tuple[int, int, float], bytes]]:
+    """((addressee, tick, sim time), encoded bytes) of each frame; a :class:`SensorFrames`
+    batch from its one buffer, its frames never built."""
+    if isinstance(frames, SensorFrames):
+        return zip([(i, frames.tick, frames.t) for i in frames.agents], frames.payloads())
+    return (((f.agent, f.tick, f.t), f.encode()) for f in frames)
 
 
 class _Record:

@@ -2,8 +2,9 @@
 
 * :class:`OwnSensors` — runs the sensors of the registry (:mod:`zswarm.sensors.registry`:
   the GNSS fix, 5 Hz, with the models of :mod:`zswarm.sensors.gnss` and the GNSS faults;
-  the downward rangefinder; the barometer), one :class:`SensorFrame` per agent and control
-  tick, its readings one record of the registry's layout;
+  the downward rangefinder; the barometer), one sensor frame per agent and control
+  tick, its readings one record of the registry's layout, a tick's frames one array
+  (:class:`~zswarm.wire.messages.SensorFrames`);
 * :class:`UvdarSensing` — the UVDAR pipeline: 10 Hz camera frames (geometry, occlusion
   by ray casts, noise), the per-observer tracker, and each agent's tracks in its heading
   frame as :class:`Detections`.
@@ -22,7 +23,7 @@ from zswarm.geometry import atan2, matmul, matvec, world_to_heading, yaw_matrix
 from zswarm.sensors import registry, uvdar
 from zswarm.sensors.gnss import GnssSensor
 from zswarm.sensors.sensor import GroundTruth
-from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RADIO_SLOT, Detections, Phase, SensorFrame
+from zswarm.wire.messages import DET_DTYPE, FIX_VALID, RADIO_SLOT, Detections, Phase, SensorFrames
 from zswarm.world.swarm import Swarm
 
 
@@ -51,33 +52,32 @@ class OwnSensors:
         for m in self.models:
             m.advance(tick, dt)
 
-    def read(
-        self, agents: list[int], tick: int, t: float, swarm: Swarm, phases: list[Phase], slots: list[bool]
-    ) -> list[SensorFrame]:
+    def read(self, agents: list[int], tick: int, t: float, swarm: Swarm, phases: list[Phase], slots: list[bool]) -> SensorFrames:
         """The frames of ``agents`` at their control instant (sim time ``t`` [s]): the fix they
-        hold, a fresh heading, rangefinder and barometer reading; ``slots``: whose radio slot it is."""
+        hold, a fresh heading, rangefinder and barometer reading; ``slots``: whose radio slot it is.
+        One record array for them all (:class:`SensorFrames`: encoded in one pass)."""
         idx = np.asarray(agents, dtype=int)
         st = swarm.state
         pos = st.position[idx]
         truth = GroundTruth(pos, st.velocity[idx], st.heading[idx], lambda max_range: swarm.scene.rangefinder(pos, max_range))
-        rec = self.layout.records(len(idx))
+        frames = SensorFrames(self.layout, agents, tick, t, phases)
+        rec = frames.records  # filled in place: the frames' own array
         for m in self.models:
             for name, v in m.read(idx, truth).items():
                 rec[name] = v
         lost = self.outage[idx]
-        rec["position"][lost] = 0.0  # no fix: position and velocity carry no information
-        rec["velocity"][lost] = 0.0
-        return [
-            SensorFrame(i, tick, t, phases[k], r, (0 if lost[k] else FIX_VALID) | (RADIO_SLOT if slots[k] else 0))
-            for k, (i, r) in enumerate(zip(agents, self.layout.rows(rec)))
-        ]
+        if lost.any():
+            rec["position"][lost] = 0.0  # no fix: position and velocity carry no information
+            rec["velocity"][lost] = 0.0
+        frames.flags[:] = [(0 if out else FIX_VALID) | (RADIO_SLOT if slot else 0) for out, slot in zip(lost.tolist(), slots)]
+        return frames
 
-    def done_frames(self, tick: int, t: float, swarm: Swarm) -> list[SensorFrame]:
+    def done_frames(self, tick: int, t: float, swarm: Swarm) -> SensorFrames:
         """The end-of-run frame of every agent (phase DONE, the true state): they may exit."""
         st = swarm.state
         rec = self.layout.records(self.n)
         rec["position"], rec["velocity"], rec["heading"] = st.position, st.velocity, st.heading
-        return [SensorFrame(i, tick, t, Phase.DONE, r) for i, r in enumerate(self.layout.rows(rec))]
+        return SensorFrames(self.layout, range(self.n), tick, t, [Phase.DONE] * self.n, FIX_VALID, rec)
 
 
 class UvdarSensing:
