@@ -41,6 +41,8 @@ MEASURED = (
     "wall_breakdown_s",
     "wall_time_s",
     "world_cpu_s",
+    # the per-step path is how the world computed, not what it flew: the paths fly the same bits
+    "world_kernels",
     "world_max_rss_mb",
 )
 FILES = ("trajectory.csv", "metrics.csv")
