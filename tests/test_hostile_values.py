@@ -143,8 +143,15 @@ def attacked(tmp_path_factory):
             put(keys.sensors(run, 0), frames, "frame_replay")
             # 8. 50,000 well-formed references of agent 1 for tick + 10⁶, time to match (once kept in a
             #    list the real-time world scanned twice per physics step: 0.09× real time)
+            #    Sent in bursts of 1,000, 20 ms apart (≈ 1 s in all): one burst of 50,000 with blocking
+            #    congestion control once stalled the router's link to the world on CI's two cores
+            #    (325 of them reached it; every agent lost the router for 8 s) — a weakness of its
+            #    own, which this test does not measure (docs/testing.md, *Known limits*)
             k = snoop.frame(1).tick + 10**6
-            put(keys.reference(run, 1), [Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()] * 50_000, "flood")
+            flood = Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()
+            for _ in range(50):
+                put(keys.reference(run, 1), [flood] * 1_000, "flood")
+                time.sleep(0.02)
             time.sleep(2.0)  # a closing session drops what it has not sent yet
             snoop.sub.undeclare()
         _, err = proc.communicate(timeout=120)
@@ -197,9 +204,10 @@ def test_a_sender_far_outside_the_run_does_not_grow_a_table(attacked):
 def test_a_reference_below_the_terrain_is_refused_and_counted_once(attacked):
     s, sent = attacked
     assert sent["below"] >= 5
+    # each raced agent 4's own answer: a first one is the gate's (below the terrain), a second a
+    # replay; which wins is the machine's timing (the gate's own refusal: tests/test_models.py)
     taken = _kind(s, "reference_below_terrain")
-    assert taken >= 1  # some came before agent 4's own answer: refused by the gate
-    assert taken + _kind(s, "reference_replay") >= sent["below"]  # the rest were second answers
+    assert taken + _kind(s, "reference_replay") >= sent["below"]
     assert 4 not in s["crashed_agents"] and s["collisions"] == 0
     # accepted or refused, they were counted by the world alone, never by agent 4
     assert s["rejected_by_process"]["agent-4"] == 0

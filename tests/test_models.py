@@ -49,6 +49,23 @@ def test_dunes_are_kept_in_a_cache_file_that_gives_the_same_bits(tmp_path, monke
     terrain.generate_dunes.cache_clear()
 
 
+def test_the_reference_gate_refuses_a_goal_under_the_terrain_and_counts_it():
+    """A reference whose goal is less than MIN_CLEARANCE_M above the ground under it is
+    refused (counted ``below_terrain``); one above the ceiling is capped (``clamped``)."""
+    from zswarm.wire.messages import Reference
+    from zswarm.world.references import MIN_CLEARANCE_M, ReferenceGate
+
+    gate = ReferenceGate(400.0, ceiling_z=20.0, ground=lambda xy: np.full(len(xy), 2.0))
+    no_error = np.zeros(3)
+    ref = lambda z: Reference(0, 1, 0.2, (3.0, -4.0, z), 0.0)  # noqa: E731
+    assert gate.target(ref(-5.0), no_error) is None and gate.target(ref(2.0 + MIN_CLEARANCE_M - 0.01), no_error) is None
+    assert gate.below_terrain == 2 and gate.rejected == 0
+    assert gate.target(ref(3.0), no_error).tolist() == [3.0, -4.0, 3.0]
+    assert gate.target(ref(50.0), no_error)[2] == 20.0 and gate.clamped == 1
+    assert gate.target(Reference(0, 1, 0.2, (1e6, 0.0, 3.0), 0.0), no_error) is None and gate.rejected == 1
+    assert gate.below_terrain == 2
+
+
 def test_default_terrain_meets_the_size_contract():
     t = generate_dunes(1)
     assert t.extent_m >= 400 and t.resolution <= 1.0 and t.max_height <= 2.5 + 1e-9

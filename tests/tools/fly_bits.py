@@ -18,8 +18,9 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-#: summary fields measured on the wall clock or of the process, not of the flight
-WALL_FIELDS = ("wall_time_s", "real_time_factor", "wall_breakdown_s", "world_max_rss_mb")
+#: summary fields measured on the wall clock or of the process, not of the flight (and the
+#: per-step path the world computed it with, which the compiled and NumPy paths fly alike)
+WALL_FIELDS = ("wall_time_s", "real_time_factor", "wall_breakdown_s", "world_max_rss_mb", "world_kernels")
 
 
 def fly(scenario: Path, out: Path, agents: int, duration_s: float, hover_s: float) -> None:
