@@ -16,6 +16,8 @@ from zswarm.wire.session import ONE_THREAD_RUNTIME, ZENOH_RUNTIME_ENV, client_co
 from conftest import wait_for
 
 PY = [sys.executable, "-m", "zswarm.cli.main"]
+#: the test process's ZENOH_RUNTIME before these tests (unset, unless the user set it)
+_AT_IMPORT = os.environ.get(ZENOH_RUNTIME_ENV)
 #: Zenoh names its runtime threads <runtime>-<n>: app, acc, net, tx, rx
 ZENOH_THREADS = ("app-", "acc-", "net-", "tx-", "rx-")
 
@@ -37,11 +39,21 @@ def test_no_session_negotiates_shared_memory():
 
 
 def test_one_runtime_thread_keeps_a_users_choice(monkeypatch):
-    monkeypatch.delenv(ZENOH_RUNTIME_ENV, raising=False)
+    # setenv first, so that monkeypatch takes the variable away again at the end: a
+    # ZENOH_RUNTIME left in pytest's environment put every later test's router and world
+    # on one Zenoh thread (the agents' setting), which stalled under a blocking burst
+    monkeypatch.setenv(ZENOH_RUNTIME_ENV, "")
+    monkeypatch.delenv(ZENOH_RUNTIME_ENV)
     assert one_runtime_thread() and os.environ[ZENOH_RUNTIME_ENV] == ONE_THREAD_RUNTIME
     assert not one_runtime_thread()  # set already: left as it is
     monkeypatch.setenv(ZENOH_RUNTIME_ENV, "(rx: (worker_threads: 3))")
     assert not one_runtime_thread() and os.environ[ZENOH_RUNTIME_ENV] == "(rx: (worker_threads: 3))"
+
+
+def test_no_zenoh_runtime_is_left_in_the_test_process():
+    """Runs after the test above: its setting did not outlive it (every process a later test
+    starts inherits this environment)."""
+    assert os.environ.get(ZENOH_RUNTIME_ENV) == _AT_IMPORT
 
 
 @pytest.mark.integration

@@ -143,15 +143,8 @@ def attacked(tmp_path_factory):
             put(keys.sensors(run, 0), frames, "frame_replay")
             # 8. 50,000 well-formed references of agent 1 for tick + 10⁶, time to match (once kept in a
             #    list the real-time world scanned twice per physics step: 0.09× real time)
-            #    Sent in bursts of 1,000, 20 ms apart (≈ 1 s in all): one burst of 50,000 with blocking
-            #    congestion control once stalled the router's link to the world on CI's two cores
-            #    (325 of them reached it; every agent lost the router for 8 s) — a weakness of its
-            #    own, which this test does not measure (docs/testing.md, *Known limits*)
             k = snoop.frame(1).tick + 10**6
-            flood = Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()
-            for _ in range(50):
-                put(keys.reference(run, 1), [flood] * 1_000, "flood")
-                time.sleep(0.02)
+            put(keys.reference(run, 1), [Reference(1, k, k * 0.2, (0.0, 0.0, 5.0), 0.0).encode()] * 50_000, "flood")
             time.sleep(2.0)  # a closing session drops what it has not sent yet
             snoop.sub.undeclare()
         _, err = proc.communicate(timeout=120)
